@@ -1,0 +1,177 @@
+//! The team configuration file as users write it (TOML, one file per team).
+//!
+//! These types mirror the file one to one and are deserialized with
+//! `deny_unknown_fields`, so a misspelt key is an error rather than a silently
+//! ignored setting. Semantic checks live in [`crate::validate`]; the derived
+//! quantities the design tool, the controller and the simulator use live in
+//! [`crate::Team`].
+
+use serde::{Deserialize, Serialize};
+
+/// A whole team file.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct TeamConfig {
+    /// Human-readable team name, e.g. "rectangle".
+    pub name: String,
+    pub payload: PayloadConfig,
+    /// The robot makes used by this team (`[[robot_type]]` tables).
+    #[serde(rename = "robot_type")]
+    pub robot_types: Vec<RobotTypeConfig>,
+    /// The robots bolted to the payload (`[[robot]]` tables).
+    #[serde(rename = "robot")]
+    pub robots: Vec<RobotConfig>,
+    pub design: DesignConfig,
+    #[serde(default)]
+    pub flight: FlightConfig,
+}
+
+/// The payload as designed (nominal values; the design ranges are in [`DesignConfig`]).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct PayloadConfig {
+    /// Nominal total mass including the robots [kg].
+    pub mass: f64,
+    /// Diagonal of the inertia about the COM, (Jxx, Jyy, Jzz) [kg m^2] (paper frame, x forward, y left, z up).
+    pub inertia: [f64; 3],
+    /// Nominal COM in the body frame, measured from the body reference point [m].
+    #[serde(default)]
+    pub com: [f64; 3],
+}
+
+/// One make of single-rotor robot.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct RobotTypeConfig {
+    pub name: String,
+    /// Largest thrust the robot can produce, U_p [N].
+    pub max_thrust: f64,
+    /// Smallest thrust the controller may command, U_n [N] (>= 0 for a fixed-pitch rotor).
+    #[serde(default)]
+    pub min_thrust: f64,
+    /// Thrust-to-yaw-torque coefficient c_q [m] (eq. dy).
+    pub c_q: f64,
+    /// First-order motor time constant [s].
+    pub motor_time_constant: f64,
+    /// Static thrust as a function of the normalized motor command.
+    #[serde(default)]
+    pub thrust_curve: ThrustCurveConfig,
+}
+
+/// PX4's thrust model: thrust(c) = max_thrust * (f c^2 + (1 - f) c) for a normalized
+/// command c in [0, 1], with f = THR_MDL_FAC (0 = linear, 1 = quadratic).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ThrustCurveConfig {
+    pub thr_mdl_fac: f64,
+}
+
+impl Default for ThrustCurveConfig {
+    fn default() -> Self {
+        Self { thr_mdl_fac: 0.0 }
+    }
+}
+
+/// One robot of the team.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct RobotConfig {
+    /// Unique robot id; also its MAVLink failure-injection instance.
+    pub id: u32,
+    /// Name of a `[[robot_type]]`.
+    #[serde(rename = "type")]
+    pub robot_type: String,
+    /// Quadrant 1..4: Q1 +x+y, Q2 -x+y, Q3 -x-y, Q4 +x-y.
+    pub quadrant: u8,
+    /// Attachment point in the body frame [m].
+    pub position: [f64; 3],
+    /// Rotation direction d: +1 clockwise, -1 counter-clockwise seen from above (eq. dy).
+    pub direction: i32,
+    /// Actuator output channel on the flight controller (0-based).
+    pub channel: u32,
+}
+
+/// Everything the RFC design (sec. 4.2) and VG-ASSC (sec. 4.3) need.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct DesignConfig {
+    /// Mass range [m1, m2] [kg] (sec. 4.2.1).
+    pub mass_range: [f64; 2],
+    /// COM range as the vertices of a polygon in the body x-y plane [m].
+    pub com_range: Vec<[f64; 2]>,
+    /// Representative point per quadrant (x, y) [m]; default: the mean of that quadrant's robots.
+    #[serde(default)]
+    pub representative_points: Option<[[f64; 2]; 4]>,
+    /// How far a robot may sit from its quadrant's representative point [m] (sec. 4.1.1).
+    #[serde(default = "default_robot_offset_tolerance")]
+    pub robot_offset_tolerance: f64,
+    /// Output coefficients c_x0..c_x4 (eq. out1).
+    pub c_x: [f64; 5],
+    /// Output coefficients c_y0..c_y4 (eq. out1).
+    pub c_y: [f64; 5],
+    /// Output coefficients c_z0..c_z2 (eq. out1).
+    pub c_z: [f64; 3],
+    /// Output coefficients c_psi0..c_psi2 (eq. out1).
+    pub c_psi: [f64; 3],
+    /// Pole region [tau1, tau2, tau3] (eq. lmi_c1 - lmi_c3); tau3 is the tangent of the sector half-angle.
+    pub tau: [f64; 3],
+    /// Low switching gain (eq. sw_gain).
+    pub k_low: f64,
+    /// High switching gain (eq. sw_gain).
+    pub k_high: f64,
+    /// Slope of rho in its linear part (eq. assc); the paper leaves it circular.
+    #[serde(default = "default_rho_slope")]
+    pub rho_slope: f64,
+    /// Margin eps turning each strict LMI X < 0 into X <= -eps I.
+    #[serde(default = "default_lmi_margin")]
+    pub lmi_margin: f64,
+}
+
+/// Run-time constants of the flight.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct FlightConfig {
+    /// Gravitational acceleration [m/s^2].
+    #[serde(default = "default_g")]
+    pub g: f64,
+    /// Control period [s] (5 ms in the paper).
+    #[serde(default = "default_control_period")]
+    pub control_period: f64,
+    /// Cut-off of the low-pass filter whose output is latched as u0 [Hz] (sec. 6.2).
+    #[serde(default = "default_u0_cutoff")]
+    pub u0_cutoff_hz: f64,
+    /// Mass whose weight is split equally over the robots as the initial u0 [kg];
+    /// default: the middle of the design mass range (sec. 5.1).
+    #[serde(default)]
+    pub u0_design_mass: Option<f64>,
+}
+
+impl Default for FlightConfig {
+    fn default() -> Self {
+        Self {
+            g: default_g(),
+            control_period: default_control_period(),
+            u0_cutoff_hz: default_u0_cutoff(),
+            u0_design_mass: None,
+        }
+    }
+}
+
+fn default_g() -> f64 {
+    9.81
+}
+fn default_control_period() -> f64 {
+    0.005
+}
+fn default_u0_cutoff() -> f64 {
+    5.0
+}
+fn default_rho_slope() -> f64 {
+    1.0
+}
+fn default_lmi_margin() -> f64 {
+    1e-6
+}
+fn default_robot_offset_tolerance() -> f64 {
+    0.25
+}

@@ -1,0 +1,238 @@
+//! Errors and warnings about a team file, each naming the file, the field path and,
+//! where the TOML source gives it, the line.
+
+use std::fmt;
+use std::path::{Path, PathBuf};
+
+use toml::de::{DeTable, DeValue};
+
+/// One step of a field path: a table key or an array index.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub enum Seg {
+    Key(String),
+    Index(usize),
+}
+
+/// A dotted field path such as `robot[3].quadrant`.
+#[derive(Debug, Clone, PartialEq, Eq, Default)]
+pub struct FieldPath(pub Vec<Seg>);
+
+impl FieldPath {
+    pub fn root() -> Self {
+        Self(Vec::new())
+    }
+    /// Parses `a.b[2].c` (the notation [`fmt::Display`] prints).
+    pub fn parse(text: &str) -> Self {
+        let mut segs = Vec::new();
+        for part in text.split('.').filter(|p| !p.is_empty()) {
+            let mut rest = part;
+            if let Some(open) = rest.find('[') {
+                segs.push(Seg::Key(rest[..open].to_string()));
+                rest = &rest[open..];
+                while let Some(close) = rest.find(']') {
+                    if let Ok(i) = rest[1..close].parse() {
+                        segs.push(Seg::Index(i));
+                    }
+                    rest = &rest[close + 1..];
+                }
+            } else {
+                segs.push(Seg::Key(rest.to_string()));
+            }
+        }
+        Self(segs)
+    }
+    pub fn key(&self, k: &str) -> Self {
+        let mut p = self.clone();
+        p.0.push(Seg::Key(k.to_string()));
+        p
+    }
+    pub fn index(&self, i: usize) -> Self {
+        let mut p = self.clone();
+        p.0.push(Seg::Index(i));
+        p
+    }
+}
+
+impl fmt::Display for FieldPath {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        if self.0.is_empty() {
+            return write!(f, "(top level)");
+        }
+        for (k, seg) in self.0.iter().enumerate() {
+            match seg {
+                Seg::Key(name) if k == 0 => write!(f, "{name}")?,
+                Seg::Key(name) => write!(f, ".{name}")?,
+                Seg::Index(i) => write!(f, "[{i}]")?,
+            }
+        }
+        Ok(())
+    }
+}
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Severity {
+    Error,
+    Warning,
+}
+
+/// One finding about a team file.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Diagnostic {
+    pub severity: Severity,
+    pub path: FieldPath,
+    pub line: Option<usize>,
+    pub message: String,
+}
+
+impl Diagnostic {
+    pub fn error(path: FieldPath, message: impl Into<String>) -> Self {
+        Self {
+            severity: Severity::Error,
+            path,
+            line: None,
+            message: message.into(),
+        }
+    }
+    pub fn warning(path: FieldPath, message: impl Into<String>) -> Self {
+        Self {
+            severity: Severity::Warning,
+            path,
+            line: None,
+            message: message.into(),
+        }
+    }
+    /// Renders as `file:line: error: field: message`.
+    pub fn render(&self, file: &Path) -> String {
+        let kind = match self.severity {
+            Severity::Error => "error",
+            Severity::Warning => "warning",
+        };
+        match self.line {
+            Some(line) => format!(
+                "{}:{line}: {kind}: {}: {}",
+                file.display(),
+                self.path,
+                self.message
+            ),
+            None => format!(
+                "{}: {kind}: {}: {}",
+                file.display(),
+                self.path,
+                self.message
+            ),
+        }
+    }
+}
+
+/// A team file that could not be loaded: every error found, and the warnings.
+#[derive(Debug, Clone, PartialEq)]
+pub struct ConfigError {
+    pub file: PathBuf,
+    pub diagnostics: Vec<Diagnostic>,
+}
+
+impl ConfigError {
+    pub fn errors(&self) -> impl Iterator<Item = &Diagnostic> {
+        self.diagnostics
+            .iter()
+            .filter(|d| d.severity == Severity::Error)
+    }
+}
+
+impl fmt::Display for ConfigError {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        let n = self.errors().count();
+        writeln!(
+            f,
+            "{}: {n} error{} in team config",
+            self.file.display(),
+            if n == 1 { "" } else { "s" }
+        )?;
+        for d in &self.diagnostics {
+            writeln!(f, "  {}", d.render(&self.file))?;
+        }
+        Ok(())
+    }
+}
+
+impl std::error::Error for ConfigError {}
+
+/// Maps field paths to source lines using toml's spanned parse tree.
+pub struct SourceMap<'a> {
+    text: &'a str,
+    root: Option<DeTable<'a>>,
+}
+
+impl<'a> SourceMap<'a> {
+    pub fn new(text: &'a str) -> Self {
+        let root = DeTable::parse(text).ok().map(|t| t.into_inner());
+        Self { text, root }
+    }
+
+    /// 1-based line of a byte offset.
+    pub fn line_of(&self, offset: usize) -> usize {
+        self.text[..offset.min(self.text.len())]
+            .bytes()
+            .filter(|&b| b == b'\n')
+            .count()
+            + 1
+    }
+
+    /// Line of the deepest existing prefix of `path` (the field itself when it exists,
+    /// else the table that should hold it).
+    pub fn line(&self, path: &FieldPath) -> Option<usize> {
+        let root = self.root.as_ref()?;
+        let mut best: Option<usize> = None;
+        let mut table: Option<&DeTable<'_>> = Some(root);
+        let mut array: Option<&[toml::Spanned<DeValue<'_>>]> = None;
+        for seg in &path.0 {
+            let next = match (seg, table, array) {
+                (Seg::Key(k), Some(t), _) => t
+                    .iter()
+                    .find(|(key, _)| key.get_ref().as_ref() == k.as_str())
+                    .map(|(key, v)| (key.span().start, v)),
+                (Seg::Index(i), _, Some(a)) => a.get(*i).map(|v| (v.span().start, v)),
+                _ => None,
+            };
+            let Some((start, value)) = next else { break };
+            best = Some(start);
+            table = None;
+            array = None;
+            match value.get_ref() {
+                DeValue::Table(t) => table = Some(t),
+                DeValue::Array(a) => array = Some(a.as_ref()),
+                _ => {}
+            }
+        }
+        best.map(|o| self.line_of(o))
+    }
+
+    /// Fills in the line of every diagnostic that has none.
+    pub fn locate(&self, diagnostics: &mut [Diagnostic]) {
+        for d in diagnostics.iter_mut().filter(|d| d.line.is_none()) {
+            d.line = self.line(&d.path);
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn paths_print_and_parse() {
+        let p = FieldPath::root().key("robot").index(3).key("quadrant");
+        assert_eq!(p.to_string(), "robot[3].quadrant");
+        assert_eq!(FieldPath::parse("robot[3].quadrant"), p);
+    }
+
+    #[test]
+    fn lines_are_found_for_nested_fields() {
+        let text = "name = \"x\"\n\n[design]\nk_low = 1\ntau = [1, 2]\n\n[[robot]]\nid = 1\n\n[[robot]]\nid = 2\nquadrant = 5\n";
+        let map = SourceMap::new(text);
+        assert_eq!(map.line(&FieldPath::parse("design.tau")), Some(5));
+        assert_eq!(map.line(&FieldPath::parse("robot[1].quadrant")), Some(12));
+        // A missing field points at its table's header.
+        assert_eq!(map.line(&FieldPath::parse("robot[1].position")), Some(10));
+    }
+}

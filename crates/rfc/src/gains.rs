@@ -1,0 +1,228 @@
+//! The gain file: TOML written by `design`, read by `verify` and the controller.
+//!
+//! ```toml
+//! crate_version = "0.1.0"
+//! fingerprint = "..."
+//! vertices = 128
+//! kappa = 12.3
+//! margin = 1e-3
+//! tau = [0.4, 60.0, 0.6]
+//! F = [[...12 numbers...], ...4 rows...]
+//! G = [[...4...], ...4 rows...]
+//! Q = [[...12...], ...12 rows...]
+//! [solver]
+//! status = "Solved"
+//! iterations = 31
+//! total_iterations = 31
+//! solve_time_s = 4.2
+//! method = "direct"
+//! ```
+
+use std::path::{Path, PathBuf};
+
+use nalgebra::SMatrix;
+use serde::{Deserialize, Serialize};
+
+use crate::problem::{NU, NX};
+
+/// How the gain file was produced.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct SolverInfo {
+    /// clarabel status of the accepted solve (e.g. `Solved`).
+    pub status: String,
+    /// Interior-point iterations of the accepted solve.
+    pub iterations: u32,
+    /// Iterations summed over all solves of the design (bisection steps included).
+    pub total_iterations: u32,
+    /// Solver time summed over all solves, seconds.
+    pub solve_time_s: f64,
+    /// `direct` (one min-kappa solve) or `bisection` (feasibility solves with kappa fixed).
+    pub method: String,
+}
+
+/// RFC gains and the certificate they come with.
+#[derive(Debug, Clone, PartialEq)]
+pub struct GainFile {
+    /// State feedback `U_f = -F xi`, F = R Q^-1 (4x12).
+    pub f: SMatrix<f64, NU, NX>,
+    /// Output mixing `eta = G zeta`, G = S^-1 (4x4), eq. (out3).
+    pub g: SMatrix<f64, NU, NU>,
+    /// `Q = P^-1` (12x12), the Lyapunov certificate.
+    pub q: SMatrix<f64, NX, NX>,
+    /// Gain bound: `||F Q||_2 <= kappa`.
+    pub kappa: f64,
+    /// Strictness margin the design imposed.
+    pub margin: f64,
+    /// Pole region used in the design.
+    pub tau: [f64; 3],
+    pub solver: SolverInfo,
+    /// Version of the rfc crate that wrote the file.
+    pub crate_version: String,
+    /// Number of polytope vertices of the design.
+    pub vertices: usize,
+    /// Fingerprint of the design-relevant configuration.
+    pub fingerprint: String,
+}
+
+/// Errors reading or writing a gain file.
+#[derive(Debug, thiserror::Error)]
+pub enum GainFileError {
+    #[error("cannot read gain file {path}: {source}")]
+    Read {
+        path: PathBuf,
+        source: std::io::Error,
+    },
+    #[error("cannot write gain file {path}: {source}")]
+    Write {
+        path: PathBuf,
+        source: std::io::Error,
+    },
+    #[error("malformed gain file {path}: {source}")]
+    Parse {
+        path: PathBuf,
+        source: Box<toml::de::Error>,
+    },
+    #[error("gain file {path}: field `{field}` has {got}, expected {expected}")]
+    Shape {
+        path: PathBuf,
+        field: String,
+        expected: String,
+        got: String,
+    },
+    #[error("gain file {path}: field `{field}` contains a non-finite number")]
+    NonFinite { path: PathBuf, field: String },
+    #[error("cannot serialise gain file: {0}")]
+    Serialize(#[from] toml::ser::Error),
+}
+
+#[derive(Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct Raw {
+    crate_version: String,
+    fingerprint: String,
+    vertices: usize,
+    kappa: f64,
+    margin: f64,
+    tau: [f64; 3],
+    #[serde(rename = "F")]
+    f: Vec<Vec<f64>>,
+    #[serde(rename = "G")]
+    g: Vec<Vec<f64>>,
+    #[serde(rename = "Q")]
+    q: Vec<Vec<f64>>,
+    solver: SolverInfo,
+}
+
+fn rows<const R: usize, const C: usize>(m: &SMatrix<f64, R, C>) -> Vec<Vec<f64>> {
+    (0..R)
+        .map(|i| (0..C).map(|j| m[(i, j)]).collect())
+        .collect()
+}
+
+fn from_rows<const R: usize, const C: usize>(
+    path: &Path,
+    field: &str,
+    v: &[Vec<f64>],
+) -> Result<SMatrix<f64, R, C>, GainFileError> {
+    let shape_err = |got: String| GainFileError::Shape {
+        path: path.to_path_buf(),
+        field: field.to_string(),
+        expected: format!("{R} rows of {C} numbers"),
+        got,
+    };
+    if v.len() != R {
+        return Err(shape_err(format!("{} rows", v.len())));
+    }
+    let mut m = SMatrix::<f64, R, C>::zeros();
+    for (i, row) in v.iter().enumerate() {
+        if row.len() != C {
+            return Err(shape_err(format!("{} numbers in row {}", row.len(), i + 1)));
+        }
+        for (j, &x) in row.iter().enumerate() {
+            if !x.is_finite() {
+                return Err(GainFileError::NonFinite {
+                    path: path.to_path_buf(),
+                    field: field.to_string(),
+                });
+            }
+            m[(i, j)] = x;
+        }
+    }
+    Ok(m)
+}
+
+impl GainFile {
+    /// Serialise to TOML text.
+    pub fn to_toml_string(&self) -> Result<String, GainFileError> {
+        let raw = Raw {
+            crate_version: self.crate_version.clone(),
+            fingerprint: self.fingerprint.clone(),
+            vertices: self.vertices,
+            kappa: self.kappa,
+            margin: self.margin,
+            tau: self.tau,
+            f: rows(&self.f),
+            g: rows(&self.g),
+            q: rows(&self.q),
+            solver: self.solver.clone(),
+        };
+        let body = toml::to_string(&raw)?;
+        Ok(format!(
+            "# RFC gains written by rfc {} (U_f = -F xi, eta = G zeta). Check with `scratchteam verify`.\n{body}",
+            self.crate_version
+        ))
+    }
+
+    /// Parse TOML text; `path` is only used in error messages.
+    pub fn from_toml_str(text: &str, path: &Path) -> Result<Self, GainFileError> {
+        let raw: Raw = toml::from_str(text).map_err(|e| GainFileError::Parse {
+            path: path.to_path_buf(),
+            source: Box::new(e),
+        })?;
+        let nonfinite = |field: &str| GainFileError::NonFinite {
+            path: path.to_path_buf(),
+            field: field.into(),
+        };
+        if !raw.kappa.is_finite() {
+            return Err(nonfinite("kappa"));
+        }
+        if !raw.margin.is_finite() {
+            return Err(nonfinite("margin"));
+        }
+        if raw.tau.iter().any(|t| !t.is_finite()) {
+            return Err(nonfinite("tau"));
+        }
+        Ok(GainFile {
+            f: from_rows::<NU, NX>(path, "F", &raw.f)?,
+            g: from_rows::<NU, NU>(path, "G", &raw.g)?,
+            q: from_rows::<NX, NX>(path, "Q", &raw.q)?,
+            kappa: raw.kappa,
+            margin: raw.margin,
+            tau: raw.tau,
+            solver: raw.solver,
+            crate_version: raw.crate_version,
+            vertices: raw.vertices,
+            fingerprint: raw.fingerprint,
+        })
+    }
+
+    /// Read and check a gain file.
+    pub fn load(path: impl AsRef<Path>) -> Result<Self, GainFileError> {
+        let path = path.as_ref();
+        let text = std::fs::read_to_string(path).map_err(|e| GainFileError::Read {
+            path: path.to_path_buf(),
+            source: e,
+        })?;
+        Self::from_toml_str(&text, path)
+    }
+
+    /// Write the gain file.
+    pub fn save(&self, path: impl AsRef<Path>) -> Result<(), GainFileError> {
+        let path = path.as_ref();
+        let text = self.to_toml_string()?;
+        std::fs::write(path, text).map_err(|e| GainFileError::Write {
+            path: path.to_path_buf(),
+            source: e,
+        })
+    }
+}

@@ -21,12 +21,21 @@ struct Cli {
 enum Command {
     /// Parse and validate team configs and print a one-screen summary of each.
     Check(cmd::check::Args),
+    /// Solve the RFC LMIs for a team and write a gain file with its certificate.
+    Design(cmd::design::Args),
+    /// Re-check a gain file against its team config, independently of the solver.
+    Verify(cmd::verify::Args),
+    /// Fly a scenario in one process (no MAVLink) and write its time series and summary.
+    Sim(cmd::sim::Args),
 }
 
 fn main() -> ExitCode {
     let cli = Cli::parse();
     let result = match cli.command {
         Command::Check(args) => cmd::check::run(&args),
+        Command::Design(args) => cmd::design::run(&args),
+        Command::Verify(args) => cmd::verify::run(&args),
+        Command::Sim(args) => cmd::sim::run(&args),
     };
     match result {
         Ok(code) => code,

@@ -24,6 +24,21 @@ pub struct TeamConfig {
     pub design: DesignConfig,
     #[serde(default)]
     pub flight: FlightConfig,
+    /// Tuning of the cascade PID baseline (appendix); default: the control crate's.
+    #[serde(default)]
+    pub pid: Option<PidTuning>,
+}
+
+/// Bandwidth-style tuning of the cascade PID baseline the paper compares against.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct PidTuning {
+    /// Outer-loop bandwidths of x, y, z and yaw [rad/s].
+    pub bandwidth: [f64; 4],
+    /// Bandwidth ratio between successive loops of the cascade.
+    pub separation: f64,
+    /// Inner-loop PI zero at (inner bandwidth / integral_ratio).
+    pub integral_ratio: f64,
 }
 
 /// The payload as designed (nominal values; the design ranges are in [`DesignConfig`]).

@@ -5,7 +5,7 @@ use nalgebra::Vector2;
 use serde::de::DeserializeOwned;
 
 use crate::config::{
-    DesignConfig, FlightConfig, PayloadConfig, RobotConfig, RobotTypeConfig, TeamConfig,
+    DesignConfig, FlightConfig, PayloadConfig, PidTuning, RobotConfig, RobotTypeConfig, TeamConfig,
 };
 use crate::diagnostics::{Diagnostic, FieldPath, Severity, SourceMap};
 use crate::{Team, margins, model};
@@ -49,7 +49,15 @@ fn parse(text: &str, diags: &mut Vec<Diagnostic>) -> Option<TeamConfig> {
             return None;
         }
     };
-    const KNOWN: [&str; 6] = ["name", "payload", "robot_type", "robot", "design", "flight"];
+    const KNOWN: [&str; 7] = [
+        "name",
+        "payload",
+        "robot_type",
+        "robot",
+        "design",
+        "flight",
+        "pid",
+    ];
     for key in table.keys().filter(|k| !KNOWN.contains(&k.as_str())) {
         diags.push(Diagnostic::error(
             FieldPath::root().key(key),
@@ -62,9 +70,13 @@ fn parse(text: &str, diags: &mut Vec<Diagnostic>) -> Option<TeamConfig> {
     let robot_types: Option<Vec<RobotTypeConfig>> = array(&table, "robot_type", diags);
     let robots: Option<Vec<RobotConfig>> = array(&table, "robot", diags);
     let design: Option<DesignConfig> = section(&table, "design", diags);
-    let flight: FlightConfig = match table.get("flight") {
-        None => FlightConfig::default(),
-        Some(_) => section(&table, "flight", diags)?,
+    let flight: Option<FlightConfig> = match table.get("flight") {
+        None => Some(FlightConfig::default()),
+        Some(_) => section(&table, "flight", diags),
+    };
+    let pid: Option<Option<PidTuning>> = match table.get("pid") {
+        None => Some(None),
+        Some(_) => section(&table, "pid", diags).map(Some),
     };
     if diags.len() > before {
         return None;
@@ -75,7 +87,8 @@ fn parse(text: &str, diags: &mut Vec<Diagnostic>) -> Option<TeamConfig> {
         robot_types: robot_types?,
         robots: robots?,
         design: design?,
-        flight,
+        flight: flight?,
+        pid: pid?,
     })
 }
 
@@ -419,6 +432,24 @@ fn check_fields(c: &TeamConfig, diags: &mut Vec<Diagnostic>) {
             "design.robot_offset_tolerance",
             format!("must be non-negative, got {}", d.robot_offset_tolerance),
         );
+    }
+
+    if let Some(p) = &c.pid {
+        if p.bandwidth.iter().any(|&w| !(w > 0.0 && w.is_finite())) {
+            err(
+                "pid.bandwidth",
+                format!("every bandwidth must be positive, got {:?}", p.bandwidth),
+            );
+        }
+        if !(p.separation > 1.0 && p.integral_ratio > 0.0) {
+            err(
+                "pid.separation",
+                format!(
+                    "need separation > 1 and integral_ratio > 0, got {} and {}",
+                    p.separation, p.integral_ratio
+                ),
+            );
+        }
     }
 
     // flight

@@ -1,0 +1,42 @@
+//! Paper-style PNG figures from the simulator's `timeseries.csv`.
+//!
+//! The figures mirror the paper's (Fig. sim_rec and friends):
+//! - `position.png`: X, Y, Z and their references against time on the left
+//!   axis, yaw and its reference on the right axis;
+//! - `path3d.png`: the payload's 3-D path with the reference;
+//! - `thrust.png`: thrust per robot (when `thrust_<id>` columns exist);
+//! - `phi.png`: the VG-ASSC integrator φ per robot (when `phi_<id>`
+//!   columns exist and are not all zero).
+//!
+//! Text is drawn with an embedded DejaVu Sans (no system fonts needed) and
+//! PNGs are encoded directly from an RGB buffer. Every line is reduced to at
+//! most [`MAX_POINTS_PER_LINE`] points (min/max bucketing keeps spikes).
+//!
+//! ```no_run
+//! use std::path::Path;
+//! let series = plot::TimeSeries::read_csv(Path::new("out/timeseries.csv"))?;
+//! let written = plot::plot_all(&series, "Hover, 4 robots", Path::new("out/figures"))?;
+//! # Ok::<(), plot::PlotError>(())
+//! ```
+
+mod decimate;
+mod error;
+mod figures;
+mod series;
+
+use std::path::{Path, PathBuf};
+
+pub use decimate::MAX_POINTS_PER_LINE;
+pub use error::PlotError;
+pub use figures::{PlotOptions, plot_all_with};
+pub use series::{REQUIRED_COLUMNS, TimeSeries};
+
+/// Draws every figure the series has data for into `out_dir` at the default
+/// size ([`PlotOptions::default`], 1280x800) and returns the written paths.
+pub fn plot_all(
+    series: &TimeSeries,
+    title: &str,
+    out_dir: &Path,
+) -> Result<Vec<PathBuf>, PlotError> {
+    plot_all_with(series, title, out_dir, PlotOptions::default())
+}

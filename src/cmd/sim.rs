@@ -1,0 +1,106 @@
+//! `scratchteam sim SCENARIO --controller vgassc|pid --out DIR`: the closed loop in one
+//! process (no MAVLink), writing timeseries.csv, summary.json and the figures.
+
+use std::path::{Path, PathBuf};
+use std::process::ExitCode;
+
+use anyhow::{Context, bail};
+use rfc::{DesignProblem, GainFile};
+use scenario::{ControllerKind, Gains, RunOptions, ScenarioFile};
+use team::Team;
+
+#[derive(clap::Args)]
+pub struct Args {
+    /// Scenario file (sitl/scenarios/*.toml).
+    scenario: PathBuf,
+    /// Which controller flies the team.
+    #[arg(long, value_enum, default_value = "vgassc")]
+    controller: Controller,
+    /// Output directory.
+    #[arg(long, default_value = "out/sim")]
+    out: PathBuf,
+    /// RK4 step [s].
+    #[arg(long, default_value_t = sim::DEFAULT_STEP)]
+    rk4_step: f64,
+}
+
+#[derive(Clone, Copy, clap::ValueEnum)]
+enum Controller {
+    Vgassc,
+    Pid,
+}
+
+/// The team, and its gain file checked against it (as the daemon does at start-up).
+pub fn load_flight(file: &ScenarioFile) -> anyhow::Result<(Team, Gains)> {
+    let loaded = Team::load(file.team_path())?;
+    let gains_path = file.gains_path();
+    let gains = GainFile::load(&gains_path)
+        .with_context(|| format!("loading gain file {}", gains_path.display()))?;
+    let report = rfc::verify(&DesignProblem::for_team(&loaded.team), &gains);
+    if let Some(v) = report.first_violation() {
+        bail!(
+            "{} does not verify against {}: {v}",
+            gains_path.display(),
+            file.team_path().display()
+        );
+    }
+    Ok((
+        loaded.team,
+        Gains {
+            f: gains.f,
+            g: gains.g,
+        },
+    ))
+}
+
+pub fn run(args: &Args) -> anyhow::Result<ExitCode> {
+    let file = ScenarioFile::load(&args.scenario)?;
+    let (team, gains) = load_flight(&file)?;
+    let options = RunOptions {
+        controller: match args.controller {
+            Controller::Vgassc => ControllerKind::Vgassc,
+            Controller::Pid => ControllerKind::Pid,
+        },
+        rk4_step: args.rk4_step,
+    };
+    let bar = indicatif::ProgressBar::new(file.scenario.duration.ceil() as u64);
+    bar.set_style(
+        indicatif::ProgressStyle::with_template("{msg} [{bar:40}] {pos}/{len} s simulated")
+            .expect("static template"),
+    );
+    bar.set_message(format!(
+        "{} ({})",
+        file.scenario.name,
+        options.controller.name()
+    ));
+    let result = scenario::run(&file, &team, &gains, &options, &mut |t| {
+        bar.set_position(t as u64)
+    })?;
+    bar.finish_and_clear();
+    write_outputs(&args.out, &team, &result)?;
+    println!("{}", serde_json::to_string_pretty(&result.summary)?);
+    println!("outputs in {}", args.out.display());
+    Ok(ExitCode::SUCCESS)
+}
+
+/// timeseries.csv, summary.json and the PNG figures.
+pub fn write_outputs(dir: &Path, team: &Team, result: &scenario::RunResult) -> anyhow::Result<()> {
+    std::fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
+    let csv = dir.join("timeseries.csv");
+    let w = std::io::BufWriter::new(
+        std::fs::File::create(&csv).with_context(|| format!("creating {}", csv.display()))?,
+    );
+    scenario::summary::write_timeseries(w, team, &result.samples)?;
+    std::fs::write(
+        dir.join("summary.json"),
+        serde_json::to_string_pretty(&result.summary)? + "\n",
+    )?;
+    let series = plot::TimeSeries::read_csv(&csv)?;
+    let title = format!(
+        "{} ({})",
+        result.summary.scenario,
+        result.summary.controller.name()
+    );
+    plot::plot_all(&series, &title, dir)?;
+    Ok(())
+}

@@ -1,0 +1,545 @@
+//! Builders for outbound messages, from paper-frame domain values (converted through
+//! [`crate::frames`]).
+//!
+//! Telemetry choice: per-robot values go out as NAMED_VALUE_FLOAT (name <= 10 chars, e.g.
+//! `u3`, `phi3`), which every ground station (QGroundControl's MAVLink inspector / analyze
+//! view, MAVProxy, pymavlink logs) shows and plots without a schema. DEBUG_FLOAT_ARRAY
+//! exists in `common` too, but its 58 floats are anonymous and few tools display it.
+
+use std::sync::atomic::{AtomicU16, Ordering};
+
+use mavlink::dialects::common::{self as mav, MavMessage};
+use nalgebra::Vector3;
+use num_traits::FromPrimitive;
+use team::thrust::ThrustCurve;
+use thiserror::Error;
+
+use crate::frames;
+use crate::types::*;
+
+/// The rate at which the daemon asks PX4 for its state streams.
+pub const DEFAULT_STREAM_RATE_HZ: f64 = 200.0;
+/// The streams the daemon requests: ATTITUDE_QUATERNION, HIGHRES_IMU, LOCAL_POSITION_NED.
+pub const REQUESTED_STREAMS: [u32; 3] = [31, 105, 32];
+/// STATUSTEXT text length.
+pub const STATUSTEXT_LEN: usize = 50;
+/// NAMED_VALUE_FLOAT name length.
+pub const NAMED_VALUE_LEN: usize = 10;
+
+/// Why a message could not be built.
+#[derive(Debug, Clone, PartialEq, Error)]
+pub enum EncodeError {
+    #[error("MAV_CMD {0} is not in the common dialect")]
+    UnknownCommand(u16),
+    #[error("motor channel {channel}: {reason}")]
+    Channel { channel: u32, reason: &'static str },
+    #[error("motor channel {channel}: command {value} is not finite")]
+    NonFiniteCommand { channel: u32, value: f64 },
+    #[error("telemetry name {0:?} is longer than 10 bytes")]
+    NameTooLong(String),
+}
+
+fn from_u16_cmd(id: u16) -> Option<mav::MavCmd> {
+    mav::MavCmd::from_u16(id)
+}
+
+fn f(v: f64) -> f32 {
+    v as f32
+}
+
+fn time_boot_ms(time_us: u64) -> u32 {
+    (time_us / 1000) as u32
+}
+
+fn severity(s: Severity) -> mav::MavSeverity {
+    use mav::MavSeverity as S;
+    match s {
+        Severity::Emergency => S::MAV_SEVERITY_EMERGENCY,
+        Severity::Alert => S::MAV_SEVERITY_ALERT,
+        Severity::Critical => S::MAV_SEVERITY_CRITICAL,
+        Severity::Error => S::MAV_SEVERITY_ERROR,
+        Severity::Warning => S::MAV_SEVERITY_WARNING,
+        Severity::Notice => S::MAV_SEVERITY_NOTICE,
+        Severity::Info => S::MAV_SEVERITY_INFO,
+        Severity::Debug => S::MAV_SEVERITY_DEBUG,
+    }
+}
+
+fn result(r: CommandResult) -> mav::MavResult {
+    use mav::MavResult as R;
+    match r {
+        CommandResult::Accepted => R::MAV_RESULT_ACCEPTED,
+        CommandResult::TemporarilyRejected => R::MAV_RESULT_TEMPORARILY_REJECTED,
+        CommandResult::Denied => R::MAV_RESULT_DENIED,
+        CommandResult::Unsupported => R::MAV_RESULT_UNSUPPORTED,
+        CommandResult::Failed => R::MAV_RESULT_FAILED,
+        CommandResult::InProgress => R::MAV_RESULT_IN_PROGRESS,
+        CommandResult::Cancelled => R::MAV_RESULT_CANCELLED,
+        CommandResult::Other(v) => R::from_u8(v).unwrap_or(R::MAV_RESULT_FAILED),
+    }
+}
+
+/// The daemon's HEARTBEAT: MAV_TYPE_ONBOARD_CONTROLLER, MAV_AUTOPILOT_INVALID, active.
+pub fn heartbeat_onboard() -> MavMessage {
+    MavMessage::HEARTBEAT(mav::HEARTBEAT_DATA {
+        custom_mode: 0,
+        mavtype: mav::MavType::MAV_TYPE_ONBOARD_CONTROLLER,
+        autopilot: mav::MavAutopilot::MAV_AUTOPILOT_INVALID,
+        base_mode: mav::MavModeFlag::empty(),
+        system_status: mav::MavState::MAV_STATE_ACTIVE,
+        mavlink_version: 3,
+    })
+}
+
+/// Vehicle type announced by the PX4-like heartbeat.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum VehicleType {
+    Quadrotor,
+    Generic,
+}
+
+/// A PX4-like HEARTBEAT for the SITL shim: MAV_AUTOPILOT_PX4, custom mode flag always set,
+/// SAFETY_ARMED when armed, `custom_mode` with `main_mode` in bits 16..23 (and sub mode 0).
+/// In OFFBOARD PX4 also sets the AUTO, GUIDED and STABILIZE flags, and so does this.
+pub fn heartbeat_px4(vehicle: VehicleType, armed: bool, main_mode: u8) -> MavMessage {
+    use mav::MavModeFlag as B;
+    let mut base = B::MAV_MODE_FLAG_CUSTOM_MODE_ENABLED;
+    if armed {
+        base |= B::MAV_MODE_FLAG_SAFETY_ARMED;
+    }
+    if main_mode == PX4_MAIN_MODE_OFFBOARD {
+        base |= B::MAV_MODE_FLAG_AUTO_ENABLED
+            | B::MAV_MODE_FLAG_GUIDED_ENABLED
+            | B::MAV_MODE_FLAG_STABILIZE_ENABLED;
+    }
+    MavMessage::HEARTBEAT(mav::HEARTBEAT_DATA {
+        custom_mode: px4_custom_mode(main_mode, 0),
+        mavtype: match vehicle {
+            VehicleType::Quadrotor => mav::MavType::MAV_TYPE_QUADROTOR,
+            VehicleType::Generic => mav::MavType::MAV_TYPE_GENERIC,
+        },
+        autopilot: mav::MavAutopilot::MAV_AUTOPILOT_PX4,
+        base_mode: base,
+        system_status: if armed {
+            mav::MavState::MAV_STATE_ACTIVE
+        } else {
+            mav::MavState::MAV_STATE_STANDBY
+        },
+        mavlink_version: 3,
+    })
+}
+
+/// COMMAND_ACK for `command` sent by `to`.
+pub fn command_ack(
+    to: Endpoint,
+    command: u16,
+    r: CommandResult,
+) -> Result<MavMessage, EncodeError> {
+    let cmd = from_u16_cmd(command).ok_or(EncodeError::UnknownCommand(command))?;
+    Ok(MavMessage::COMMAND_ACK(mav::COMMAND_ACK_DATA {
+        command: cmd,
+        result: result(r),
+        progress: u8::MAX,
+        result_param2: 0,
+        target_system: to.system,
+        target_component: to.component,
+    }))
+}
+
+/// COMMAND_LONG carrying `command` to `target` (confirmation 0, unused params 0).
+pub fn command_long(target: Endpoint, command: Command) -> Result<MavMessage, EncodeError> {
+    let mut p = [0.0f32; 7];
+    match command {
+        Command::Arm(arm) => p[0] = if arm { 1.0 } else { 0.0 },
+        Command::SetOffboard => {
+            p[0] = f32::from(MAV_MODE_FLAG_CUSTOM_MODE_ENABLED);
+            p[1] = f32::from(PX4_MAIN_MODE_OFFBOARD);
+        }
+        Command::InjectFailure { instance, off } => {
+            p[0] = FAILURE_UNIT_SYSTEM_MOTOR as f32;
+            p[1] = if off {
+                FAILURE_TYPE_OFF
+            } else {
+                FAILURE_TYPE_OK
+            } as f32;
+            p[2] = instance as f32;
+        }
+        Command::LatchU0 => {}
+        Command::SetMessageInterval {
+            message_id,
+            interval,
+        } => {
+            p[0] = message_id as f32;
+            p[1] = match interval {
+                MessageInterval::Default => 0.0,
+                MessageInterval::Disabled => -1.0,
+                MessageInterval::Micros(us) => us as f32,
+            };
+        }
+        Command::Other(_) => {}
+    }
+    let id = command.id();
+    let cmd = from_u16_cmd(id).ok_or(EncodeError::UnknownCommand(id))?;
+    Ok(MavMessage::COMMAND_LONG(mav::COMMAND_LONG_DATA {
+        param1: p[0],
+        param2: p[1],
+        param3: p[2],
+        param4: p[3],
+        param5: p[4],
+        param6: p[5],
+        param7: p[6],
+        command: cmd,
+        target_system: target.system,
+        target_component: target.component,
+        confirmation: 0,
+    }))
+}
+
+/// MAV_CMD_SET_MESSAGE_INTERVAL for each of [`REQUESTED_STREAMS`] at `rate_hz`
+/// (use [`DEFAULT_STREAM_RATE_HZ`]).
+pub fn request_streams(target: Endpoint, rate_hz: f64) -> Vec<MavMessage> {
+    REQUESTED_STREAMS
+        .iter()
+        .filter_map(|&message_id| {
+            command_long(
+                target,
+                Command::SetMessageInterval {
+                    message_id,
+                    interval: MessageInterval::from_hz(rate_hz),
+                },
+            )
+            .ok()
+        })
+        .collect()
+}
+
+static STATUSTEXT_ID: AtomicU16 = AtomicU16::new(0);
+
+/// STATUSTEXT: the text in chunks of at most 50 bytes, split on character boundaries. A
+/// single chunk has `id` 0; a longer text gets one fresh non-zero `id` and `chunk_seq`
+/// 0, 1, ...; if the last chunk is exactly 50 bytes an empty chunk follows, so a receiver
+/// sees the terminating NUL the protocol uses to end a chunked text.
+pub fn statustext(sev: Severity, text: &str) -> Vec<MavMessage> {
+    let mut chunks: Vec<&str> = Vec::new();
+    let mut rest = text;
+    while rest.len() > STATUSTEXT_LEN {
+        let mut cut = STATUSTEXT_LEN;
+        while !rest.is_char_boundary(cut) {
+            cut -= 1;
+        }
+        let (head, tail) = rest.split_at(cut);
+        chunks.push(head);
+        rest = tail;
+    }
+    chunks.push(rest);
+    let id = if chunks.len() == 1 {
+        0
+    } else {
+        if rest.len() == STATUSTEXT_LEN {
+            chunks.push("");
+        }
+        loop {
+            let id = STATUSTEXT_ID
+                .fetch_add(1, Ordering::Relaxed)
+                .wrapping_add(1);
+            if id != 0 {
+                break id;
+            }
+        }
+    };
+    chunks
+        .iter()
+        .enumerate()
+        .map(|(i, c)| {
+            MavMessage::STATUSTEXT(mav::STATUSTEXT_DATA {
+                severity: severity(sev),
+                text: (*c).into(),
+                id,
+                chunk_seq: i as u8,
+            })
+        })
+        .collect()
+}
+
+/// ATTITUDE_QUATERNION from a paper-frame attitude sample (SITL side).
+pub fn attitude_quaternion(s: &AttitudeSample) -> MavMessage {
+    let q = frames::quat_world_to_ned(s.attitude);
+    let q = q.quaternion();
+    let r = frames::flu_to_frd(s.body_rates);
+    MavMessage::ATTITUDE_QUATERNION(mav::ATTITUDE_QUATERNION_DATA {
+        time_boot_ms: time_boot_ms(s.time_us),
+        q1: f(q.w),
+        q2: f(q.i),
+        q3: f(q.j),
+        q4: f(q.k),
+        rollspeed: f(r.x),
+        pitchspeed: f(r.y),
+        yawspeed: f(r.z),
+        repr_offset_q: [0.0; 4],
+    })
+}
+
+/// HIGHRES_IMU from a paper-frame IMU sample (SITL side); fields_updated marks acc + gyro.
+pub fn highres_imu(s: &ImuSample) -> MavMessage {
+    let a = frames::flu_to_frd(s.specific_force_body);
+    let g = frames::flu_to_frd(s.gyro_body);
+    MavMessage::HIGHRES_IMU(mav::HIGHRES_IMU_DATA {
+        time_usec: s.time_us,
+        xacc: f(a.x),
+        yacc: f(a.y),
+        zacc: f(a.z),
+        xgyro: f(g.x),
+        ygyro: f(g.y),
+        zgyro: f(g.z),
+        fields_updated: mav::HighresImuUpdatedFlags::from_bits_retain(0x3f),
+        ..Default::default()
+    })
+}
+
+/// LOCAL_POSITION_NED from a paper-frame position sample (SITL side).
+pub fn local_position_ned(s: &PositionSample) -> MavMessage {
+    let p = frames::world_to_ned(s.position);
+    let v = frames::world_to_ned(s.velocity);
+    MavMessage::LOCAL_POSITION_NED(mav::LOCAL_POSITION_NED_DATA {
+        time_boot_ms: time_boot_ms(s.time_us),
+        x: f(p.x),
+        y: f(p.y),
+        z: f(p.z),
+        vx: f(v.x),
+        vy: f(v.y),
+        vz: f(v.z),
+    })
+}
+
+/// ODOMETRY as a mocap bridge sends it: frame_id MAV_FRAME_LOCAL_NED, child_frame_id
+/// MAV_FRAME_BODY_FRD, velocity in the body frame, rates body FRD (NaN when absent),
+/// covariances unknown (NaN), estimator MAV_ESTIMATOR_TYPE_MOCAP, quality 100.
+pub fn odometry(s: &PoseSample) -> MavMessage {
+    let p = frames::world_to_ned(s.position);
+    let q_ned = frames::quat_world_to_ned(s.attitude);
+    let q = q_ned.quaternion();
+    let v_body = frames::flu_to_frd(s.attitude.inverse() * s.velocity);
+    let r = s
+        .body_rates
+        .map(frames::flu_to_frd)
+        .unwrap_or(Vector3::repeat(f64::NAN));
+    MavMessage::ODOMETRY(mav::ODOMETRY_DATA {
+        time_usec: s.time_us,
+        x: f(p.x),
+        y: f(p.y),
+        z: f(p.z),
+        q: [f(q.w), f(q.i), f(q.j), f(q.k)],
+        vx: f(v_body.x),
+        vy: f(v_body.y),
+        vz: f(v_body.z),
+        rollspeed: f(r.x),
+        pitchspeed: f(r.y),
+        yawspeed: f(r.z),
+        pose_covariance: [f32::NAN; 21],
+        velocity_covariance: [f32::NAN; 21],
+        frame_id: mav::MavFrame::MAV_FRAME_LOCAL_NED,
+        child_frame_id: mav::MavFrame::MAV_FRAME_BODY_FRD,
+        reset_counter: 0,
+        estimator_type: mav::MavEstimatorType::MAV_ESTIMATOR_TYPE_MOCAP,
+        quality: 100,
+    })
+}
+
+/// SET_POSITION_TARGET_LOCAL_NED for a ground station: position (and yaw if given), every
+/// other field marked ignored.
+pub fn set_position_target(target: Endpoint, time_us: u64, r: &ReferenceCmd) -> MavMessage {
+    use mav::PositionTargetTypemask as T;
+    let p = frames::world_to_ned(r.position);
+    let mut mask = T::POSITION_TARGET_TYPEMASK_VX_IGNORE
+        | T::POSITION_TARGET_TYPEMASK_VY_IGNORE
+        | T::POSITION_TARGET_TYPEMASK_VZ_IGNORE
+        | T::POSITION_TARGET_TYPEMASK_AX_IGNORE
+        | T::POSITION_TARGET_TYPEMASK_AY_IGNORE
+        | T::POSITION_TARGET_TYPEMASK_AZ_IGNORE
+        | T::POSITION_TARGET_TYPEMASK_YAW_RATE_IGNORE;
+    if r.yaw.is_none() {
+        mask |= T::POSITION_TARGET_TYPEMASK_YAW_IGNORE;
+    }
+    MavMessage::SET_POSITION_TARGET_LOCAL_NED(mav::SET_POSITION_TARGET_LOCAL_NED_DATA {
+        time_boot_ms: time_boot_ms(time_us),
+        x: f(p.x),
+        y: f(p.y),
+        z: f(p.z),
+        yaw: r.yaw.map(|y| f(frames::yaw_world_to_ned(y))).unwrap_or(0.0),
+        type_mask: mask,
+        target_system: target.system,
+        target_component: target.component,
+        coordinate_frame: mav::MavFrame::MAV_FRAME_LOCAL_NED,
+        ..Default::default()
+    })
+}
+
+/// One NAMED_VALUE_FLOAT.
+pub fn named_value(time_us: u64, name: &str, value: f64) -> Result<MavMessage, EncodeError> {
+    if name.len() > NAMED_VALUE_LEN {
+        return Err(EncodeError::NameTooLong(name.to_owned()));
+    }
+    Ok(MavMessage::NAMED_VALUE_FLOAT(mav::NAMED_VALUE_FLOAT_DATA {
+        time_boot_ms: time_boot_ms(time_us),
+        value: f(value),
+        name: name.into(),
+    }))
+}
+
+/// Per-robot telemetry: one NAMED_VALUE_FLOAT per `(key, value)`, named `{key}{robot}`
+/// (e.g. `u3`, `phi3`). Fails if a name would exceed 10 bytes.
+pub fn robot_telemetry(
+    time_us: u64,
+    robot: u32,
+    values: &[(&str, f64)],
+) -> Result<Vec<MavMessage>, EncodeError> {
+    values
+        .iter()
+        .map(|(key, v)| named_value(time_us, &format!("{key}{robot}"), *v))
+        .collect()
+}
+
+/// Which message carries the per-motor commands to the autopilot (see docs/px4.md).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum MotorOutput {
+    /// SET_ACTUATOR_CONTROL_TARGET, 8 controls per message; channel `c` goes to group
+    /// `group + c / 8`, index `c % 8`. Honoured by PX4 <= v1.13 in offboard actuator
+    /// control, or a PX4 build with a module that maps it; ignored by stock PX4 >= v1.14.
+    ActuatorControlTarget { group: u8 },
+    /// HIL_ACTUATOR_CONTROLS, channels 0..15, for HIL/SITL set-ups (and the SITL shim).
+    HilActuatorControls,
+}
+
+/// Normalized commands `(channel, command)` for thrusts in newtons, through each robot
+/// type's thrust curve: `(channel, curve, thrust_n)` -> `(channel, curve.command(thrust_n))`.
+pub fn thrust_commands(thrusts: &[(u32, ThrustCurve, f64)]) -> Vec<(u32, f64)> {
+    thrusts
+        .iter()
+        .map(|(ch, curve, t)| (*ch, curve.command(*t)))
+        .collect()
+}
+
+/// The message(s) carrying normalized motor commands in [0, 1] (values outside are clamped;
+/// a non-finite command is an error rather than a silent motor stop). Channels not listed
+/// are sent as 0. `armed` goes into HIL_ACTUATOR_CONTROLS' mode; `target` is the
+/// autopilot for SET_ACTUATOR_CONTROL_TARGET.
+pub fn motor_message(
+    kind: MotorOutput,
+    target: Endpoint,
+    armed: bool,
+    commands: &[(u32, f64)],
+    time_us: u64,
+) -> Result<Vec<MavMessage>, EncodeError> {
+    for &(channel, value) in commands {
+        if !value.is_finite() {
+            return Err(EncodeError::NonFiniteCommand { channel, value });
+        }
+    }
+    match kind {
+        MotorOutput::HilActuatorControls => {
+            let mut controls = [0.0f32; 16];
+            for &(channel, value) in commands {
+                let slot = controls
+                    .get_mut(channel as usize)
+                    .ok_or(EncodeError::Channel {
+                        channel,
+                        reason: "HIL_ACTUATOR_CONTROLS carries channels 0..15",
+                    })?;
+                *slot = f(value.clamp(0.0, 1.0));
+            }
+            let mut mode = mav::MavModeFlag::MAV_MODE_FLAG_CUSTOM_MODE_ENABLED;
+            if armed {
+                mode |= mav::MavModeFlag::MAV_MODE_FLAG_SAFETY_ARMED;
+            }
+            Ok(vec![MavMessage::HIL_ACTUATOR_CONTROLS(
+                mav::HIL_ACTUATOR_CONTROLS_DATA {
+                    time_usec: time_us,
+                    flags: mav::HilActuatorControlsFlags::empty(),
+                    controls,
+                    mode,
+                },
+            )])
+        }
+        MotorOutput::ActuatorControlTarget { group } => {
+            // group index -> controls, in ascending group order.
+            let mut groups: Vec<(u8, [f32; 8])> = Vec::new();
+            for &(channel, value) in commands {
+                let g = u32::from(group) + channel / 8;
+                let g = u8::try_from(g).map_err(|_| EncodeError::Channel {
+                    channel,
+                    reason: "beyond actuator group 255",
+                })?;
+                let pos = match groups.iter().position(|(k, _)| *k == g) {
+                    Some(p) => p,
+                    None => {
+                        groups.push((g, [0.0; 8]));
+                        groups.len() - 1
+                    }
+                };
+                groups[pos].1[(channel % 8) as usize] = f(value.clamp(0.0, 1.0));
+            }
+            groups.sort_by_key(|(g, _)| *g);
+            Ok(groups
+                .into_iter()
+                .map(|(g, controls)| {
+                    MavMessage::SET_ACTUATOR_CONTROL_TARGET(mav::SET_ACTUATOR_CONTROL_TARGET_DATA {
+                        time_usec: time_us,
+                        controls,
+                        group_mlx: g,
+                        target_system: target.system,
+                        target_component: target.component,
+                    })
+                })
+                .collect())
+        }
+    }
+}
+
+/// The inverse of [`motor_message`] for the SITL shim: every channel the message carries,
+/// as `(channel, command)` with the command clamped to [0, 1] (a non-finite value reads as
+/// 0, motor off). `None` if `msg` is not the configured motor message (or is a group below
+/// the configured base group).
+pub fn decode_motor(kind: MotorOutput, msg: &MavMessage) -> Option<Vec<(u32, f64)>> {
+    let clean = |v: f32| {
+        let v = f64::from(v);
+        if v.is_finite() {
+            v.clamp(0.0, 1.0)
+        } else {
+            0.0
+        }
+    };
+    match (kind, msg) {
+        (MotorOutput::HilActuatorControls, MavMessage::HIL_ACTUATOR_CONTROLS(d)) => Some(
+            d.controls
+                .iter()
+                .enumerate()
+                .map(|(i, v)| (i as u32, clean(*v)))
+                .collect(),
+        ),
+        (
+            MotorOutput::ActuatorControlTarget { group },
+            MavMessage::SET_ACTUATOR_CONTROL_TARGET(d),
+        ) => {
+            let rel = d.group_mlx.checked_sub(group)?;
+            Some(
+                d.controls
+                    .iter()
+                    .enumerate()
+                    .map(|(i, v)| (u32::from(rel) * 8 + i as u32, clean(*v)))
+                    .collect(),
+            )
+        }
+        _ => None,
+    }
+}
+
+/// The armed flag of a HIL_ACTUATOR_CONTROLS message (for the SITL shim).
+pub fn hil_armed(msg: &MavMessage) -> Option<bool> {
+    match msg {
+        MavMessage::HIL_ACTUATOR_CONTROLS(d) => Some(
+            d.mode
+                .contains(mav::MavModeFlag::MAV_MODE_FLAG_SAFETY_ARMED),
+        ),
+        _ => None,
+    }
+}

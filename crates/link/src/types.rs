@@ -1,0 +1,303 @@
+//! Domain types in the paper's frame (x forward, y left, z up; body FLU). No MAVLink type
+//! appears here; `decode` produces them and `encode` consumes them.
+
+use nalgebra::{UnitQuaternion, Vector3};
+
+/// MAVLink component id of an onboard (companion) computer, the id the daemon uses.
+pub const MAV_COMP_ID_ONBOARD_COMPUTER: u8 = 191;
+/// MAVLink component id of an autopilot (PX4 answers as component 1).
+pub const MAV_COMP_ID_AUTOPILOT1: u8 = 1;
+/// PX4 custom main mode OFFBOARD (`PX4_CUSTOM_MAIN_MODE_OFFBOARD`).
+pub const PX4_MAIN_MODE_OFFBOARD: u8 = 6;
+/// `MAV_AUTOPILOT_PX4`.
+pub const MAV_AUTOPILOT_PX4: u8 = 12;
+/// `MAV_MODE_FLAG_SAFETY_ARMED`.
+pub const MAV_MODE_FLAG_SAFETY_ARMED: u8 = 128;
+/// `MAV_MODE_FLAG_CUSTOM_MODE_ENABLED`.
+pub const MAV_MODE_FLAG_CUSTOM_MODE_ENABLED: u8 = 1;
+
+/// PX4's `custom_mode` layout (`px4_custom_mode`): bits 0..15 reserved, main mode in bits
+/// 16..23, sub mode in bits 24..31.
+pub fn px4_custom_mode(main_mode: u8, sub_mode: u8) -> u32 {
+    (u32::from(main_mode) << 16) | (u32::from(sub_mode) << 24)
+}
+
+/// A MAVLink address: system id and component id.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
+pub struct Endpoint {
+    pub system: u8,
+    pub component: u8,
+}
+
+impl Endpoint {
+    pub const fn new(system: u8, component: u8) -> Self {
+        Self { system, component }
+    }
+}
+
+/// Full pose from the mocap bridge (ODOMETRY). `time_us` is the sender's stamp.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct PoseSample {
+    pub time_us: u64,
+    /// Body reference point in the world frame [m].
+    pub position: Vector3<f64>,
+    /// Velocity in the world frame [m/s].
+    pub velocity: Vector3<f64>,
+    /// Body (FLU) -> world rotation.
+    pub attitude: UnitQuaternion<f64>,
+    /// Body (FLU) angular rate [rad/s], when the sender provides it.
+    pub body_rates: Option<Vector3<f64>>,
+}
+
+/// Pose without velocity: ATT_POS_MOCAP, or ODOMETRY whose velocity is marked unknown (NaN).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct MocapSample {
+    pub time_us: u64,
+    pub position: Vector3<f64>,
+    pub attitude: UnitQuaternion<f64>,
+    pub body_rates: Option<Vector3<f64>>,
+}
+
+/// Position and velocity without attitude: PX4's LOCAL_POSITION_NED (fallback pose).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct PositionSample {
+    pub time_us: u64,
+    pub position: Vector3<f64>,
+    pub velocity: Vector3<f64>,
+}
+
+/// HIGHRES_IMU: specific force (accelerometer, `+g` up at rest) and gyro, both body FLU.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct ImuSample {
+    pub time_us: u64,
+    pub specific_force_body: Vector3<f64>,
+    pub gyro_body: Vector3<f64>,
+}
+
+/// ATTITUDE_QUATERNION: PX4's attitude estimate and body rates (FLU).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct AttitudeSample {
+    pub time_us: u64,
+    pub attitude: UnitQuaternion<f64>,
+    pub body_rates: Vector3<f64>,
+}
+
+/// HEARTBEAT, with the raw MAVLink enum values (no MAVLink types leak).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct Heartbeat {
+    pub system: u8,
+    pub component: u8,
+    /// `MAV_AUTOPILOT` value (12 = PX4, 8 = invalid / not an autopilot).
+    pub autopilot: u8,
+    /// `MAV_TYPE` value.
+    pub mav_type: u8,
+    /// `MAV_MODE_FLAG` bits.
+    pub base_mode: u8,
+    pub custom_mode: u32,
+    /// `MAV_STATE` value.
+    pub system_status: u8,
+    pub armed: bool,
+}
+
+impl Heartbeat {
+    /// PX4's main mode (bits 16..23 of `custom_mode`) when this is a PX4 autopilot with
+    /// the custom mode flag set.
+    pub fn px4_main_mode(&self) -> Option<u8> {
+        (self.autopilot == MAV_AUTOPILOT_PX4
+            && self.base_mode & MAV_MODE_FLAG_CUSTOM_MODE_ENABLED != 0)
+            .then_some(((self.custom_mode >> 16) & 0xff) as u8)
+    }
+
+    /// Whether PX4 reports OFFBOARD as its main mode.
+    pub fn is_offboard(&self) -> bool {
+        self.px4_main_mode() == Some(PX4_MAIN_MODE_OFFBOARD)
+    }
+}
+
+/// A reference for the team (SET_POSITION_TARGET_LOCAL_NED), in the paper's frame.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct ReferenceCmd {
+    pub position: Vector3<f64>,
+    /// Paper yaw [rad] in (-pi, pi]; `None` when the sender marked yaw as ignored.
+    pub yaw: Option<f64>,
+}
+
+/// How often a message should be streamed (MAV_CMD_SET_MESSAGE_INTERVAL param2).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum MessageInterval {
+    /// 0: the autopilot's default rate.
+    Default,
+    /// -1: stop streaming.
+    Disabled,
+    /// Interval in microseconds.
+    Micros(u32),
+}
+
+impl MessageInterval {
+    /// The interval for a rate in Hz (rounded to whole microseconds, at least 1).
+    pub fn from_hz(hz: f64) -> Self {
+        if hz.is_finite() && hz > 0.0 {
+            Self::Micros(((1e6 / hz).round() as u32).max(1))
+        } else {
+            Self::Disabled
+        }
+    }
+}
+
+/// A command (COMMAND_LONG) that the link understands.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Command {
+    /// MAV_CMD_COMPONENT_ARM_DISARM: `true` arms.
+    Arm(bool),
+    /// MAV_CMD_DO_SET_MODE with the custom mode flag and PX4 main mode OFFBOARD.
+    SetOffboard,
+    /// MAV_CMD_INJECT_FAILURE with FAILURE_UNIT_SYSTEM_MOTOR: `off` = FAILURE_TYPE_OFF,
+    /// otherwise FAILURE_TYPE_OK (restore). `instance` as sent: 0 = all motors, else the
+    /// 1-based motor index (PX4's convention).
+    InjectFailure { instance: u32, off: bool },
+    /// MAV_CMD_USER_1 (31010): latch the current u0 estimate.
+    LatchU0,
+    /// MAV_CMD_SET_MESSAGE_INTERVAL.
+    SetMessageInterval {
+        message_id: u32,
+        interval: MessageInterval,
+    },
+    /// Any other command (or an unsupported variant of one above, e.g. DO_SET_MODE to a
+    /// mode other than OFFBOARD, or a failure injection other than motor off/ok):
+    /// the `MAV_CMD` number, so the receiver can answer MAV_RESULT_UNSUPPORTED.
+    Other(u16),
+}
+
+/// `MAV_CMD_COMPONENT_ARM_DISARM`.
+pub const MAV_CMD_COMPONENT_ARM_DISARM: u16 = 400;
+/// `MAV_CMD_DO_SET_MODE`.
+pub const MAV_CMD_DO_SET_MODE: u16 = 176;
+/// `MAV_CMD_INJECT_FAILURE`.
+pub const MAV_CMD_INJECT_FAILURE: u16 = 420;
+/// `MAV_CMD_USER_1`, used for "latch u0".
+pub const MAV_CMD_USER_1: u16 = 31010;
+/// `MAV_CMD_SET_MESSAGE_INTERVAL`.
+pub const MAV_CMD_SET_MESSAGE_INTERVAL: u16 = 511;
+/// `FAILURE_UNIT_SYSTEM_MOTOR`.
+pub const FAILURE_UNIT_SYSTEM_MOTOR: u32 = 101;
+/// `FAILURE_TYPE_OK`.
+pub const FAILURE_TYPE_OK: u32 = 0;
+/// `FAILURE_TYPE_OFF`.
+pub const FAILURE_TYPE_OFF: u32 = 1;
+
+impl Command {
+    /// The `MAV_CMD` number of this command.
+    pub fn id(&self) -> u16 {
+        match self {
+            Command::Arm(_) => MAV_CMD_COMPONENT_ARM_DISARM,
+            Command::SetOffboard => MAV_CMD_DO_SET_MODE,
+            Command::InjectFailure { .. } => MAV_CMD_INJECT_FAILURE,
+            Command::LatchU0 => MAV_CMD_USER_1,
+            Command::SetMessageInterval { .. } => MAV_CMD_SET_MESSAGE_INTERVAL,
+            Command::Other(id) => *id,
+        }
+    }
+}
+
+/// `MAV_RESULT` of a COMMAND_ACK.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum CommandResult {
+    Accepted,
+    TemporarilyRejected,
+    Denied,
+    Unsupported,
+    Failed,
+    InProgress,
+    Cancelled,
+    /// Any other `MAV_RESULT` value.
+    Other(u8),
+}
+
+impl CommandResult {
+    pub fn from_raw(v: u8) -> Self {
+        match v {
+            0 => Self::Accepted,
+            1 => Self::TemporarilyRejected,
+            2 => Self::Denied,
+            3 => Self::Unsupported,
+            4 => Self::Failed,
+            5 => Self::InProgress,
+            6 => Self::Cancelled,
+            other => Self::Other(other),
+        }
+    }
+
+    pub fn raw(self) -> u8 {
+        match self {
+            Self::Accepted => 0,
+            Self::TemporarilyRejected => 1,
+            Self::Denied => 2,
+            Self::Unsupported => 3,
+            Self::Failed => 4,
+            Self::InProgress => 5,
+            Self::Cancelled => 6,
+            Self::Other(v) => v,
+        }
+    }
+}
+
+/// COMMAND_ACK.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct CommandAck {
+    pub command: u16,
+    pub result: CommandResult,
+}
+
+/// A message with its sender (from the frame header) and its addressee (from the payload;
+/// 0 means broadcast).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Addressed<T> {
+    pub from: Endpoint,
+    pub target: Endpoint,
+    pub body: T,
+}
+
+impl<T> Addressed<T> {
+    /// Whether the message is meant for `me` (exact id or broadcast 0, per field).
+    pub fn is_for(&self, me: Endpoint) -> bool {
+        (self.target.system == 0 || self.target.system == me.system)
+            && (self.target.component == 0 || self.target.component == me.component)
+    }
+}
+
+/// STATUSTEXT severity (`MAV_SEVERITY`, RFC 5424).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Severity {
+    Emergency,
+    Alert,
+    Critical,
+    Error,
+    Warning,
+    Notice,
+    Info,
+    Debug,
+}
+
+/// A decoded inbound message.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum Inbound {
+    Heartbeat(Heartbeat),
+    /// ATTITUDE_QUATERNION.
+    Attitude(AttitudeSample),
+    /// HIGHRES_IMU.
+    Imu(ImuSample),
+    /// LOCAL_POSITION_NED.
+    LocalPosition(PositionSample),
+    /// ODOMETRY with velocity.
+    Odometry(PoseSample),
+    /// ATT_POS_MOCAP, or ODOMETRY without velocity.
+    Mocap(MocapSample),
+    /// SET_POSITION_TARGET_LOCAL_NED.
+    Reference(Addressed<ReferenceCmd>),
+    /// COMMAND_LONG.
+    Command(Addressed<Command>),
+    /// COMMAND_ACK.
+    CommandAck(Addressed<CommandAck>),
+    /// A message id this crate does not handle.
+    Ignored(u32),
+}

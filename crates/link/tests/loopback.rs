@@ -1,0 +1,264 @@
+//! Two `Link`s over UDP on 127.0.0.1: messages and frame conversion end to end, garbage
+//! tolerance, and signing.
+
+use std::time::Duration;
+
+use link::encode;
+use link::mav::MavMessage;
+use link::*;
+use nalgebra::{UnitQuaternion, Vector3};
+
+const WAIT: Duration = Duration::from_secs(5);
+
+fn free_port() -> u16 {
+    let s = std::net::UdpSocket::bind("127.0.0.1:0").unwrap();
+    s.local_addr().unwrap().port()
+}
+
+async fn pair(sign_a: Option<SigningConfig>, sign_b: Option<SigningConfig>) -> (Link, Link, u16) {
+    let port = free_port();
+    let daemon = Link::connect_with(&format!("udpin:127.0.0.1:{port}"), 1, 191, sign_a)
+        .await
+        .unwrap();
+    let bridge = Link::connect_with(&format!("udpout:127.0.0.1:{port}"), 7, 1, sign_b)
+        .await
+        .unwrap();
+    (daemon, bridge, port)
+}
+
+async fn recv_decoded(l: &Link) -> (Endpoint, Inbound) {
+    let (h, m) = tokio::time::timeout(WAIT, l.recv())
+        .await
+        .expect("timed out")
+        .unwrap();
+    (
+        Endpoint::new(h.system_id, h.component_id),
+        decode(&h, &m).unwrap(),
+    )
+}
+
+#[tokio::test(flavor = "current_thread")]
+async fn heartbeat_odometry_and_ack() {
+    let (daemon, bridge, _) = pair(None, None).await;
+
+    bridge
+        .send(&encode::heartbeat_px4(
+            encode::VehicleType::Quadrotor,
+            false,
+            3,
+        ))
+        .await
+        .unwrap();
+    let pose = PoseSample {
+        time_us: 42_000_000,
+        position: Vector3::new(1.0, -2.0, 0.5),
+        velocity: Vector3::new(0.1, 0.2, -0.3),
+        attitude: UnitQuaternion::from_euler_angles(0.05, -0.1, 1.2),
+        body_rates: Some(Vector3::new(0.0, 0.1, -0.2)),
+    };
+    bridge.send(&encode::odometry(&pose)).await.unwrap();
+
+    let (from, hb) = recv_decoded(&daemon).await;
+    assert_eq!(from, Endpoint::new(7, 1));
+    let Inbound::Heartbeat(hb) = hb else {
+        panic!("{hb:?}")
+    };
+    assert_eq!((hb.system, hb.component, hb.armed), (7, 1, false));
+    assert_eq!(hb.px4_main_mode(), Some(3));
+
+    let (_, od) = recv_decoded(&daemon).await;
+    let Inbound::Odometry(got) = od else {
+        panic!("{od:?}")
+    };
+    assert_eq!(got.time_us, pose.time_us);
+    assert!((got.position - pose.position).norm() < 1e-5);
+    assert!((got.velocity - pose.velocity).norm() < 1e-5);
+    assert!(got.attitude.angle_to(&pose.attitude) < 1e-6);
+    assert!((got.body_rates.unwrap() - pose.body_rates.unwrap()).norm() < 1e-6);
+
+    // The udpin side replies to whoever spoke last.
+    let ack = encode::command_ack(from, 400, CommandResult::Accepted).unwrap();
+    assert!(daemon.send(&ack).await.unwrap() > 0);
+    let (from, ack) = recv_decoded(&bridge).await;
+    assert_eq!(from, Endpoint::new(1, 191));
+    let Inbound::CommandAck(ack) = ack else {
+        panic!("{ack:?}")
+    };
+    assert_eq!(ack.target, Endpoint::new(7, 1));
+    assert_eq!(
+        ack.body,
+        CommandAck {
+            command: 400,
+            result: CommandResult::Accepted
+        }
+    );
+}
+
+#[tokio::test(flavor = "current_thread")]
+async fn sequence_numbers_increment() {
+    let (daemon, bridge, _) = pair(None, None).await;
+    for _ in 0..3 {
+        bridge.send(&encode::heartbeat_onboard()).await.unwrap();
+    }
+    let mut seqs = Vec::new();
+    for _ in 0..3 {
+        let (h, _) = tokio::time::timeout(WAIT, daemon.recv())
+            .await
+            .unwrap()
+            .unwrap();
+        seqs.push(h.sequence);
+    }
+    assert_eq!(seqs, [0, 1, 2]);
+}
+
+#[tokio::test(flavor = "current_thread")]
+async fn garbage_does_not_stop_the_receiver() {
+    let (daemon, bridge, port) = pair(None, None).await;
+    let raw = std::net::UdpSocket::bind("127.0.0.1:0").unwrap();
+    // Deterministic pseudo-random bytes, sprinkled with MAVLink 2 start markers and a
+    // truncated frame header, so the frame decoder has to resynchronize.
+    let mut x: u32 = 0x1234_5678;
+    for i in 0..200 {
+        let len = 1 + (i * 37) % 300;
+        let mut buf: Vec<u8> = (0..len)
+            .map(|_| {
+                x ^= x << 13;
+                x ^= x >> 17;
+                x ^= x << 5;
+                x as u8
+            })
+            .collect();
+        if i % 3 == 0 {
+            buf[0] = 0xFD;
+        }
+        if i % 5 == 0 && len > 10 {
+            buf[..4].copy_from_slice(&[0xFD, 0x09, 0x00, 0x00]);
+        }
+        raw.send_to(&buf, ("127.0.0.1", port)).unwrap();
+    }
+    // A valid but unknown message id with a correct-looking header is garbage too.
+    raw.send_to(
+        &[
+            0xFD, 0x01, 0x00, 0x00, 0x00, 0x01, 0x01, 0xFF, 0xFF, 0x00, 0x00, 0x00, 0x00,
+        ],
+        ("127.0.0.1", port),
+    )
+    .unwrap();
+    // A dangling partial frame from the garbage may hold back (not lose) the bytes that
+    // follow until it is complete (at most 280 bytes) and fails its CRC, as on a serial
+    // line; keep sending heartbeats until one arrives.
+    for _ in 0..50 {
+        bridge.send(&encode::heartbeat_onboard()).await.unwrap();
+        if let Ok(r) = tokio::time::timeout(Duration::from_millis(100), daemon.recv()).await {
+            let (h, m) = r.unwrap();
+            assert_eq!((h.system_id, h.component_id), (7, 1));
+            let hb = decode(&h, &m).unwrap();
+            assert!(matches!(hb, Inbound::Heartbeat(h) if h.mav_type == 18));
+            return;
+        }
+    }
+    panic!("no heartbeat after the garbage");
+}
+
+fn key() -> [u8; 32] {
+    let mut k = [0u8; 32];
+    for (i, b) in k.iter_mut().enumerate() {
+        *b = i as u8 * 7;
+    }
+    k
+}
+
+#[tokio::test(flavor = "current_thread")]
+async fn signed_frames_are_verified() {
+    let (daemon, bridge, _) = pair(
+        Some(SigningConfig::new(key(), 1)),
+        Some(SigningConfig::new(key(), 2)),
+    )
+    .await;
+    bridge.send(&encode::heartbeat_onboard()).await.unwrap();
+    let r = tokio::time::timeout(WAIT, daemon.recv_frame())
+        .await
+        .unwrap()
+        .unwrap();
+    assert_eq!(r.signature, SignatureStatus::Verified);
+    assert!(matches!(r.message, MavMessage::HEARTBEAT(_)));
+}
+
+#[tokio::test(flavor = "current_thread")]
+async fn wrong_key_and_unsigned_frames_are_dropped() {
+    let mut other = key();
+    other[0] ^= 1;
+    let port = free_port();
+    let daemon = Link::connect_with(
+        &format!("udpin:127.0.0.1:{port}"),
+        1,
+        191,
+        Some(SigningConfig::new(key(), 1)),
+    )
+    .await
+    .unwrap();
+    let forger = Link::connect_with(
+        &format!("udpout:127.0.0.1:{port}"),
+        9,
+        1,
+        Some(SigningConfig::new(other, 1)),
+    )
+    .await
+    .unwrap();
+    let plain = Link::connect(&format!("udpout:127.0.0.1:{port}"), 8, 1)
+        .await
+        .unwrap();
+    let good = Link::connect_with(
+        &format!("udpout:127.0.0.1:{port}"),
+        7,
+        1,
+        Some(SigningConfig::new(key(), 3)),
+    )
+    .await
+    .unwrap();
+
+    forger.send(&encode::heartbeat_onboard()).await.unwrap();
+    let r = tokio::time::timeout(WAIT, daemon.recv_frame())
+        .await
+        .unwrap()
+        .unwrap();
+    assert_eq!(r.signature, SignatureStatus::Rejected);
+
+    forger.send(&encode::heartbeat_onboard()).await.unwrap();
+    plain.send(&encode::heartbeat_onboard()).await.unwrap();
+    good.send(&encode::heartbeat_onboard()).await.unwrap();
+    let (h, _) = tokio::time::timeout(WAIT, daemon.recv())
+        .await
+        .unwrap()
+        .unwrap();
+    assert_eq!(
+        h.system_id, 7,
+        "only the correctly signed frame passes recv()"
+    );
+    assert_eq!(daemon.skipped(), 2);
+
+    // Without a key the receiver still sees that a frame was signed.
+    let port2 = free_port();
+    let open = Link::connect(&format!("udpin:127.0.0.1:{port2}"), 1, 191)
+        .await
+        .unwrap();
+    let signer = Link::connect_with(
+        &format!("udpout:127.0.0.1:{port2}"),
+        7,
+        1,
+        Some(SigningConfig::new(key(), 3)),
+    )
+    .await
+    .unwrap();
+    signer.send(&encode::heartbeat_onboard()).await.unwrap();
+    let r = tokio::time::timeout(WAIT, open.recv_frame())
+        .await
+        .unwrap()
+        .unwrap();
+    assert_eq!(r.signature, SignatureStatus::Unchecked);
+}
+
+#[tokio::test(flavor = "current_thread")]
+async fn bad_address_is_an_error() {
+    assert!(Link::connect("nonsense:1:2", 1, 191).await.is_err());
+}

@@ -27,6 +27,10 @@ enum Command {
     Verify(cmd::verify::Args),
     /// Fly a scenario in one process (no MAVLink) and write its time series and summary.
     Sim(cmd::sim::Args),
+    /// Draw the paper-style figures from a time series (timeseries.csv).
+    Plot(cmd::plot::Args),
+    /// Fly many in-process flights over the design envelope: the robustness map.
+    Sweep(cmd::sweep::Args),
 }
 
 fn main() -> ExitCode {
@@ -36,6 +40,8 @@ fn main() -> ExitCode {
         Command::Design(args) => cmd::design::run(&args),
         Command::Verify(args) => cmd::verify::run(&args),
         Command::Sim(args) => cmd::sim::run(&args),
+        Command::Plot(args) => cmd::plot::run(&args),
+        Command::Sweep(args) => cmd::sweep::run(&args),
     };
     match result {
         Ok(code) => code,

@@ -2,5 +2,7 @@
 
 pub mod check;
 pub mod design;
+pub mod plot;
 pub mod sim;
+pub mod sweep;
 pub mod verify;

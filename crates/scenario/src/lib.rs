@@ -7,6 +7,7 @@ pub mod file;
 pub mod gains;
 pub mod run;
 pub mod summary;
+pub mod sweep;
 
 pub use controllers::ControllerKind;
 pub use file::{Scenario, ScenarioError, ScenarioFile, StepAxis};

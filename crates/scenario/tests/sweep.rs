@@ -1,0 +1,78 @@
+//! The robustness campaign's bookkeeping: deterministic cases, shards that partition them,
+//! CSV that round-trips, and one real flight.
+
+use std::path::PathBuf;
+
+use rfc::GainFile;
+use scenario::sweep::{self, SweepSpec};
+use scenario::{ControllerKind, Gains};
+use team::Team;
+
+fn l_shape() -> (PathBuf, Team) {
+    let path = PathBuf::from(concat!(
+        env!("CARGO_MANIFEST_DIR"),
+        "/../../config/l_shape.toml"
+    ));
+    let team = Team::load(&path).unwrap().team;
+    (path, team)
+}
+
+#[test]
+fn cases_cover_the_envelope_and_shards_partition_them() {
+    let (_, team) = l_shape();
+    let spec = SweepSpec::default();
+    let cases = sweep::cases(&team, &spec);
+    // 2 controllers x 3 masses x (nominal + 4 COM vertices) x (no failure + 9 robots in
+    // quadrants with more than one robot x 3 times): the single robot of Q4 may not fail.
+    assert_eq!(cases.len(), 2 * 3 * 5 * (1 + 9 * 3));
+    assert!(cases.iter().all(|c| c.robot != Some(10)));
+    assert!(cases.iter().enumerate().all(|(k, c)| c.index == k));
+    let mut seen: Vec<usize> = (0..7)
+        .flat_map(|k| sweep::shard(cases.clone(), k, 7))
+        .map(|c| c.index)
+        .collect();
+    seen.sort();
+    assert_eq!(seen, (0..cases.len()).collect::<Vec<_>>());
+}
+
+#[test]
+fn results_round_trip_through_csv_and_a_flight_is_real() {
+    let (path, team) = l_shape();
+    let g = GainFile::load(path.with_extension("gains.toml")).unwrap();
+    let gains = Gains { f: g.f, g: g.g };
+    let spec = SweepSpec {
+        masses: 1,
+        controllers: vec![ControllerKind::Vgassc],
+        ..SweepSpec::default()
+    };
+    let case = sweep::cases(&team, &spec)
+        .into_iter()
+        .find(|c| c.robot == Some(3) && c.com == [0.0, 0.0])
+        .unwrap();
+    let result = sweep::run_case(&path, &team, &gains, &spec, &case).unwrap();
+    assert!(result.survived, "{result:?}");
+    assert!(
+        result.worst_error_m > 0.0 && result.final_error_m < 0.3,
+        "{result:?}"
+    );
+    let dir = std::env::temp_dir().join(format!("sweep-csv-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let file = dir.join("sweep.csv");
+    sweep::write_csv(
+        std::fs::File::create(&file).unwrap(),
+        std::slice::from_ref(&result),
+    )
+    .unwrap();
+    let back = sweep::read_csv(&file).unwrap();
+    assert_eq!(back.len(), 1);
+    assert_eq!(back[0].case, result.case);
+    assert_eq!(back[0].survived, result.survived);
+    assert!((back[0].worst_error_m - result.worst_error_m).abs() < 1e-6);
+    std::fs::write(&file, "index,controller\n1,x\n").unwrap();
+    let err = sweep::read_csv(&file).unwrap_err().to_string();
+    assert!(
+        err.contains("sweep.csv:1") && err.contains("header"),
+        "{err}"
+    );
+    std::fs::remove_dir_all(dir).ok();
+}

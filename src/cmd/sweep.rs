@@ -1,0 +1,125 @@
+//! `scratchteam sweep CONFIG --out DIR [--shard K/N]` and `scratchteam sweep --merge DIR...`:
+//! the robustness map over the design envelope (crates/scenario/src/sweep.rs), flown in
+//! parallel in one process; shards let an existing batch scheduler (Slurm array jobs, GNU
+//! parallel, Kubernetes Jobs) run a campaign larger than one machine.
+
+use std::path::{Path, PathBuf};
+use std::process::ExitCode;
+
+use anyhow::{Context, bail};
+use rayon::prelude::*;
+use scenario::sweep::{self, CaseResult, SweepSpec};
+
+#[derive(clap::Args)]
+pub struct Args {
+    /// Team config (its gain file is CONFIG with `.gains.toml`).
+    #[arg(required_unless_present = "merge")]
+    config: Option<PathBuf>,
+    /// Output directory (sweep.csv, robustness.md, survival.png).
+    #[arg(long, default_value = "out/sweep")]
+    out: PathBuf,
+    /// Run only slice K of N (0-based), e.g. `--shard 3/16`.
+    #[arg(long, value_parser = parse_shard)]
+    shard: Option<(usize, usize)>,
+    /// Merge the sweep.csv files of these shard directories into --out instead of flying.
+    #[arg(long, num_args = 1.., conflicts_with = "config")]
+    merge: Vec<PathBuf>,
+    /// Masses per grid over [m1, m2].
+    #[arg(long, default_value_t = 3)]
+    masses: usize,
+}
+
+fn parse_shard(s: &str) -> Result<(usize, usize), String> {
+    let (k, n) = s.split_once('/').ok_or("expected K/N, e.g. 0/4")?;
+    let (k, n): (usize, usize) = (
+        k.parse().map_err(|_| format!("K `{k}` is not a number"))?,
+        n.parse().map_err(|_| format!("N `{n}` is not a number"))?,
+    );
+    if n == 0 || k >= n {
+        return Err(format!("need 0 <= K < N, got {k}/{n}"));
+    }
+    Ok((k, n))
+}
+
+pub fn run(args: &Args) -> anyhow::Result<ExitCode> {
+    let results = if args.merge.is_empty() {
+        fly(args)?
+    } else {
+        let mut all = Vec::new();
+        for dir in &args.merge {
+            all.extend(sweep::read_csv(&dir.join("sweep.csv"))?);
+        }
+        all.sort_by_key(|r| r.case.index);
+        let before = all.len();
+        all.dedup_by_key(|r| r.case.index);
+        if all.len() != before {
+            bail!(
+                "the merged shards overlap: {} duplicate cases",
+                before - all.len()
+            );
+        }
+        all
+    };
+    write(&args.out, &results)?;
+    print!("{}", sweep::table(&results));
+    println!("outputs in {}", args.out.display());
+    Ok(ExitCode::SUCCESS)
+}
+
+fn fly(args: &Args) -> anyhow::Result<Vec<CaseResult>> {
+    let config = args
+        .config
+        .as_ref()
+        .expect("clap requires CONFIG without --merge");
+    let team = team::Team::load(config)?.team;
+    let gains_path = config.with_extension("gains.toml");
+    let gains = rfc::GainFile::load(&gains_path)
+        .with_context(|| format!("loading gain file {}", gains_path.display()))?;
+    if let Some(v) = rfc::verify(&rfc::DesignProblem::for_team(&team), &gains).first_violation() {
+        bail!(
+            "{} does not verify against {}: {v}",
+            gains_path.display(),
+            config.display()
+        );
+    }
+    let gains = scenario::Gains {
+        f: gains.f,
+        g: gains.g,
+    };
+    let spec = SweepSpec {
+        masses: args.masses,
+        ..SweepSpec::default()
+    };
+    let mut cases = sweep::cases(&team, &spec);
+    if let Some((k, n)) = args.shard {
+        cases = sweep::shard(cases, k, n);
+    }
+    let bar = indicatif::ProgressBar::new(cases.len() as u64);
+    bar.set_style(
+        indicatif::ProgressStyle::with_template("sweep [{bar:40}] {pos}/{len} flights {eta}")
+            .expect("static template"),
+    );
+    let results: Result<Vec<CaseResult>, _> = cases
+        .par_iter()
+        .map(|case| {
+            let r = sweep::run_case(config, &team, &gains, &spec, case);
+            bar.inc(1);
+            r
+        })
+        .collect();
+    bar.finish_and_clear();
+    Ok(results?)
+}
+
+fn write(dir: &Path, results: &[CaseResult]) -> anyhow::Result<()> {
+    std::fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
+    let csv = dir.join("sweep.csv");
+    sweep::write_csv(
+        std::io::BufWriter::new(
+            std::fs::File::create(&csv).with_context(|| format!("creating {}", csv.display()))?,
+        ),
+        results,
+    )?;
+    std::fs::write(dir.join("robustness.md"), sweep::table(results))?;
+    Ok(())
+}

@@ -1,6 +1,9 @@
 //! `scratchteam`: one binary, one subcommand per program (see `scratchteam --help`).
 
 mod cmd;
+mod gcs;
+mod logging;
+mod shutdown;
 
 use std::process::ExitCode;
 
@@ -31,6 +34,12 @@ enum Command {
     Plot(cmd::plot::Args),
     /// Fly many in-process flights over the design envelope: the robustness map.
     Sweep(cmd::sweep::Args),
+    /// The SITL shim: the team plant behind a PX4-like MAVLink face and a mocap bridge.
+    Sitl(cmd::sitl::Args),
+    /// The offboard daemon: one VG-ASSC task per hosted robot, MAVLink to PX4.
+    Fly(cmd::fly::Args),
+    /// Fly the L-shape scenario end to end: the SITL shim and the daemon as two processes.
+    Demo(cmd::demo::Args),
 }
 
 fn main() -> ExitCode {
@@ -42,6 +51,9 @@ fn main() -> ExitCode {
         Command::Sim(args) => cmd::sim::run(&args),
         Command::Plot(args) => cmd::plot::run(&args),
         Command::Sweep(args) => cmd::sweep::run(&args),
+        Command::Sitl(args) => cmd::sitl::run(&args),
+        Command::Fly(args) => cmd::fly::run(&args),
+        Command::Demo(args) => cmd::demo::run(&args),
     };
     match result {
         Ok(code) => code,

@@ -1,8 +1,12 @@
 //! One module per subcommand.
 
 pub mod check;
+pub mod demo;
 pub mod design;
+pub mod fly;
+pub mod output;
 pub mod plot;
 pub mod sim;
+pub mod sitl;
 pub mod sweep;
 pub mod verify;

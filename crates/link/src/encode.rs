@@ -421,8 +421,9 @@ pub fn thrust_commands(thrusts: &[(u32, ThrustCurve, f64)]) -> Vec<(u32, f64)> {
 
 /// The message(s) carrying normalized motor commands in [0, 1] (values outside are clamped;
 /// a non-finite command is an error rather than a silent motor stop). Channels not listed
-/// are sent as 0. `armed` goes into HIL_ACTUATOR_CONTROLS' mode; `target` is the
-/// autopilot for SET_ACTUATOR_CONTROL_TARGET.
+/// are sent as NaN, "not this sender's": several daemons each command only the robots they
+/// host (docs/sitl.md), and PX4 treats a NaN control as disarmed. `armed` goes into
+/// HIL_ACTUATOR_CONTROLS' mode; `target` is the autopilot for SET_ACTUATOR_CONTROL_TARGET.
 pub fn motor_message(
     kind: MotorOutput,
     target: Endpoint,
@@ -437,7 +438,7 @@ pub fn motor_message(
     }
     match kind {
         MotorOutput::HilActuatorControls => {
-            let mut controls = [0.0f32; 16];
+            let mut controls = [f32::NAN; 16];
             for &(channel, value) in commands {
                 let slot = controls
                     .get_mut(channel as usize)
@@ -472,7 +473,7 @@ pub fn motor_message(
                 let pos = match groups.iter().position(|(k, _)| *k == g) {
                     Some(p) => p,
                     None => {
-                        groups.push((g, [0.0; 8]));
+                        groups.push((g, [f32::NAN; 8]));
                         groups.len() - 1
                     }
                 };
@@ -495,25 +496,22 @@ pub fn motor_message(
     }
 }
 
-/// The inverse of [`motor_message`] for the SITL shim: every channel the message carries,
-/// as `(channel, command)` with the command clamped to [0, 1] (a non-finite value reads as
-/// 0, motor off). `None` if `msg` is not the configured motor message (or is a group below
-/// the configured base group).
+/// The inverse of [`motor_message`] for the SITL shim: every channel the message commands,
+/// as `(channel, command)` with the command clamped to [0, 1]. A non-finite control is not
+/// a command: NaN is "not this sender's" and is left out, and so is an infinity. `None` if
+/// `msg` is not the configured motor message (or is a group below the configured base
+/// group).
 pub fn decode_motor(kind: MotorOutput, msg: &MavMessage) -> Option<Vec<(u32, f64)>> {
-    let clean = |v: f32| {
-        let v = f64::from(v);
-        if v.is_finite() {
-            v.clamp(0.0, 1.0)
-        } else {
-            0.0
-        }
+    let clean = |(i, v): (u32, &f32)| {
+        let v = f64::from(*v);
+        v.is_finite().then(|| (i, v.clamp(0.0, 1.0)))
     };
     match (kind, msg) {
         (MotorOutput::HilActuatorControls, MavMessage::HIL_ACTUATOR_CONTROLS(d)) => Some(
             d.controls
                 .iter()
                 .enumerate()
-                .map(|(i, v)| (i as u32, clean(*v)))
+                .filter_map(|(i, v)| clean((i as u32, v)))
                 .collect(),
         ),
         (
@@ -525,7 +523,7 @@ pub fn decode_motor(kind: MotorOutput, msg: &MavMessage) -> Option<Vec<(u32, f64
                 d.controls
                     .iter()
                     .enumerate()
-                    .map(|(i, v)| (u32::from(rel) * 8 + i as u32, clean(*v)))
+                    .filter_map(|(i, v)| clean((u32::from(rel) * 8 + i as u32, v)))
                     .collect(),
             )
         }

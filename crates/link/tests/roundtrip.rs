@@ -285,11 +285,16 @@ fn hil_actuator_controls() {
     assert_eq!(msgs.len(), 1);
     assert_eq!(encode::hil_armed(&msgs[0]), Some(true));
     let back = decode_motor(MotorOutput::HilActuatorControls, &msgs[0]).unwrap();
-    assert_eq!(back.len(), 16);
-    assert_eq!(back[0], (0, 0.25));
-    assert_eq!(back[3], (3, 1.0), "clamped to [0, 1]");
-    assert_eq!(back[15], (15, 0.0));
-    assert_eq!(back[7], (7, 0.0), "unlisted channels are 0");
+    // Unlisted channels travel as NaN ("not this sender's") and are not read back.
+    assert_eq!(
+        back,
+        vec![(0, 0.25), (3, 1.0), (15, 0.0)],
+        "clamped to [0, 1]"
+    );
+    match &msgs[0] {
+        MavMessage::HIL_ACTUATOR_CONTROLS(d) => assert!(d.controls[7].is_nan()),
+        other => panic!("{other:?}"),
+    }
     assert!(
         motor_message(
             MotorOutput::HilActuatorControls,
@@ -332,7 +337,6 @@ fn actuator_control_target_groups() {
     let mut all: Vec<(u32, f64)> = msgs
         .iter()
         .flat_map(|m| decode_motor(kind, m).unwrap())
-        .filter(|(_, v)| *v != 0.0)
         .collect();
     all.sort_by_key(|(c, _)| *c);
     assert_eq!(all, cmds);

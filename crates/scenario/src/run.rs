@@ -197,6 +197,14 @@ impl<'a> Flight<'a> {
         Ok(notices)
     }
 
+    /// Applies a plant event now (e.g. a motor failure injected over MAVLink).
+    pub fn apply(&mut self, event: &Event) -> Result<(), RunError> {
+        self.plant.apply(event).map_err(|e| RunError::Plant {
+            scenario: self.file.scenario.name.clone(),
+            message: e.to_string(),
+        })
+    }
+
     pub fn measure(&self) -> sim::Measurement {
         self.plant.measure()
     }

@@ -1,0 +1,266 @@
+//! `scratchteam fly`: the flight daemon on the companion computer.
+//!
+//! Start-up checks (team config, gain file and its RFC certificate, hosted robots, motor
+//! message layout), then the task layout of docs/daemon.md:
+//!
+//! ```text
+//! link rx tasks (1 per link) --decode--> latest-state store  +  ordered events
+//!                                                  |                 |
+//! tick (thread or IMU stamp) -----------> snapshot task (core): estimator, reference,
+//!                                          handshake, commands, heartbeat, logs
+//!                                                  | Arc<Snapshot> (broadcast: same for all)
+//!                           robot task 1..n (own RobotController) --mpsc--> writer --> PX4
+//! ```
+//!
+//! [`fly`] returns a [`FlightReport`] of what the daemon measured of itself.
+
+pub mod clock;
+mod core;
+pub mod estimator;
+pub mod hist;
+pub mod options;
+pub mod report;
+mod robot;
+mod rx;
+pub mod startup;
+pub mod state;
+mod writer;
+
+use std::sync::{Arc, Mutex};
+use std::time::{Duration, Instant};
+
+use anyhow::Context;
+use link::{Endpoint, Link};
+use tokio::sync::{broadcast, mpsc, watch};
+
+pub use clock::Tick;
+pub use hist::Stats;
+pub use options::{Clock, DEFAULT_MAVLINK, FlyOptions, HandshakeOptions};
+pub use report::FlightReport;
+pub use startup::{Setup, prepare};
+
+use crate::core::{Core, CoreConfig};
+use crate::report::Metrics;
+use crate::robot::robot_task;
+use crate::rx::{Rx, Shared};
+use crate::state::{Estimator, Freshness, MAX_INPUT_AGE};
+use crate::writer::{Writer, WriterRobot};
+
+/// How long the writer waits for the robots' results of one tick: half a period on the
+/// monotonic clock (then the last value goes out and the robot is counted late), longer in
+/// lockstep, where nothing is real-time but every step should carry fresh results.
+fn result_wait(clock: Clock, period: Duration) -> Duration {
+    match clock {
+        Clock::Monotonic => period / 2,
+        Clock::Link => Duration::from_millis(200),
+    }
+}
+
+/// Fly until `shutdown` resolves. Refuses to start (an `Err` naming the reason) on an
+/// invalid config, a gain file whose certificate does not verify against it, unknown
+/// `robots` ids, or a motor layout the link cannot carry. On shutdown: one last motor
+/// message with every hosted channel 0 and disarmed, PX4 disarmed if this daemon armed it.
+pub async fn fly(
+    opts: FlyOptions,
+    shutdown: impl std::future::Future<Output = ()>,
+) -> anyhow::Result<FlightReport> {
+    let started = Instant::now();
+    // The certificate check is a few hundred eigenvalue problems: keep it off the runtime.
+    let setup = {
+        let o = opts.clone();
+        tokio::task::spawn_blocking(move || prepare(&o))
+            .await
+            .context("start-up checks panicked")??
+    };
+    let team = &setup.team;
+    let period = Duration::from_secs_f64(team.config.flight.control_period);
+    let hosted_ids = setup.hosted_ids();
+    tracing::info!(
+        "team {:?}: hosting robots {:?} of {}; clock {}; output {:?}",
+        team.config.name,
+        hosted_ids,
+        team.robots.len(),
+        opts.clock.name(),
+        opts.output
+    );
+
+    if opts.mavlink.is_empty() {
+        anyhow::bail!("no --mavlink address given");
+    }
+    let mut links = Vec::with_capacity(opts.mavlink.len());
+    for addr in &opts.mavlink {
+        let l = Link::connect(addr, opts.system_id, opts.component_id)
+            .await
+            .with_context(|| format!("opening --mavlink {addr}"))?;
+        tracing::info!("link {}: {addr}", links.len());
+        links.push(Arc::new(l));
+    }
+    let me = Endpoint::new(opts.system_id, opts.component_id);
+
+    let shared = Arc::new(Shared::new());
+    let metrics = Arc::new(Mutex::new(Metrics::default()));
+    let (events_tx, events_rx) = mpsc::channel(1024);
+    let (snap_tx, _) = broadcast::channel(64);
+    let (results_tx, results_rx) = mpsc::channel(setup.hosted.len() * 8);
+
+    let mut rx_tasks = Vec::new();
+    for (index, link) in links.iter().enumerate() {
+        let rx = Rx {
+            index,
+            link: link.clone(),
+            shared: shared.clone(),
+            events: events_tx.clone(),
+            me,
+            mocap_system: opts.mocap_system,
+            clock: opts.clock,
+        };
+        rx_tasks.push(tokio::spawn(rx.run()));
+    }
+    drop(events_tx);
+
+    let mut robot_cmds = Vec::new();
+    let mut robot_tasks = Vec::new();
+    let mut writer_robots = Vec::new();
+    for (k, h) in setup.hosted.iter().enumerate() {
+        let (tx, rx) = mpsc::unbounded_channel();
+        robot_cmds.push(tx);
+        robot_tasks.push(tokio::spawn(robot_task(
+            k,
+            h.id,
+            h.controller,
+            snap_tx.subscribe(),
+            rx,
+            results_tx.clone(),
+        )));
+        writer_robots.push(WriterRobot {
+            id: h.id,
+            channel: h.channel,
+            curve: h.curve,
+        });
+    }
+    drop(results_tx);
+    let writer = Writer {
+        output: opts.output,
+        links: links.clone(),
+        robots: writer_robots,
+        result_wait: result_wait(opts.clock, period),
+        metrics: metrics.clone(),
+    };
+    let writer_task = tokio::spawn(writer.run(snap_tx.subscribe(), results_rx));
+
+    let core = Core::new(
+        CoreConfig {
+            clock: opts.clock,
+            links: links.clone(),
+            shared: shared.clone(),
+            metrics: metrics.clone(),
+            team_ids: team.robots.iter().map(|r| r.id).collect(),
+            hosted_ids: hosted_ids.clone(),
+            robot_cmds,
+            estimator: Estimator::new(
+                opts.angular_accel_cutoff_hz,
+                period.as_secs_f64(),
+                team.config.flight.g,
+            ),
+            freshness: Freshness {
+                clock: opts.clock,
+                max_age: MAX_INPUT_AGE,
+            },
+            handshake: opts.handshake,
+            px4_timeout: opts.px4_timeout,
+            stats_interval: opts.stats_interval,
+        },
+        snap_tx,
+    );
+
+    let (tick_thread, tick_rx) = match opts.clock {
+        Clock::Monotonic => {
+            let (tx, rx) = watch::channel(None);
+            let t = clock::spawn_monotonic(period, tx).context("starting the tick thread")?;
+            (Some(t), Some(rx))
+        }
+        Clock::Link => (None, None),
+    };
+
+    let mut core = core.run(events_rx, tick_rx, shutdown).await;
+    // Deadlines the thread skipped show up as gaps in the tick index (counted by the core).
+    if let Some(t) = tick_thread {
+        t.stop();
+    }
+    // The writer sends the last (zero, disarmed) motor message, then ends.
+    if let Err(e) = writer_task.await {
+        tracing::error!("writer task: {e}");
+    }
+    core.finish().await;
+    for t in robot_tasks {
+        let _ = t.await;
+    }
+    for t in &rx_tasks {
+        t.abort();
+    }
+
+    let decode_errors = shared
+        .decode_errors
+        .load(std::sync::atomic::Ordering::Relaxed);
+    let skipped_frames = links.iter().map(|l| l.skipped()).sum();
+    let report = {
+        let m = metrics.lock().unwrap_or_else(|p| p.into_inner());
+        m.report(
+            opts.clock,
+            hosted_ids,
+            started.elapsed().as_secs_f64(),
+            decode_errors,
+            skipped_frames,
+        )
+    };
+    tracing::info!(
+        "stopped after {:.1} s: {} ticks ({} flying), compute {}, late robot results {}",
+        report.duration_s,
+        report.ticks,
+        report.flying_ticks,
+        report.compute_time_us,
+        report.late_robot_results
+    );
+    if let Some(path) = &opts.summary {
+        let text = serde_json::to_string_pretty(&report)?;
+        std::fs::write(path, text + "\n")
+            .with_context(|| format!("writing the summary {}", path.display()))?;
+    }
+    Ok(report)
+}
+
+/// Resolves on ctrl-c or (Unix) SIGTERM: the `shutdown` future the CLI passes to [`fly`].
+pub async fn shutdown_signal() {
+    #[cfg(unix)]
+    {
+        use tokio::signal::unix::{SignalKind, signal};
+        match signal(SignalKind::terminate()) {
+            Ok(mut term) => {
+                tokio::select! {
+                    _ = tokio::signal::ctrl_c() => {}
+                    _ = term.recv() => {}
+                }
+            }
+            Err(e) => {
+                tracing::warn!("cannot watch SIGTERM ({e}); ctrl-c only");
+                let _ = tokio::signal::ctrl_c().await;
+            }
+        }
+    }
+    #[cfg(not(unix))]
+    {
+        let _ = tokio::signal::ctrl_c().await;
+    }
+}
+
+/// [`fly`] on its own multi-threaded tokio runtime (two workers: the tick thread is extra),
+/// until ctrl-c or SIGTERM. For a synchronous `main`.
+pub fn fly_blocking(opts: FlyOptions) -> anyhow::Result<FlightReport> {
+    let rt = tokio::runtime::Builder::new_multi_thread()
+        .worker_threads(2)
+        .thread_name("scratchteam-fly")
+        .enable_all()
+        .build()
+        .context("starting the tokio runtime")?;
+    rt.block_on(fly(opts, shutdown_signal()))
+}

@@ -1,0 +1,106 @@
+//! What `scratchteam fly` is told: files, links, which robots, which clock, which output.
+
+use std::path::PathBuf;
+use std::time::Duration;
+
+use link::MotorOutput;
+
+/// Where ticks come from.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Clock {
+    /// A dedicated OS thread: absolute 5 ms deadlines, sleep until ~200 us before each,
+    /// then spin (real flight, `sitl --realtime`).
+    Monotonic,
+    /// One tick per HIGHRES_IMU with a new time stamp from PX4 (lockstep with the SITL
+    /// shim); the tick's time is that stamp.
+    Link,
+}
+
+impl Clock {
+    pub fn name(self) -> &'static str {
+        match self {
+            Clock::Monotonic => "monotonic",
+            Clock::Link => "link",
+        }
+    }
+}
+
+/// Timing of the offboard/arm handshake with PX4.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct HandshakeOptions {
+    /// How long the motor stream must have been running before DO_SET_MODE is sent
+    /// (PX4 wants about a second of setpoints before it switches to OFFBOARD).
+    pub warmup: Duration,
+    /// How long to wait for PX4's COMMAND_ACK of one attempt.
+    pub step_timeout: Duration,
+    /// Attempts per step (DO_SET_MODE, then ARM) before the arm request fails.
+    pub attempts: u32,
+}
+
+impl Default for HandshakeOptions {
+    fn default() -> Self {
+        Self {
+            warmup: Duration::from_secs(1),
+            step_timeout: Duration::from_secs(1),
+            attempts: 3,
+        }
+    }
+}
+
+/// Options of [`crate::fly`].
+#[derive(Debug, Clone)]
+pub struct FlyOptions {
+    /// Team config (TOML).
+    pub config: PathBuf,
+    /// Gain file written by `scratchteam design` (verified against `config` at start-up).
+    pub gains: PathBuf,
+    /// MAVLink addresses in rust-mavlink syntax; every one is opened.
+    pub mavlink: Vec<String>,
+    /// Robot ids this daemon hosts; `None` = every robot of the team.
+    pub robots: Option<Vec<u32>>,
+    pub clock: Clock,
+    /// The motor-output message (docs/px4.md).
+    pub output: MotorOutput,
+    /// The daemon's MAVLink system id (the vehicle's, shared with PX4).
+    pub system_id: u8,
+    /// The daemon's MAVLink component id (191 = onboard computer).
+    pub component_id: u8,
+    /// System id of the motion-capture bridge; pose from anyone else is ignored.
+    pub mocap_system: u8,
+    /// Write the [`crate::FlightReport`] as JSON here on exit.
+    pub summary: Option<PathBuf>,
+    /// Handshake timing.
+    pub handshake: HandshakeOptions,
+    /// PX4 heartbeat silence after which the daemon stops the motors.
+    pub px4_timeout: Duration,
+    /// Cut-off of the first-order low-pass on the differentiated body rates [Hz].
+    pub angular_accel_cutoff_hz: f64,
+    /// Interval of the self-measurement log lines.
+    pub stats_interval: Duration,
+}
+
+/// Default `--mavlink`.
+pub const DEFAULT_MAVLINK: &str = "udpin:0.0.0.0:14540";
+
+impl FlyOptions {
+    /// Defaults for everything but the two files.
+    pub fn new(config: impl Into<PathBuf>, gains: impl Into<PathBuf>) -> Self {
+        Self {
+            config: config.into(),
+            gains: gains.into(),
+            mavlink: vec![DEFAULT_MAVLINK.to_owned()],
+            robots: None,
+            clock: Clock::Monotonic,
+            output: MotorOutput::ActuatorControlTarget { group: 0 },
+            system_id: 1,
+            component_id: link::MAV_COMP_ID_ONBOARD_COMPUTER,
+            mocap_system: 200,
+            summary: None,
+            handshake: HandshakeOptions::default(),
+            px4_timeout: Duration::from_millis(1500),
+            angular_accel_cutoff_hz: crate::estimator::DEFAULT_CUTOFF_HZ,
+            stats_interval: Duration::from_secs(10),
+        }
+    }
+}

@@ -1,0 +1,156 @@
+//! The run's self-measurement: shared counters and histograms, the periodic log line and
+//! the [`FlightReport`] returned (and written as JSON) at shutdown.
+
+use std::collections::BTreeMap;
+
+use serde::Serialize;
+
+use crate::hist::{Stats, Windowed};
+
+/// What the daemon measured of itself over the run.
+#[derive(Debug, Clone, Serialize)]
+pub struct FlightReport {
+    /// `monotonic` or `link`.
+    pub clock: String,
+    /// Robot ids this daemon hosted.
+    pub robots: Vec<u32>,
+    /// Wall time from start-up to shutdown [s].
+    pub duration_s: f64,
+    /// Ticks handled (pre-flight streaming included).
+    pub ticks: u64,
+    /// Ticks on which the controllers ran.
+    pub flying_ticks: u64,
+    /// Ticks lost: gaps in the tick index seen by the snapshot task (a deadline the tick
+    /// thread overran by a whole period, or a tick not picked up before the next one;
+    /// monotonic clock), plus snapshots the writer fell behind on.
+    pub skipped_ticks: u64,
+    /// Tick thread: emission time minus the absolute deadline (monotonic clock only).
+    pub tick_lateness_us: Option<Stats>,
+    /// Deadline to the moment the snapshot task handles the tick (monotonic clock only).
+    pub tick_dispatch_us: Option<Stats>,
+    /// Snapshot built -> motor message(s) sent, per tick.
+    pub compute_time_us: Stats,
+    /// Tick deadline (monotonic) or IMU arrival (link) -> motor message(s) sent.
+    pub tick_to_send_us: Stats,
+    /// Age of the pose (mocap, or LOCAL_POSITION_NED) at use: tick time minus receive instant.
+    pub pose_age_us: Stats,
+    /// Age of the IMU sample at use.
+    pub imu_age_us: Stats,
+    /// Robot results that missed the writer's deadline (their last value was sent).
+    pub late_robot_results: u64,
+    pub late_results_by_robot: BTreeMap<u32, u64>,
+    /// Flying ticks without a current pose: the last snapshot was held.
+    pub stale_ticks: u64,
+    /// Ticks whose position came from LOCAL_POSITION_NED (mocap stale or absent).
+    pub fallback_ticks: u64,
+    /// Inbound messages `link::decode` rejected.
+    pub decode_errors: u64,
+    /// Frames the links skipped (undecodable payload, signature).
+    pub link_skipped_frames: u64,
+    /// Motor messages sent to PX4.
+    pub motor_messages: u64,
+    /// Motor messages that could not be encoded or sent.
+    pub motor_send_errors: u64,
+    /// Offboard + arm handshakes completed / failed.
+    pub handshakes_completed: u64,
+    pub handshakes_failed: u64,
+    /// PX4 heartbeat losses (motors stopped).
+    pub px4_heartbeat_losses: u64,
+    /// Commands addressed to this daemon.
+    pub commands: u64,
+}
+
+/// Shared, updated by the snapshot task and the writer.
+#[derive(Debug, Default)]
+pub(crate) struct Metrics {
+    pub lateness: Windowed,
+    pub dispatch: Windowed,
+    pub compute: Windowed,
+    pub tick_to_send: Windowed,
+    pub pose_age: Windowed,
+    pub imu_age: Windowed,
+    pub ticks: u64,
+    pub flying_ticks: u64,
+    pub skipped_ticks: u64,
+    pub late_results: BTreeMap<u32, u64>,
+    pub window_late: u64,
+    pub stale_ticks: u64,
+    pub fallback_ticks: u64,
+    pub motor_messages: u64,
+    pub motor_send_errors: u64,
+    pub handshakes_completed: u64,
+    pub handshakes_failed: u64,
+    pub px4_heartbeat_losses: u64,
+    pub commands: u64,
+}
+
+impl Metrics {
+    /// One log line for the window since the last call, then a new window.
+    pub fn log_window(&mut self, monotonic: bool, decode_errors: u64) {
+        let w = |h: &mut Windowed| {
+            let s = h.window.stats();
+            h.window.reset();
+            s
+        };
+        let compute = w(&mut self.compute);
+        let pose = w(&mut self.pose_age);
+        let imu = w(&mut self.imu_age);
+        let e2e = w(&mut self.tick_to_send);
+        if monotonic {
+            let late = w(&mut self.lateness);
+            let dispatch = w(&mut self.dispatch);
+            tracing::info!(
+                "ticks {} (flying {}, skipped {}); lateness {late}; dispatch {dispatch}; compute {compute}; tick->send {e2e}; pose age {pose}; imu age {imu}; late robot results {}; decode errors {decode_errors}",
+                self.ticks,
+                self.flying_ticks,
+                self.skipped_ticks,
+                self.window_late
+            );
+        } else {
+            tracing::info!(
+                "ticks {} (flying {}); compute {compute}; imu->send {e2e}; pose age {pose}; imu age {imu}; late robot results {}; decode errors {decode_errors}",
+                self.ticks,
+                self.flying_ticks,
+                self.window_late
+            );
+        }
+        self.window_late = 0;
+    }
+
+    pub fn report(
+        &self,
+        clock: crate::Clock,
+        robots: Vec<u32>,
+        duration_s: f64,
+        decode_errors: u64,
+        link_skipped_frames: u64,
+    ) -> FlightReport {
+        let monotonic = clock == crate::Clock::Monotonic;
+        FlightReport {
+            clock: clock.name().to_owned(),
+            robots,
+            duration_s,
+            ticks: self.ticks,
+            flying_ticks: self.flying_ticks,
+            skipped_ticks: self.skipped_ticks,
+            tick_lateness_us: monotonic.then(|| self.lateness.total.stats()),
+            tick_dispatch_us: monotonic.then(|| self.dispatch.total.stats()),
+            compute_time_us: self.compute.total.stats(),
+            tick_to_send_us: self.tick_to_send.total.stats(),
+            pose_age_us: self.pose_age.total.stats(),
+            imu_age_us: self.imu_age.total.stats(),
+            late_robot_results: self.late_results.values().sum(),
+            late_results_by_robot: self.late_results.clone(),
+            stale_ticks: self.stale_ticks,
+            fallback_ticks: self.fallback_ticks,
+            decode_errors,
+            link_skipped_frames,
+            motor_messages: self.motor_messages,
+            motor_send_errors: self.motor_send_errors,
+            handshakes_completed: self.handshakes_completed,
+            handshakes_failed: self.handshakes_failed,
+            px4_heartbeat_losses: self.px4_heartbeat_losses,
+            commands: self.commands,
+        }
+    }
+}

@@ -1,0 +1,261 @@
+//! One receive task per link: decode every frame with `link::decode`, keep the latest
+//! sensor values in the shared store, forward what needs a decision (heartbeats, commands,
+//! references, ACKs, link ticks) to the snapshot task in order.
+
+use std::sync::atomic::{AtomicU64, Ordering};
+use std::sync::{Arc, Mutex};
+use std::time::{Duration, Instant};
+
+use link::mav::MavHeader;
+use link::{
+    Addressed, Command, CommandAck, Endpoint, Heartbeat, Inbound, Link, LinkError,
+    MAV_AUTOPILOT_PX4, MAV_COMP_ID_AUTOPILOT1, ReferenceCmd,
+};
+use tokio::sync::mpsc;
+
+use crate::clock::Tick;
+use crate::options::Clock;
+use crate::state::{Latest, Pose, Stamped};
+
+/// What the snapshot task decides on, in arrival order.
+#[derive(Debug, Clone, Copy)]
+pub(crate) enum Event {
+    Tick(Tick),
+    Px4Heartbeat {
+        link: usize,
+        hb: Heartbeat,
+    },
+    Reference(Addressed<ReferenceCmd>),
+    Command {
+        link: usize,
+        cmd: Addressed<Command>,
+    },
+    Ack(Addressed<CommandAck>),
+}
+
+/// State shared by the receive tasks.
+#[derive(Debug)]
+pub(crate) struct Shared {
+    pub latest: Mutex<Latest>,
+    pub decode_errors: AtomicU64,
+    /// Last HIGHRES_IMU stamp seen from PX4 on any link (u64::MAX: none yet).
+    pub last_imu_stamp: AtomicU64,
+    pub link_ticks: AtomicU64,
+}
+
+impl Shared {
+    pub fn new() -> Self {
+        Self {
+            latest: Mutex::new(Latest::default()),
+            decode_errors: AtomicU64::new(0),
+            last_imu_stamp: AtomicU64::new(u64::MAX),
+            link_ticks: AtomicU64::new(0),
+        }
+    }
+
+    pub fn latest(&self) -> std::sync::MutexGuard<'_, Latest> {
+        // A panic while holding the lock cannot leave a half-written sample (every write is
+        // one assignment), so a poisoned lock is still usable.
+        self.latest.lock().unwrap_or_else(|p| p.into_inner())
+    }
+}
+
+/// Repeated IMU stamps (the frozen pre-arm state) make at most one tick per this interval.
+pub(crate) const REPEAT_TICK_INTERVAL: Duration = Duration::from_millis(15);
+
+/// Rate limit of warnings: the first, then at most one per interval with a count.
+pub(crate) struct RateLimited {
+    last: Option<Instant>,
+    suppressed: u64,
+    interval: Duration,
+}
+
+impl RateLimited {
+    pub fn new(interval: Duration) -> Self {
+        Self {
+            last: None,
+            suppressed: 0,
+            interval,
+        }
+    }
+
+    /// `Some(suppressed since the last report)` when a report is due now.
+    pub fn due(&mut self, now: Instant) -> Option<u64> {
+        match self.last {
+            Some(t) if now.saturating_duration_since(t) < self.interval => {
+                self.suppressed += 1;
+                None
+            }
+            _ => {
+                self.last = Some(now);
+                Some(std::mem::take(&mut self.suppressed))
+            }
+        }
+    }
+}
+
+pub(crate) struct Rx {
+    pub index: usize,
+    pub link: Arc<Link>,
+    pub shared: Arc<Shared>,
+    pub events: mpsc::Sender<Event>,
+    pub me: Endpoint,
+    pub mocap_system: u8,
+    pub clock: Clock,
+}
+
+impl Rx {
+    pub async fn run(self) {
+        let mut decode_warn = RateLimited::new(Duration::from_secs(1));
+        let mut io_warn = RateLimited::new(Duration::from_secs(1));
+        let mut last_repeat: Option<Instant> = None;
+        loop {
+            let (header, msg) = match self.link.recv().await {
+                Ok(x) => x,
+                Err(LinkError::Closed) => {
+                    tracing::warn!("link {}: closed by the peer", self.index);
+                    return;
+                }
+                Err(e) => {
+                    if let Some(n) = io_warn.due(Instant::now()) {
+                        tracing::warn!("link {}: receive error: {e} (+{n} suppressed)", self.index);
+                    }
+                    tokio::time::sleep(Duration::from_millis(10)).await;
+                    continue;
+                }
+            };
+            let received = Instant::now();
+            match link::decode(&header, &msg) {
+                Ok(inbound) => {
+                    if !self
+                        .route(&header, inbound, received, &mut last_repeat)
+                        .await
+                    {
+                        return;
+                    }
+                }
+                Err(e) => {
+                    self.shared.decode_errors.fetch_add(1, Ordering::Relaxed);
+                    if let Some(n) = decode_warn.due(received) {
+                        tracing::warn!(
+                            "link {}: rejected a message from {}/{}: {e} (+{n} suppressed)",
+                            self.index,
+                            header.system_id,
+                            header.component_id
+                        );
+                    }
+                }
+            }
+        }
+    }
+
+    fn is_px4(&self, h: &MavHeader) -> bool {
+        h.system_id == self.me.system && h.component_id == MAV_COMP_ID_AUTOPILOT1
+    }
+
+    /// Returns false when the snapshot task is gone.
+    async fn route(
+        &self,
+        h: &MavHeader,
+        inbound: Inbound,
+        received: Instant,
+        last_repeat: &mut Option<Instant>,
+    ) -> bool {
+        let event = match inbound {
+            Inbound::Heartbeat(hb) => (hb.autopilot == MAV_AUTOPILOT_PX4
+                && hb.component == MAV_COMP_ID_AUTOPILOT1
+                && hb.system == self.me.system)
+                .then_some(Event::Px4Heartbeat {
+                    link: self.index,
+                    hb,
+                }),
+            Inbound::Attitude(s) if self.is_px4(h) => {
+                self.shared.latest().attitude = Some(Stamped {
+                    sample: s,
+                    received,
+                });
+                None
+            }
+            Inbound::LocalPosition(s) if self.is_px4(h) => {
+                self.shared.latest().local = Some(Stamped {
+                    sample: s,
+                    received,
+                });
+                None
+            }
+            Inbound::Imu(s) if self.is_px4(h) => {
+                self.shared.latest().imu = Some(Stamped {
+                    sample: s,
+                    received,
+                });
+                self.link_tick(s.time_us, received, last_repeat)
+            }
+            Inbound::Odometry(p) if h.system_id == self.mocap_system => {
+                self.shared.latest().put_mocap(
+                    Pose {
+                        time_us: p.time_us,
+                        position: p.position,
+                        velocity: Some(p.velocity),
+                        attitude: p.attitude,
+                        body_rates: p.body_rates,
+                    },
+                    received,
+                );
+                None
+            }
+            Inbound::Mocap(p) if h.system_id == self.mocap_system => {
+                self.shared.latest().put_mocap(
+                    Pose {
+                        time_us: p.time_us,
+                        position: p.position,
+                        velocity: None,
+                        attitude: p.attitude,
+                        body_rates: p.body_rates,
+                    },
+                    received,
+                );
+                None
+            }
+            Inbound::Reference(r) if r.is_for(self.me) => Some(Event::Reference(r)),
+            Inbound::Command(c) if c.is_for(self.me) => Some(Event::Command {
+                link: self.index,
+                cmd: c,
+            }),
+            Inbound::CommandAck(a) if a.is_for(self.me) => Some(Event::Ack(a)),
+            _ => None,
+        };
+        match event {
+            Some(ev) => self.events.send(ev).await.is_ok(),
+            None => true,
+        }
+    }
+
+    /// `Clock::Link`: a tick for a new IMU stamp; a repeated stamp makes a non-fresh tick
+    /// at most every [`REPEAT_TICK_INTERVAL`] (keeps the pre-flight stream alive while the
+    /// shim is frozen at t = 0).
+    fn link_tick(
+        &self,
+        stamp: u64,
+        received: Instant,
+        last_repeat: &mut Option<Instant>,
+    ) -> Option<Event> {
+        if self.clock != Clock::Link {
+            return None;
+        }
+        let prev = self.shared.last_imu_stamp.swap(stamp, Ordering::Relaxed);
+        let fresh = prev != stamp;
+        let repeat_due = last_repeat
+            .is_none_or(|t| received.saturating_duration_since(t) >= REPEAT_TICK_INTERVAL);
+        if !fresh && !repeat_due {
+            return None;
+        }
+        *last_repeat = Some(received);
+        Some(Event::Tick(Tick {
+            index: self.shared.link_ticks.fetch_add(1, Ordering::Relaxed),
+            deadline: received,
+            lateness: Duration::ZERO,
+            time_us: stamp,
+            fresh,
+        }))
+    }
+}

@@ -1,0 +1,161 @@
+//! Start-up checks: the team config, the gain file and its certificate, the hosted robots
+//! and whether the motor message can carry exactly those robots.
+
+use std::collections::BTreeSet;
+
+use anyhow::{Context, anyhow, bail};
+use control::RobotController;
+use link::MotorOutput;
+use rfc::{DesignProblem, GainFile};
+use team::Team;
+use team::thrust::ThrustCurve;
+
+use crate::options::FlyOptions;
+
+/// A robot this daemon flies.
+#[derive(Debug, Clone)]
+pub struct HostedRobot {
+    /// Index into `team.robots`.
+    pub index: usize,
+    pub id: u32,
+    pub channel: u32,
+    pub curve: ThrustCurve,
+    pub controller: RobotController,
+}
+
+/// Everything checked before any socket is opened.
+#[derive(Debug, Clone)]
+pub struct Setup {
+    pub team: Team,
+    pub hosted: Vec<HostedRobot>,
+}
+
+impl Setup {
+    pub fn hosted_ids(&self) -> Vec<u32> {
+        self.hosted.iter().map(|h| h.id).collect()
+    }
+}
+
+/// Most robots one daemon hosts (a bit mask carries the failed flags).
+pub const MAX_HOSTED: usize = 64;
+
+/// Load and check everything, cheap checks first: errors name the file and field (config), the first
+/// certificate violation (gains), the unknown robot id, or the channel conflict.
+pub fn prepare(opts: &FlyOptions) -> anyhow::Result<Setup> {
+    let loaded = Team::load(&opts.config)?;
+    for w in &loaded.warnings {
+        tracing::warn!("{}", w.render(&loaded.file));
+    }
+    let team = loaded.team;
+    let all: Vec<u32> = team.robots.iter().map(|r| r.id).collect();
+    let ids: BTreeSet<u32> = match &opts.robots {
+        None => all.iter().copied().collect(),
+        Some(list) => {
+            if list.is_empty() {
+                bail!("--robots: the list is empty");
+            }
+            for id in list {
+                if !all.contains(id) {
+                    bail!(
+                        "--robots: robot id {id} is not in team {:?} (its ids: {})",
+                        team.config.name,
+                        join(&all)
+                    );
+                }
+            }
+            list.iter().copied().collect()
+        }
+    };
+    if ids.len() > MAX_HOSTED {
+        bail!(
+            "one daemon hosts at most {MAX_HOSTED} robots, asked for {}",
+            ids.len()
+        );
+    }
+    let period = team.config.flight.control_period;
+    if !(period.is_finite() && period > 0.0) {
+        bail!(
+            "{}: flight.control_period must be > 0",
+            opts.config.display()
+        );
+    }
+
+    check_output(&team, &ids, opts.output)?;
+    let gains = GainFile::load(&opts.gains)
+        .with_context(|| format!("loading gain file {}", opts.gains.display()))?;
+    let problem = DesignProblem::for_team(&team);
+    let report = rfc::verify(&problem, &gains);
+    if let Some(v) = report.first_violation() {
+        bail!(
+            "refusing to fly: gain file {} is not certified for team config {}: first violation: {v}",
+            opts.gains.display(),
+            opts.config.display()
+        );
+    }
+    tracing::info!(
+        "gain file {} verified against {} ({} vertices)",
+        opts.gains.display(),
+        opts.config.display(),
+        problem.vertices.len()
+    );
+
+    let controllers = scenario::controllers::robot_controllers(
+        &team,
+        &scenario::Gains {
+            f: gains.f,
+            g: gains.g,
+        },
+    )
+    .map_err(|e| anyhow!("building the robot controllers: {e}"))?;
+    let hosted: Vec<HostedRobot> = team
+        .robots
+        .iter()
+        .zip(controllers)
+        .enumerate()
+        .filter(|(_, (r, _))| ids.contains(&r.id))
+        .map(|(index, (r, controller))| HostedRobot {
+            index,
+            id: r.id,
+            channel: r.channel,
+            curve: ThrustCurve::of(&r.kind),
+            controller,
+        })
+        .collect();
+    Ok(Setup { team, hosted })
+}
+
+fn join(ids: &[u32]) -> String {
+    ids.iter()
+        .map(u32::to_string)
+        .collect::<Vec<_>>()
+        .join(", ")
+}
+
+/// The hosted channels must fit the motor message. Channels of robots hosted elsewhere
+/// travel as NaN ("not mine", see `link::encode::motor_message`), so any subset works.
+pub fn check_output(
+    team: &Team,
+    hosted: &BTreeSet<u32>,
+    output: MotorOutput,
+) -> anyhow::Result<()> {
+    for r in team.robots.iter().filter(|r| hosted.contains(&r.id)) {
+        match output {
+            MotorOutput::HilActuatorControls if r.channel >= 16 => bail!(
+                "robot {} is on channel {}: HIL_ACTUATOR_CONTROLS carries channels 0..15",
+                r.id,
+                r.channel
+            ),
+            MotorOutput::ActuatorControlTarget { group }
+                if u32::from(group) + r.channel / 8 > 255 =>
+            {
+                bail!(
+                    "robot {} is on channel {}: beyond actuator group 255",
+                    r.id,
+                    r.channel
+                )
+            }
+            _ => {}
+        }
+    }
+    Ok(())
+}

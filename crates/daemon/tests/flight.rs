@@ -1,0 +1,383 @@
+//! The daemon against a fake PX4 in lockstep over real UDP: handshake, hover commands,
+//! failure injection, u0 latch, a subset of robots, shutdown.
+
+mod common;
+
+use std::time::Duration;
+
+use common::*;
+use link::{Command, CommandResult, MotorOutput};
+use tokio::sync::oneshot;
+
+const TOL: f64 = 1e-4;
+
+fn start(
+    opts: daemon::FlyOptions,
+) -> (
+    oneshot::Sender<()>,
+    tokio::task::JoinHandle<anyhow::Result<daemon::FlightReport>>,
+) {
+    let (stop_tx, stop_rx) = oneshot::channel::<()>();
+    let task = tokio::spawn(daemon::fly(opts, async move {
+        let _ = stop_rx.await;
+    }));
+    (stop_tx, task)
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn all_robots_handshake_hover_failure_latch_shutdown() {
+    let ports = free_ports();
+    let output = MotorOutput::HilActuatorControls;
+    let summary = std::env::temp_dir().join(format!("daemon-flight-{}.json", std::process::id()));
+    let mut opts = options(ports, output, None);
+    opts.summary = Some(summary.clone());
+    let (stop, daemon) = start(opts);
+    let mut vehicle = vehicle(ports[0], ports[2], output, 0).await;
+    let mut gcs = Gcs::connect(ports[1]).await;
+
+    // Pre-flight: the daemon streams zeros, disarmed, and asked for PX4's streams.
+    vehicle
+        .wait_for("pre-flight motor stream", |s| s.motors.len() >= 3)
+        .await;
+    {
+        let s = vehicle.seen();
+        let m = s.motors.last().unwrap();
+        assert_eq!(m.armed, Some(false));
+        // The team's channels 0..9 at zero, the unused 10..15 "not mine" (NaN).
+        assert!(
+            m.controls[..10].iter().all(|&c| c == 0.0),
+            "{:?}",
+            m.controls
+        );
+        assert!(
+            m.controls[10..].iter().all(|c| c.is_nan()),
+            "{:?}",
+            m.controls
+        );
+        assert_eq!(m.time_us, 0, "frozen at t = 0");
+    }
+    vehicle
+        .wait_for("stream requests", |s| s.intervals.len() >= 3)
+        .await;
+    assert_eq!(*vehicle.steps.borrow(), 0);
+
+    // ARM from the ground station: offboard, then arm, then flying.
+    let ack = gcs
+        .command(Command::Arm(true), Duration::from_secs(10))
+        .await;
+    assert_eq!(ack, Some(CommandResult::Accepted));
+    {
+        let s = vehicle.seen();
+        assert!(s.offboard && s.armed);
+        assert_eq!((s.set_mode, s.arm), (1, 1));
+    }
+    vehicle.wait_steps(40).await;
+    let hover = hover_commands();
+    let m = vehicle.last_motor(0).unwrap();
+    assert_eq!(m.armed, Some(true));
+    assert!(m.time_us >= 39 * STEP_US && m.time_us % STEP_US == 0);
+    for &(id, ch, want) in &hover {
+        let got = f64::from(m.controls[ch as usize]);
+        assert!(
+            (got - want).abs() < TOL,
+            "robot {id} channel {ch}: {got} vs hover {want}"
+        );
+    }
+    assert!(
+        m.controls[10..].iter().all(|c| c.is_nan()),
+        "unused channels are nobody's (NaN)"
+    );
+
+    // Motor failure on robot 3 (channel 2): ACCEPTED, its channel goes to 0.
+    let ack = gcs
+        .command(
+            Command::InjectFailure {
+                instance: 3,
+                off: true,
+            },
+            Duration::from_secs(5),
+        )
+        .await;
+    assert_eq!(ack, Some(CommandResult::Accepted));
+    let after = *vehicle.steps.borrow();
+    vehicle.wait_steps(after + 3).await;
+    let m = vehicle.last_motor(0).unwrap();
+    assert_eq!(m.controls[2], 0.0, "robot 3 off");
+    for &(id, ch, _) in hover.iter().filter(|h| h.0 != 3) {
+        assert!(m.controls[ch as usize] > 0.2, "robot {id} still flying");
+    }
+
+    // Restore it, latch u0, and a robot that is not in the team.
+    let ack = gcs
+        .command(
+            Command::InjectFailure {
+                instance: 3,
+                off: false,
+            },
+            Duration::from_secs(5),
+        )
+        .await;
+    assert_eq!(ack, Some(CommandResult::Accepted));
+    let ack = gcs.command(Command::LatchU0, Duration::from_secs(5)).await;
+    assert_eq!(ack, Some(CommandResult::Accepted));
+    let ack = gcs
+        .command(
+            Command::InjectFailure {
+                instance: 42,
+                off: true,
+            },
+            Duration::from_secs(5),
+        )
+        .await;
+    assert_eq!(ack, Some(CommandResult::Denied));
+    let after = *vehicle.steps.borrow();
+    vehicle.wait_steps(after + 5).await;
+    let m = vehicle.last_motor(0).unwrap();
+    let (_, ch3, want3) = hover[2];
+    assert!(
+        (f64::from(m.controls[ch3 as usize]) - want3).abs() < 1e-3,
+        "robot 3 back at hover after restore and latch: {}",
+        m.controls[ch3 as usize]
+    );
+    {
+        let s = vehicle.seen();
+        let texts = s.statustext.join(" | ");
+        assert!(texts.contains("armed in offboard"), "{texts}");
+        assert!(texts.contains("failure injected: robot 3"), "{texts}");
+        assert!(texts.contains("u0 latched"), "{texts}");
+    }
+
+    // Shutdown: the last motor message is all zeros, disarmed; PX4 gets a disarm.
+    stop.send(()).unwrap();
+    let report = tokio::time::timeout(WAIT, daemon)
+        .await
+        .expect("daemon stops")
+        .unwrap()
+        .unwrap();
+    vehicle
+        .wait_for("disarm after shutdown", |s| s.disarm >= 1)
+        .await;
+    // Each lockstep step was answered exactly once, stamped with its time.
+    {
+        let s = vehicle.seen();
+        let flown: Vec<u64> = s
+            .motors
+            .iter()
+            .filter(|m| m.armed == Some(true))
+            .map(|m| m.time_us)
+            .collect();
+        assert_eq!(flown[0], 0, "the first step after arming is t = 0 again");
+        assert!(
+            flown.windows(2).all(|w| w[1] == w[0] + STEP_US),
+            "one message per step"
+        );
+        assert_eq!(s.missed, 0, "every lockstep step answered");
+    }
+    let m = vehicle.last_motor(0).unwrap();
+    assert_eq!(m.armed, Some(false));
+    assert!(
+        m.controls[..10].iter().all(|&c| c == 0.0),
+        "{:?}",
+        m.controls
+    );
+
+    assert_eq!(report.clock, "link");
+    assert_eq!(report.robots, (1..=10).collect::<Vec<_>>());
+    assert!(report.flying_ticks >= 48, "{report:?}");
+    assert_eq!(report.handshakes_completed, 1);
+    assert_eq!(report.late_robot_results, 0, "{report:?}");
+    assert_eq!(report.decode_errors, 0);
+    assert!(report.tick_lateness_us.is_none());
+    assert!(report.compute_time_us.count > 0 && report.pose_age_us.count > 0);
+    assert!(report.motor_messages >= report.flying_ticks);
+    let json: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(&summary).unwrap()).unwrap();
+    assert_eq!(json["flying_ticks"], report.flying_ticks);
+    let _ = std::fs::remove_file(&summary);
+    eprintln!("{}", serde_json::to_string_pretty(&report).unwrap());
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn subset_sends_only_its_own_group_and_ignores_other_robots() {
+    let ports = free_ports();
+    let output = MotorOutput::ActuatorControlTarget { group: 0 };
+    let (stop, daemon) = start(options(ports, output, Some(vec![9, 10])));
+    // Robots 9 and 10 are channels 8 and 9: group 1.
+    let mut vehicle = vehicle(ports[0], ports[2], output, 1).await;
+    let mut gcs = Gcs::connect(ports[1]).await;
+    vehicle
+        .wait_for("pre-flight motor stream", |s| !s.motors.is_empty())
+        .await;
+    let ack = gcs
+        .command(Command::Arm(true), Duration::from_secs(10))
+        .await;
+    assert_eq!(ack, Some(CommandResult::Accepted));
+    vehicle.wait_steps(20).await;
+
+    let hover = hover_commands();
+    {
+        let s = vehicle.seen();
+        assert!(
+            s.motors.iter().all(|m| m.group == 1),
+            "group 0 is left alone"
+        );
+        let m = s.motors.last().unwrap();
+        for &(id, ch, want) in hover.iter().filter(|h| h.0 >= 9) {
+            let got = f64::from(m.controls[(ch - 8) as usize]);
+            assert!((got - want).abs() < TOL, "robot {id}: {got} vs {want}");
+        }
+        // Channels 10..15 of group 1 are nobody's: NaN, left alone.
+        assert!(
+            m.controls[2..].iter().all(|c| c.is_nan()),
+            "{:?}",
+            m.controls
+        );
+    }
+
+    // Robot 3 is in the team but hosted elsewhere: no ACK from this daemon.
+    let ack = gcs
+        .command(
+            Command::InjectFailure {
+                instance: 3,
+                off: true,
+            },
+            Duration::from_millis(300),
+        )
+        .await;
+    assert_eq!(ack, None);
+    // Robot 10 is ours.
+    let ack = gcs
+        .command(
+            Command::InjectFailure {
+                instance: 10,
+                off: true,
+            },
+            Duration::from_secs(5),
+        )
+        .await;
+    assert_eq!(ack, Some(CommandResult::Accepted));
+    let after = *vehicle.steps.borrow();
+    vehicle.wait_steps(after + 3).await;
+    let m = vehicle.last_motor(1).unwrap();
+    assert_eq!(m.controls[1], 0.0);
+    assert!(m.controls[0] > 0.2);
+
+    stop.send(()).unwrap();
+    let report = tokio::time::timeout(WAIT, daemon)
+        .await
+        .unwrap()
+        .unwrap()
+        .unwrap();
+    vehicle
+        .wait_for("zeros after shutdown", |s| {
+            s.motors
+                .last()
+                .is_some_and(|m| m.controls[..2].iter().all(|&c| c == 0.0))
+        })
+        .await;
+    assert_eq!(report.robots, vec![9, 10]);
+    assert!(vehicle.seen().motors.iter().all(|m| m.group == 1));
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn arm_fails_without_px4_and_on_heartbeat_loss_motors_stop() {
+    let ports = free_ports();
+    let output = MotorOutput::HilActuatorControls;
+    let mut opts = options(ports, output, None);
+    opts.px4_timeout = Duration::from_millis(400);
+    let (stop, daemon) = start(opts);
+    let mut gcs = Gcs::connect(ports[1]).await;
+    // No PX4 yet: FAILED.
+    gcs.wait_daemon().await;
+    let ack = gcs
+        .command(Command::Arm(true), Duration::from_secs(5))
+        .await;
+    assert_eq!(ack, Some(CommandResult::Failed));
+
+    let mut vehicle = vehicle(ports[0], ports[2], output, 0).await;
+    vehicle
+        .wait_for("pre-flight motor stream", |s| s.motors.len() >= 3)
+        .await;
+    let ack = gcs
+        .command(Command::Arm(true), Duration::from_secs(10))
+        .await;
+    assert_eq!(ack, Some(CommandResult::Accepted));
+    vehicle.wait_steps(10).await;
+    // PX4 goes silent (heartbeat only; it keeps stepping): the daemon stops the motors.
+    vehicle
+        .heartbeat
+        .store(false, std::sync::atomic::Ordering::Relaxed);
+    vehicle
+        .wait_for("zero commands after heartbeat loss", |s| {
+            s.motors.last().is_some_and(|m| {
+                m.armed == Some(false) && m.controls[..10].iter().all(|&c| c == 0.0)
+            })
+        })
+        .await;
+    assert!(
+        vehicle
+            .seen()
+            .statustext
+            .iter()
+            .any(|t| t.contains("PX4 heartbeat lost"))
+    );
+    stop.send(()).unwrap();
+    let report = tokio::time::timeout(WAIT, daemon)
+        .await
+        .unwrap()
+        .unwrap()
+        .unwrap();
+    assert_eq!(report.px4_heartbeat_losses, 1);
+    assert_eq!(report.handshakes_failed, 1);
+}
+
+/// The monotonic clock end to end against a real-time vehicle: ticks at 5 ms on the tick
+/// thread, lateness measured. Timing is only reported (shared machine), barely asserted.
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn monotonic_clock_flies_and_measures_lateness() {
+    let ports = free_ports();
+    let output = MotorOutput::HilActuatorControls;
+    let mut opts = options(ports, output, None);
+    opts.clock = daemon::Clock::Monotonic;
+    let (stop, daemon) = start(opts);
+    let mut vehicle = vehicle_with(ports[0], ports[2], output, 0, true).await;
+    let mut gcs = Gcs::connect(ports[1]).await;
+    vehicle
+        .wait_for("pre-flight motor stream", |s| s.motors.len() >= 10)
+        .await;
+    let ack = gcs
+        .command(Command::Arm(true), Duration::from_secs(10))
+        .await;
+    assert_eq!(ack, Some(CommandResult::Accepted));
+    vehicle.wait_steps(200).await; // about a second of flight
+    let hover = hover_commands();
+    let m = vehicle.last_motor(0).unwrap();
+    for &(id, ch, want) in &hover {
+        let got = f64::from(m.controls[ch as usize]);
+        assert!((got - want).abs() < 1e-3, "robot {id}: {got} vs {want}");
+    }
+    stop.send(()).unwrap();
+    let r = tokio::time::timeout(WAIT, daemon)
+        .await
+        .unwrap()
+        .unwrap()
+        .unwrap();
+    let late = r
+        .tick_lateness_us
+        .expect("monotonic clock measures lateness");
+    let dispatch = r.tick_dispatch_us.unwrap();
+    eprintln!(
+        "monotonic: {} ticks ({} flying, {} skipped); lateness {late}; dispatch {dispatch}; compute {}; tick->send {}; pose age {}; imu age {}; late robot results {}",
+        r.ticks,
+        r.flying_ticks,
+        r.skipped_ticks,
+        r.compute_time_us,
+        r.tick_to_send_us,
+        r.pose_age_us,
+        r.imu_age_us,
+        r.late_robot_results
+    );
+    assert!(r.flying_ticks >= 150, "{r:?}");
+    assert!(late.count >= r.ticks);
+    assert!(late.p50_us < 2_000, "median lateness {late}");
+}

@@ -1,0 +1,776 @@
+//! The shim's event loop: links, the frozen phase, the stepping loop (lockstep or
+//! realtime), the PX4 face's answers, and what is written at the end.
+
+use std::fs;
+use std::future::Future;
+use std::io::BufWriter;
+use std::sync::Arc;
+use std::sync::atomic::{AtomicU8, Ordering};
+use std::time::Duration;
+
+use anyhow::Context;
+use link::encode::{self, VehicleType};
+use link::mav::{MavHeader, MavMessage};
+use link::{
+    AttitudeSample, CommandResult, Endpoint, ImuSample, Inbound, Link, PoseSample, PositionSample,
+    Severity,
+};
+use scenario::controllers::Internals;
+use scenario::file::EventSpec;
+use scenario::{ControllerKind, Flight, Notice, Sample, ScenarioFile};
+use team::Team;
+use tokio::sync::mpsc;
+use tokio::task::JoinHandle;
+use tokio::time::{Instant, sleep, sleep_until};
+use tracing::{debug, info, warn};
+
+use crate::motors::{MotorCommands, MotorUpdate};
+use crate::streams::{DEFAULT_INTERVAL, Rate};
+use crate::vehicle::{self, Effect, Vehicle};
+use crate::{
+    CommandCounts, FROZEN_REPUBLISH, InjectedFailure, MOCAP_COMPONENT, MOCAP_SYSTEM, Mode,
+    MotorCounts, PX4_COMPONENT, PX4_SYSTEM, STREAM_TIMEOUT, SitlOptions, SitlReport, SitlRun,
+};
+
+const PX4: Endpoint = Endpoint::new(PX4_SYSTEM, PX4_COMPONENT);
+/// How often a wait re-checks the stream timeout when nothing arrives.
+const STREAM_CHECK: Duration = Duration::from_millis(20);
+const HEARTBEAT_PERIOD: Duration = Duration::from_secs(1);
+
+/// One MAVLink address: the PX4 face and the mocap bridge, each its own socket.
+struct Face {
+    px4: Arc<Link>,
+    mocap: Arc<Link>,
+    /// Motor commands have come in on this face: it is an offboard link. Lockstep sends
+    /// every step's state only to those; a ground-station face gets every
+    /// [`GCS_LOCKSTEP_DECIMATION`]-th step, as fast lockstep would flood it.
+    offboard: bool,
+}
+
+/// In lockstep, a face that has sent no motor command gets one step in this many (20 Hz
+/// of sim time).
+const GCS_LOCKSTEP_DECIMATION: u64 = 10;
+
+/// A received message and the face (address index) it came in on.
+struct Received {
+    face: usize,
+    header: MavHeader,
+    message: MavMessage,
+}
+
+fn stamp_us(t: f64) -> u64 {
+    (t * 1e6).round().max(0.0) as u64
+}
+
+/// The scenario as flown: without its failure/restore events when a ground station
+/// injects failures instead.
+fn flown_scenario(opts: &SitlOptions) -> anyhow::Result<ScenarioFile> {
+    let mut file = ScenarioFile::load(&opts.scenario)?;
+    if opts.skip_scenario_failures {
+        let before = file.scenario.events.len();
+        file.scenario
+            .events
+            .retain(|e| !matches!(e, EventSpec::Failure { .. } | EventSpec::Restore { .. }));
+        info!(
+            dropped = before - file.scenario.events.len(),
+            "scenario failure events skipped"
+        );
+    }
+    Ok(file)
+}
+
+pub(crate) async fn run(
+    opts: SitlOptions,
+    shutdown: impl Future<Output = ()>,
+) -> anyhow::Result<SitlRun> {
+    let file = flown_scenario(&opts)?;
+    let team_path = file.team_path();
+    let team = Team::load(&team_path)
+        .with_context(|| format!("team config {}", team_path.display()))?
+        .team;
+    if team.robots.iter().any(|r| r.kind.min_thrust > 0.0) {
+        warn!(
+            "a robot type has min_thrust > 0: a disarmed robot is commanded 0 N, which \
+             the plant clamps to min_thrust"
+        );
+    }
+    if opts.mavlink.is_empty() {
+        anyhow::bail!("no MAVLink address given");
+    }
+    let flight = Flight::new(&file, &team, opts.rk4_step)?;
+
+    let (tx, rx) = mpsc::unbounded_channel();
+    let mut faces = Vec::new();
+    let mut tasks: Vec<JoinHandle<()>> = Vec::new();
+    for (i, address) in opts.mavlink.iter().enumerate() {
+        let px4 = Arc::new(Link::connect(address, PX4_SYSTEM, PX4_COMPONENT).await?);
+        let mocap = Arc::new(Link::connect(address, MOCAP_SYSTEM, MOCAP_COMPONENT).await?);
+        // A udpin peer answers whichever socket sent to it last, so both faces listen.
+        for link in [px4.clone(), mocap.clone()] {
+            tasks.push(tokio::spawn(receive(i, link, tx.clone())));
+        }
+        info!(%address, "MAVLink link open (PX4 1/1, mocap 200/197)");
+        faces.push(Face {
+            px4,
+            mocap,
+            offboard: false,
+        });
+    }
+    let hb_state = Arc::new(AtomicU8::new(0));
+    tasks.push(tokio::spawn(heartbeats(
+        faces.iter().map(|f| f.px4.clone()).collect(),
+        hb_state.clone(),
+    )));
+
+    let now = Instant::now();
+    let motors = MotorCommands::new(&team, opts.output, team.initial_u0());
+    let mut shim = Shim {
+        streams: [
+            Rate::new(Some(DEFAULT_INTERVAL), now),
+            Rate::new(Some(DEFAULT_INTERVAL), now),
+            Rate::new(Some(DEFAULT_INTERVAL), now),
+            Rate::hz(opts.mocap_rate_hz, now),
+        ],
+        samples: Vec::with_capacity((file.scenario.duration / flight.period()) as usize + 2),
+        report: SitlReport {
+            mode: opts.mode,
+            steps: 0,
+            missed_steps: 0,
+            late_steps: 0,
+            flight_wall_time_s: 0.0,
+            flight_sim_time_s: 0.0,
+            steps_per_second: 0.0,
+            motor_messages: MotorCounts::default(),
+            commands: CommandCounts::default(),
+            undecodable_messages: 0,
+            skipped_frames: 0,
+            stream_losses: 0,
+            injected_failures: Vec::new(),
+            armed_at_s: None,
+            disarmed_at_s: None,
+            interrupted: false,
+        },
+        opts: &opts,
+        team: &team,
+        flight,
+        faces,
+        rx,
+        _tx: tx,
+        hb_state,
+        vehicle: Vehicle::default(),
+        motors,
+        last_motor: None,
+        flight_start: None,
+        waiting_for: None,
+        warned_stamp: false,
+    };
+    let interrupted = {
+        let fly = shim.fly();
+        tokio::select! {
+            r = fly => { r?; false }
+            _ = shutdown => true,
+        }
+    };
+    if interrupted {
+        info!("shutdown requested: ending the run");
+    }
+    shim.finish(interrupted, &file, tasks).await
+}
+
+/// Feeds one link's messages into the shim's queue.
+async fn receive(face: usize, link: Arc<Link>, tx: mpsc::UnboundedSender<Received>) {
+    loop {
+        match link.recv().await {
+            Ok((header, message)) => {
+                if tx
+                    .send(Received {
+                        face,
+                        header,
+                        message,
+                    })
+                    .is_err()
+                {
+                    return;
+                }
+            }
+            Err(link::LinkError::Closed) => {
+                warn!(face, "MAVLink peer closed the link");
+                return;
+            }
+            Err(e) => {
+                debug!(face, "MAVLink receive: {e}");
+                sleep(Duration::from_millis(10)).await;
+            }
+        }
+    }
+}
+
+const HB_ARMED: u8 = 1;
+const HB_OFFBOARD: u8 = 2;
+
+fn heartbeat(state: u8) -> MavMessage {
+    let main_mode = if state & HB_OFFBOARD != 0 {
+        link::PX4_MAIN_MODE_OFFBOARD
+    } else {
+        vehicle::MAIN_MODE_MANUAL
+    };
+    encode::heartbeat_px4(VehicleType::Generic, state & HB_ARMED != 0, main_mode)
+}
+
+/// HEARTBEAT at 1 Hz (wall clock) on every PX4 face.
+async fn heartbeats(links: Vec<Arc<Link>>, state: Arc<AtomicU8>) {
+    let mut tick = tokio::time::interval(HEARTBEAT_PERIOD);
+    loop {
+        tick.tick().await;
+        let msg = heartbeat(state.load(Ordering::Relaxed));
+        for l in &links {
+            if let Err(e) = l.send(&msg).await {
+                debug!("heartbeat: {e}");
+            }
+        }
+    }
+}
+
+struct Shim<'a> {
+    opts: &'a SitlOptions,
+    team: &'a Team,
+    flight: Flight<'a>,
+    faces: Vec<Face>,
+    rx: mpsc::UnboundedReceiver<Received>,
+    /// Keeps the queue open even if every receiving task ends.
+    _tx: mpsc::UnboundedSender<Received>,
+    hb_state: Arc<AtomicU8>,
+    vehicle: Vehicle,
+    motors: MotorCommands,
+    /// Wall time of the last motor message (stream liveness).
+    last_motor: Option<Instant>,
+    /// ATTITUDE_QUATERNION, HIGHRES_IMU, LOCAL_POSITION_NED, mocap ODOMETRY.
+    streams: [Rate; 4],
+    samples: Vec<Sample>,
+    report: SitlReport,
+    flight_start: Option<Instant>,
+    /// Lockstep: the stamp being waited for.
+    waiting_for: Option<u64>,
+    warned_stamp: bool,
+}
+
+impl Shim<'_> {
+    fn lockstep(&self) -> bool {
+        self.opts.mode == Mode::Lockstep
+    }
+
+    fn stream_live(&self, now: Instant) -> bool {
+        self.last_motor
+            .is_some_and(|t| now.saturating_duration_since(t) <= STREAM_TIMEOUT)
+    }
+
+    /// The frozen phase, then one control period at a time until the scenario is over.
+    async fn fly(&mut self) -> anyhow::Result<()> {
+        info!(
+            scenario = %self.flight_name(),
+            mode = ?self.opts.mode,
+            "plant frozen at t = 0 until armed in offboard"
+        );
+        let republish = if self.lockstep() {
+            FROZEN_REPUBLISH
+        } else {
+            Duration::from_secs_f64(self.flight.period())
+        };
+        let mut next = Instant::now();
+        // Each republication is followed by a full period of message handling, even when
+        // arming comes in meanwhile: step 0 (t = 0 again) then goes out no sooner than a
+        // regular republication would, so a daemon that rate-limits its answers to
+        // repeated stamps (the daemon answers them at most every 15 ms) answers it too.
+        while !self.vehicle.flying() {
+            self.publish().await;
+            next += republish;
+            let now = Instant::now();
+            if next <= now {
+                next = now + republish;
+            }
+            self.pump_until(next).await;
+        }
+        let start = Instant::now();
+        self.flight_start = Some(start);
+        // Step 0 waits for commands answering its own publication.
+        self.motors.clear_stamps();
+        let period = Duration::from_secs_f64(self.flight.period());
+        let mut next = start;
+        while !self.flight.finished() {
+            for notice in self.flight.begin_tick()? {
+                match notice {
+                    Notice::LatchU0 => info!(t = self.flight.time(), "scenario u0 latch time"),
+                    Notice::Failure(j, failed) => {
+                        info!(
+                            t = self.flight.time(),
+                            robot = self.team.robots[j].id,
+                            failed,
+                            "scenario failure event"
+                        );
+                        let text = format!(
+                            "scenario: robot {} {}",
+                            self.team.robots[j].id,
+                            if failed { "failed" } else { "restored" }
+                        );
+                        self.statustext(Severity::Warning, &text).await;
+                    }
+                }
+            }
+            self.check_stream(Instant::now()).await;
+            let t = self.flight.time();
+            let t_us = stamp_us(t);
+            let m = self.flight.measure();
+            let reference = self.flight.reference();
+            self.publish().await;
+            if self.lockstep() {
+                if self.vehicle.flying() {
+                    self.wait_for_step(t_us).await;
+                } else {
+                    self.drain().await;
+                }
+            } else {
+                next += period;
+                let now = Instant::now();
+                if now > next + period {
+                    self.report.late_steps += 1;
+                    next = now;
+                }
+                self.pump_until(next).await;
+            }
+            let thrusts = self.thrusts();
+            self.samples
+                .push(Sample::new(t, &m, &reference, &thrusts, Internals::None));
+            self.flight.advance(&thrusts);
+            self.report.steps += 1;
+        }
+        let end = match self.flight.crash() {
+            Some(c) => format!("crash at {:.3} s: {:?}", c.time, c.reason),
+            None => "scenario complete".to_string(),
+        };
+        info!("{end}");
+        self.statustext(Severity::Notice, &end).await;
+        Ok(())
+    }
+
+    fn flight_name(&self) -> String {
+        self.opts.scenario.display().to_string()
+    }
+
+    /// The thrust each robot is commanded this step [N]: 0 when not flying or failed (by
+    /// injection or by the scenario; the plant then forces it to 0 anyway), otherwise its
+    /// latest command through its thrust curve.
+    fn thrusts(&self) -> Vec<f64> {
+        let flying = self.vehicle.flying();
+        (0..self.team.robots.len())
+            .map(|j| {
+                if !flying || self.flight.plant().is_failed(j) {
+                    0.0
+                } else {
+                    self.motors.thrust(j)
+                }
+            })
+            .collect()
+    }
+
+    /// Lockstep: handle messages until every robot channel holds a command stamped
+    /// `t_us`, the vehicle stops flying, or the timeout (a missed step).
+    async fn wait_for_step(&mut self, t_us: u64) {
+        let deadline = Instant::now() + self.opts.lockstep_timeout;
+        self.waiting_for = Some(t_us);
+        loop {
+            if self.motors.complete(t_us) {
+                break;
+            }
+            if !self.vehicle.flying() {
+                // Disarmed or stream lost while waiting: this step's commands never came.
+                self.report.missed_steps += 1;
+                break;
+            }
+            tokio::select! {
+                biased;
+                msg = self.rx.recv() => if let Some(m) = msg { self.handle(m).await },
+                _ = sleep_until(deadline) => {
+                    self.report.missed_steps += 1;
+                    warn!(
+                        t_us,
+                        have = self.motors.count_at(t_us),
+                        of = self.motors.len(),
+                        "lockstep: step's commands did not all arrive in time, flying the last ones"
+                    );
+                    break;
+                }
+                _ = sleep(STREAM_CHECK) => {}
+            }
+            self.check_stream(Instant::now()).await;
+        }
+        self.waiting_for = None;
+    }
+
+    /// Handle messages until `deadline`.
+    async fn pump_until(&mut self, deadline: Instant) {
+        loop {
+            tokio::select! {
+                biased;
+                msg = self.rx.recv() => if let Some(m) = msg { self.handle(m).await },
+                _ = sleep_until(deadline) => break,
+            }
+            self.check_stream(Instant::now()).await;
+        }
+        self.check_stream(Instant::now()).await;
+    }
+
+    /// Handle whatever is queued, without waiting.
+    async fn drain(&mut self) {
+        while let Ok(m) = self.rx.try_recv() {
+            self.handle(m).await;
+        }
+    }
+
+    /// Stream loss while flying: PX4's offboard-loss failsafe (leave offboard, disarm).
+    async fn check_stream(&mut self, now: Instant) {
+        if self.vehicle.flying() && !self.stream_live(now) && self.vehicle.stream_lost() {
+            self.report.stream_losses += 1;
+            self.report.disarmed_at_s = Some(self.flight.time());
+            warn!(
+                t = self.flight.time(),
+                "motor command stream lost: disarmed, motors off"
+            );
+            self.state_changed().await;
+            self.statustext(
+                Severity::Critical,
+                "Offboard stream lost: disarmed, motors off",
+            )
+            .await;
+        }
+    }
+
+    /// State of this step (or the frozen t = 0 state) to every face. Lockstep: every
+    /// enabled stream, HIGHRES_IMU always and last. Realtime: the streams that are due.
+    async fn publish(&mut self) {
+        let t_us = stamp_us(self.flight.time());
+        let m = self.flight.measure();
+        let now = Instant::now();
+        let [att, imu, pos, mocap] = if self.lockstep() {
+            [
+                self.streams[0].enabled(),
+                true,
+                self.streams[2].enabled(),
+                self.streams[3].enabled(),
+            ]
+        } else {
+            let mut due = [false; 4];
+            for (d, s) in due.iter_mut().zip(self.streams.iter_mut()) {
+                *d = s.due(now);
+            }
+            due
+        };
+        let mut px4_msgs = Vec::with_capacity(2);
+        if att {
+            px4_msgs.push(encode::attitude_quaternion(&AttitudeSample {
+                time_us: t_us,
+                attitude: m.attitude,
+                body_rates: m.body_rates,
+            }));
+        }
+        if pos {
+            px4_msgs.push(encode::local_position_ned(&PositionSample {
+                time_us: t_us,
+                position: m.position,
+                velocity: m.velocity,
+            }));
+        }
+        let odometry = mocap.then(|| {
+            encode::odometry(&PoseSample {
+                time_us: t_us,
+                position: m.position,
+                velocity: m.velocity,
+                attitude: m.attitude,
+                body_rates: Some(m.body_rates),
+            })
+        });
+        let imu = imu.then(|| {
+            encode::highres_imu(&ImuSample {
+                time_us: t_us,
+                specific_force_body: m.specific_force,
+                gyro_body: m.body_rates,
+            })
+        });
+        let step = (self.flight.time() / self.flight.period()).round() as u64;
+        for face in &self.faces {
+            if self.lockstep() && !face.offboard && step % GCS_LOCKSTEP_DECIMATION != 0 {
+                continue;
+            }
+            for msg in &px4_msgs {
+                send(&face.px4, msg).await;
+            }
+            if let Some(msg) = &odometry {
+                send(&face.mocap, msg).await;
+            }
+            if let Some(msg) = &imu {
+                send(&face.px4, msg).await;
+            }
+        }
+    }
+
+    async fn statustext(&self, severity: Severity, text: &str) {
+        for msg in encode::statustext(severity, text) {
+            for face in &self.faces {
+                send(&face.px4, &msg).await;
+            }
+        }
+    }
+
+    /// Publish a changed armed flag / mode now (and in the 1 Hz heartbeat from now on).
+    async fn state_changed(&self) {
+        let mut bits = 0;
+        if self.vehicle.armed {
+            bits |= HB_ARMED;
+        }
+        if self.vehicle.offboard {
+            bits |= HB_OFFBOARD;
+        }
+        self.hb_state.store(bits, Ordering::Relaxed);
+        let msg = heartbeat(bits);
+        for face in &self.faces {
+            send(&face.px4, &msg).await;
+        }
+    }
+
+    async fn handle(&mut self, r: Received) {
+        let now = Instant::now();
+        let counts = &mut self.report.motor_messages;
+        let update = self.motors.apply(PX4, &r.message);
+        if !matches!(update, MotorUpdate::NotMotor) {
+            self.faces[r.face].offboard = true;
+        }
+        match update {
+            MotorUpdate::NotMotor => {}
+            MotorUpdate::NotForUs => {
+                counts.received += 1;
+                counts.not_for_us += 1;
+                return;
+            }
+            MotorUpdate::Ignored { stale } => {
+                counts.received += 1;
+                counts.ignored += 1;
+                counts.stale_channels += stale as u64;
+                self.last_motor = Some(now);
+                return;
+            }
+            MotorUpdate::Applied { stale, .. } => {
+                counts.received += 1;
+                counts.applied += 1;
+                counts.stale_channels += stale as u64;
+                self.last_motor = Some(now);
+                if let Some(want) = self.waiting_for {
+                    let got = motor_stamp(&r.message);
+                    if got != Some(want) && !self.warned_stamp {
+                        self.warned_stamp = true;
+                        warn!(
+                            ?got,
+                            want,
+                            "lockstep: motor command stamped with another time than the \
+                             step's HIGHRES_IMU (is the daemon running with --clock link?)"
+                        );
+                    }
+                }
+                return;
+            }
+        }
+        match link::decode(&r.header, &r.message) {
+            Ok(Inbound::Command(c)) => {
+                if !c.is_for(PX4) {
+                    self.report.commands.not_for_us += 1;
+                    return;
+                }
+                let live = self.stream_live(now);
+                let (result, effect) = self.vehicle.command(c.body, live, self.team);
+                debug!(command = ?c.body, ?result, from = ?c.from, "COMMAND_LONG");
+                self.answer(r.face, c.from, c.body.id(), result).await;
+                self.apply(effect).await;
+            }
+            Ok(_) => {}
+            Err(e) => {
+                self.report.undecodable_messages += 1;
+                debug!(
+                    "undecodable message from {}/{}: {e}",
+                    r.header.system_id, r.header.component_id
+                );
+                if let MavMessage::COMMAND_LONG(d) = &r.message {
+                    let target = Endpoint::new(d.target_system, d.target_component);
+                    let for_us = (target.system == 0 || target.system == PX4.system)
+                        && (target.component == 0 || target.component == PX4.component);
+                    if for_us {
+                        let from = Endpoint::new(r.header.system_id, r.header.component_id);
+                        self.answer(r.face, from, d.command as u16, CommandResult::Denied)
+                            .await;
+                    }
+                }
+            }
+        }
+    }
+
+    async fn answer(&mut self, face: usize, to: Endpoint, command: u16, result: CommandResult) {
+        let c = &mut self.report.commands;
+        c.received += 1;
+        match result {
+            CommandResult::Accepted => c.accepted += 1,
+            CommandResult::Denied => c.denied += 1,
+            _ => c.unsupported += 1,
+        }
+        match encode::command_ack(to, command, result) {
+            Ok(ack) => send(&self.faces[face].px4, &ack).await,
+            Err(e) => debug!("no COMMAND_ACK for {command}: {e}"),
+        }
+    }
+
+    async fn apply(&mut self, effect: Effect) {
+        let t = self.flight.time();
+        match effect {
+            Effect::None => {}
+            Effect::Offboard => {
+                info!(t, "offboard");
+                self.state_changed().await;
+                self.statustext(Severity::Info, "Offboard mode").await;
+            }
+            Effect::Armed => {
+                info!(t, "armed");
+                self.report.armed_at_s.get_or_insert(t);
+                self.state_changed().await;
+                self.statustext(Severity::Info, "Armed").await;
+            }
+            Effect::Disarmed => {
+                info!(t, "disarmed");
+                self.report.disarmed_at_s = Some(t);
+                self.state_changed().await;
+                self.statustext(Severity::Info, "Disarmed: motors off")
+                    .await;
+            }
+            Effect::Failure { robots, off } => {
+                for j in robots {
+                    let event = if off {
+                        sim::Event::FailRobot(j)
+                    } else {
+                        sim::Event::RestoreRobot(j)
+                    };
+                    if let Err(e) = self.flight.apply(&event) {
+                        warn!(t, "failure injection not applied: {e}");
+                        continue;
+                    }
+                    let robot = self.team.robots[j].id;
+                    info!(t, robot, off, "failure injection");
+                    self.report.injected_failures.push(InjectedFailure {
+                        time_s: t,
+                        robot,
+                        off,
+                    });
+                    let text = format!("robot {robot} motor {}", if off { "off" } else { "ok" });
+                    self.statustext(Severity::Warning, &text).await;
+                }
+            }
+            Effect::Interval {
+                message_id,
+                interval,
+            } => {
+                let k = match message_id {
+                    vehicle::ATTITUDE_QUATERNION => 0,
+                    vehicle::HIGHRES_IMU => 1,
+                    _ => 2,
+                };
+                self.streams[k].set(interval, Instant::now());
+                debug!(message_id, ?interval, "stream interval");
+            }
+        }
+    }
+
+    /// Report, files, and the summary.
+    async fn finish(
+        mut self,
+        interrupted: bool,
+        file: &ScenarioFile,
+        tasks: Vec<JoinHandle<()>>,
+    ) -> anyhow::Result<SitlRun> {
+        for t in &tasks {
+            t.abort();
+        }
+        // The summary's windows follow the scenario as written (a ground station flying
+        // with --skip-scenario-failures injects its failures at their times) plus any
+        // failure injected over MAVLink, at the time it took effect.
+        let mut flown = ScenarioFile::load(&self.opts.scenario).unwrap_or_else(|_| file.clone());
+        for f in self.report.injected_failures.iter().filter(|f| f.off) {
+            flown.scenario.events.push(EventSpec::Failure {
+                time: f.time_s,
+                robot: f.robot,
+            });
+        }
+        let summary = scenario::summary::summarize(
+            &flown,
+            self.team,
+            ControllerKind::default(),
+            &self.samples,
+            self.flight.crash(),
+        );
+        let wall = self.flight_start.map_or(0.0, |s| s.elapsed().as_secs_f64());
+        let r = &mut self.report;
+        r.interrupted = interrupted;
+        r.flight_wall_time_s = wall;
+        r.flight_sim_time_s = self.samples.last().map_or(0.0, |s| s.t);
+        r.steps_per_second = if wall > 0.0 {
+            r.steps as f64 / wall
+        } else {
+            0.0
+        };
+        r.skipped_frames = self
+            .faces
+            .iter()
+            .map(|f| f.px4.skipped() + f.mocap.skipped())
+            .sum();
+        info!(
+            steps = r.steps,
+            missed = r.missed_steps,
+            steps_per_second = r.steps_per_second.round(),
+            survived = summary.survived,
+            "run over"
+        );
+        if let Some(dir) = &self.opts.out {
+            fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
+            let write = |name: &str, text: String| {
+                let path = dir.join(name);
+                fs::write(&path, text).with_context(|| format!("writing {}", path.display()))
+            };
+            write(
+                "summary.json",
+                serde_json::to_string_pretty(&summary)? + "\n",
+            )?;
+            write(
+                "sitl_report.json",
+                serde_json::to_string_pretty(&self.report)? + "\n",
+            )?;
+            let path = dir.join("timeseries.csv");
+            let csv =
+                fs::File::create(&path).with_context(|| format!("writing {}", path.display()))?;
+            scenario::summary::write_timeseries(BufWriter::new(csv), self.team, &self.samples)
+                .with_context(|| format!("writing {}", path.display()))?;
+            info!(dir = %dir.display(), "summary.json, timeseries.csv, sitl_report.json written");
+        }
+        Ok(SitlRun {
+            summary,
+            report: self.report,
+            samples: self.samples,
+        })
+    }
+}
+
+fn motor_stamp(msg: &MavMessage) -> Option<u64> {
+    match msg {
+        MavMessage::HIL_ACTUATOR_CONTROLS(d) => Some(d.time_usec),
+        MavMessage::SET_ACTUATOR_CONTROL_TARGET(d) => Some(d.time_usec),
+        _ => None,
+    }
+}
+
+async fn send(link: &Link, msg: &MavMessage) {
+    if let Err(e) = link.send(msg).await {
+        debug!("MAVLink send: {e}");
+    }
+}

@@ -1,0 +1,248 @@
+//! `scratchteam demo [--out DIR]`: the whole system on one machine. Starts the SITL shim
+//! and the daemon(s) as separate processes talking MAVLink over UDP on 127.0.0.1, flies the
+//! scenario (the L-shape of the paper by default) as a ground station would — arm, u0
+//! latch, references, the failure injected over MAVLink — and reports where the summary,
+//! time series, logs and figures are.
+
+use std::net::UdpSocket;
+use std::path::{Path, PathBuf};
+use std::process::{Child, Command, ExitCode, Stdio};
+use std::time::{Duration, Instant};
+
+use anyhow::{Context, bail};
+use scenario::ScenarioFile;
+
+#[derive(clap::Args)]
+pub struct Args {
+    /// Scenario to fly.
+    #[arg(long, default_value = "sitl/scenarios/l_shape_fluctuation.toml")]
+    pub scenario: PathBuf,
+    /// Output directory.
+    #[arg(long, default_value = "out/demo")]
+    pub out: PathBuf,
+    /// Number of daemons sharing the team's robots (1 or 2).
+    #[arg(long, default_value_t = 1, value_parser = clap::value_parser!(u8).range(1..=2))]
+    pub daemons: u8,
+    /// Wall-clock SITL instead of lockstep.
+    #[arg(long)]
+    pub realtime: bool,
+}
+
+fn free_udp_port() -> anyhow::Result<u16> {
+    Ok(UdpSocket::bind("127.0.0.1:0")?.local_addr()?.port())
+}
+
+struct Processes(Vec<(String, Child)>);
+
+impl Processes {
+    /// Asks every process to stop (SIGINT, as a user's Ctrl-C) and waits for it.
+    fn stop(&mut self) {
+        for (_, child) in &mut self.0 {
+            if let Ok(None) = child.try_wait() {
+                // SAFETY: plain kill(2) on a child we spawned and have not reaped.
+                unsafe {
+                    libc::kill(child.id() as i32, libc::SIGINT);
+                }
+            }
+        }
+        let deadline = Instant::now() + Duration::from_secs(10);
+        for (_, child) in &mut self.0 {
+            while matches!(child.try_wait(), Ok(None)) && Instant::now() < deadline {
+                std::thread::sleep(Duration::from_millis(20));
+            }
+            let _ = child.kill();
+            let _ = child.wait();
+        }
+    }
+}
+
+impl Drop for Processes {
+    fn drop(&mut self) {
+        self.stop();
+    }
+}
+
+fn spawn(name: &str, args: &[String], log: &Path) -> anyhow::Result<(String, Child)> {
+    let exe = std::env::current_exe().context("finding the scratchteam binary")?;
+    let file = std::fs::File::create(log).with_context(|| format!("creating {}", log.display()))?;
+    let child = Command::new(exe)
+        .args(args)
+        .stdout(file.try_clone()?)
+        .stderr(file)
+        .stdin(Stdio::null())
+        .spawn()
+        .with_context(|| format!("starting {name}"))?;
+    Ok((name.to_string(), child))
+}
+
+pub fn run(args: &Args) -> anyhow::Result<ExitCode> {
+    let file = ScenarioFile::load(&args.scenario)?;
+    let team = team::Team::load(file.team_path())?.team;
+    std::fs::create_dir_all(&args.out)
+        .with_context(|| format!("creating {}", args.out.display()))?;
+    let out = args.out.canonicalize()?;
+    let n = usize::from(args.daemons);
+
+    let gcs_port = free_udp_port()?;
+    let offboard: Vec<u16> = (0..n).map(|_| free_udp_port()).collect::<Result<_, _>>()?;
+    let daemon_gcs: Vec<u16> = (0..n).map(|_| free_udp_port()).collect::<Result<_, _>>()?;
+    let ids: Vec<u32> = team.robots.iter().map(|r| r.id).collect();
+    let share = ids.len().div_ceil(n);
+
+    let mut procs = Processes(Vec::new());
+    for k in 0..n {
+        let hosted: Vec<String> = ids
+            .iter()
+            .skip(k * share)
+            .take(share)
+            .map(u32::to_string)
+            .collect();
+        let mut a: Vec<String> = vec![
+            "fly".into(),
+            "--config".into(),
+            file.team_path().display().to_string(),
+            "--gains".into(),
+            file.gains_path().display().to_string(),
+            "--mavlink".into(),
+            format!("udpin:127.0.0.1:{}", offboard[k]),
+            "--mavlink".into(),
+            format!("udpin:127.0.0.1:{}", daemon_gcs[k]),
+            "--clock".into(),
+            if args.realtime { "monotonic" } else { "link" }.into(),
+            "--summary".into(),
+            out.join(format!("daemon{k}.json")).display().to_string(),
+        ];
+        if n > 1 {
+            a.extend(["--robots".into(), hosted.join(",")]);
+        }
+        procs.0.push(spawn(
+            &format!("daemon {k}"),
+            &a,
+            &out.join(format!("daemon{k}.log")),
+        )?);
+    }
+    // The daemons bind their ports before the shim starts sending.
+    std::thread::sleep(Duration::from_millis(300));
+    let mut a: Vec<String> = vec![
+        "sitl".into(),
+        "--scenario".into(),
+        args.scenario.display().to_string(),
+        if args.realtime {
+            "--realtime"
+        } else {
+            "--lockstep"
+        }
+        .into(),
+        "--skip-scenario-failures".into(),
+        "--out".into(),
+        out.join("sitl").display().to_string(),
+    ];
+    for p in offboard.iter().chain(std::iter::once(&gcs_port)) {
+        a.extend(["--mavlink".into(), format!("udpout:127.0.0.1:{p}")]);
+    }
+    procs.0.push(spawn("sitl", &a, &out.join("sitl.log"))?);
+
+    let started = Instant::now();
+    let runtime = tokio::runtime::Builder::new_current_thread()
+        .enable_all()
+        .build()?;
+    let log = runtime.block_on(async {
+        let shim = link::Link::connect(
+            &format!("udpin:127.0.0.1:{gcs_port}"),
+            crate::gcs::GCS.system,
+            crate::gcs::GCS.component,
+        )
+        .await?;
+        let mut daemons = Vec::new();
+        for p in &daemon_gcs {
+            daemons.push(
+                link::Link::connect(
+                    &format!("udpout:127.0.0.1:{p}"),
+                    crate::gcs::GCS.system,
+                    crate::gcs::GCS.component,
+                )
+                .await?,
+            );
+        }
+        crate::gcs::fly(&file, shim, daemons).await
+    });
+    let log = match log {
+        Ok(log) => log,
+        Err(e) => {
+            procs.stop();
+            bail!("{e:#} (see the logs in {})", out.display());
+        }
+    };
+    // The shim ends the flight at the scenario's duration and exits.
+    let shim_exit = {
+        let (_, shim) = procs.0.last_mut().expect("the shim was started");
+        let deadline = Instant::now() + Duration::from_secs(600);
+        loop {
+            if let Some(status) = shim.try_wait()? {
+                break Some(status);
+            }
+            if Instant::now() > deadline {
+                break None;
+            }
+            std::thread::sleep(Duration::from_millis(50));
+        }
+    };
+    procs.stop();
+    let wall = started.elapsed().as_secs_f64();
+    match shim_exit {
+        Some(s) if s.success() => {}
+        other => bail!(
+            "the SITL shim did not finish cleanly ({other:?}); see {}",
+            out.join("sitl.log").display()
+        ),
+    }
+
+    std::fs::write(
+        out.join("gcs.json"),
+        serde_json::to_string_pretty(&log)? + "\n",
+    )?;
+    let summary_path = out.join("sitl").join("summary.json");
+    let summary: serde_json::Value = serde_json::from_str(
+        &std::fs::read_to_string(&summary_path)
+            .with_context(|| format!("reading {}", summary_path.display()))?,
+    )?;
+    let series = plot::TimeSeries::read_csv(&out.join("sitl").join("timeseries.csv"))?;
+    let figures = plot::plot_all(
+        &series,
+        &format!("{} over MAVLink", file.scenario.name),
+        &out,
+    )?;
+    std::fs::copy(&summary_path, out.join("summary.json"))?;
+
+    println!(
+        "{}: {} in {:.1} s of wall time ({} daemon{}, {})",
+        file.scenario.name,
+        if summary["survived"].as_bool() == Some(true) {
+            "survived"
+        } else {
+            "CRASHED"
+        },
+        wall,
+        n,
+        if n == 1 { "" } else { "s" },
+        if args.realtime {
+            "real time"
+        } else {
+            "lockstep"
+        }
+    );
+    for (t, what, result) in &log.actions {
+        println!("  {t:7.2} s  {what}: {result}");
+    }
+    println!("{}", serde_json::to_string_pretty(&summary)?);
+    println!("summary:     {}", out.join("summary.json").display());
+    println!(
+        "time series: {}",
+        out.join("sitl").join("timeseries.csv").display()
+    );
+    println!("logs:        {}", out.display());
+    for f in figures {
+        println!("figure:      {}", f.display());
+    }
+    Ok(ExitCode::SUCCESS)
+}

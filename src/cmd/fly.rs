@@ -1,0 +1,69 @@
+//! `scratchteam fly --config C --gains G [--mavlink CONN]... [--robots 1,2,5] [--clock link]`:
+//! the offboard daemon (crate `daemon`, docs/daemon.md) on the companion computer.
+
+use std::path::PathBuf;
+use std::process::ExitCode;
+
+use crate::cmd::output::OutputArg;
+
+#[derive(clap::Args)]
+pub struct Args {
+    /// Team config (TOML).
+    #[arg(long)]
+    config: PathBuf,
+    /// Gain file; it must verify against the config or the daemon refuses to start.
+    #[arg(long)]
+    gains: PathBuf,
+    /// MAVLink address (rust-mavlink syntax), repeatable; default udpin:0.0.0.0:14540.
+    #[arg(long)]
+    mavlink: Vec<String>,
+    /// Robot ids this daemon hosts (default: all), e.g. `--robots 1,2,5`.
+    #[arg(long, value_delimiter = ',')]
+    robots: Option<Vec<u32>>,
+    /// Tick source: the monotonic clock (real flight) or the SITL shim's lockstep stamps.
+    #[arg(long, value_enum, default_value = "monotonic")]
+    clock: ClockArg,
+    /// Motor message to send.
+    #[arg(long, value_enum, default_value = "actuator-control")]
+    output: OutputArg,
+    /// The vehicle's MAVLink system id.
+    #[arg(long, default_value_t = 1)]
+    system_id: u8,
+    /// System id of the mocap bridge whose ODOMETRY is used.
+    #[arg(long, default_value_t = 200)]
+    mocap_system: u8,
+    /// Write the run's measurements (tick lateness, latencies, counters) as JSON here.
+    #[arg(long)]
+    summary: Option<PathBuf>,
+}
+
+#[derive(Clone, Copy, clap::ValueEnum)]
+enum ClockArg {
+    Monotonic,
+    Link,
+}
+
+pub fn run(args: &Args) -> anyhow::Result<ExitCode> {
+    crate::logging::init();
+    let mut opts = daemon::FlyOptions::new(&args.config, &args.gains);
+    if !args.mavlink.is_empty() {
+        opts.mavlink = args.mavlink.clone();
+    }
+    opts.robots = args.robots.clone();
+    opts.clock = match args.clock {
+        ClockArg::Monotonic => daemon::Clock::Monotonic,
+        ClockArg::Link => daemon::Clock::Link,
+    };
+    opts.output = args.output.into();
+    opts.system_id = args.system_id;
+    opts.mocap_system = args.mocap_system;
+    opts.summary = args.summary.clone();
+    let runtime = tokio::runtime::Builder::new_multi_thread()
+        .worker_threads(2)
+        .thread_name("scratchteam-fly")
+        .enable_all()
+        .build()?;
+    let report = runtime.block_on(daemon::fly(opts, crate::shutdown::signal()))?;
+    println!("{}", serde_json::to_string_pretty(&report)?);
+    Ok(ExitCode::SUCCESS)
+}

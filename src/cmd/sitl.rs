@@ -1,0 +1,69 @@
+//! `scratchteam sitl --scenario S [--mavlink CONN]... [--lockstep|--realtime] [--out DIR]`:
+//! the SITL shim (crate `sitl`): the team plant behind a PX4-like MAVLink face and a mocap
+//! bridge (docs/sitl.md).
+
+use std::path::PathBuf;
+use std::process::ExitCode;
+use std::time::Duration;
+
+use crate::cmd::output::OutputArg;
+
+#[derive(clap::Args)]
+pub struct Args {
+    /// Scenario file (sitl/scenarios/*.toml).
+    #[arg(long)]
+    scenario: PathBuf,
+    /// MAVLink address (rust-mavlink syntax), repeatable; default udpout:127.0.0.1:14540
+    /// (offboard side) and udpout:127.0.0.1:14550 (ground stations).
+    #[arg(long)]
+    mavlink: Vec<String>,
+    /// Advance one control period per set of motor commands (fast, repeatable).
+    #[arg(long, conflicts_with = "realtime")]
+    lockstep: bool,
+    /// Advance in wall-clock time.
+    #[arg(long)]
+    realtime: bool,
+    /// Motor message the daemon sends.
+    #[arg(long, value_enum, default_value = "actuator-control")]
+    output: OutputArg,
+    /// Mocap ODOMETRY rate in real time [Hz].
+    #[arg(long, default_value_t = 200.0)]
+    mocap_rate: f64,
+    /// Leave the scenario's failures out: a ground station injects them over MAVLink.
+    #[arg(long)]
+    skip_scenario_failures: bool,
+    /// Lockstep: seconds to wait for a step's commands before flying the last ones.
+    #[arg(long, default_value_t = 2.0)]
+    lockstep_timeout: f64,
+    /// Where to write summary.json, timeseries.csv and sitl_report.json.
+    #[arg(long)]
+    out: Option<PathBuf>,
+    /// RK4 step of the plant [s].
+    #[arg(long, default_value_t = sim::DEFAULT_STEP)]
+    rk4_step: f64,
+}
+
+pub fn run(args: &Args) -> anyhow::Result<ExitCode> {
+    crate::logging::init();
+    let mut opts = sitl::SitlOptions::new(args.scenario.clone());
+    if !args.mavlink.is_empty() {
+        opts.mavlink = args.mavlink.clone();
+    }
+    opts.mode = if args.realtime {
+        sitl::Mode::Realtime
+    } else {
+        sitl::Mode::Lockstep
+    };
+    opts.output = args.output.into();
+    opts.mocap_rate_hz = args.mocap_rate;
+    opts.skip_scenario_failures = args.skip_scenario_failures;
+    opts.lockstep_timeout = Duration::from_secs_f64(args.lockstep_timeout);
+    opts.out = args.out.clone();
+    opts.rk4_step = args.rk4_step;
+    let runtime = tokio::runtime::Builder::new_multi_thread()
+        .enable_all()
+        .build()?;
+    let summary = runtime.block_on(sitl::run(opts, crate::shutdown::signal()))?;
+    println!("{}", serde_json::to_string_pretty(&summary)?);
+    Ok(ExitCode::SUCCESS)
+}

@@ -1,0 +1,251 @@
+//! A scripted ground station: follows the SITL shim's sim time on its ground-station
+//! stream and sends the scenario's operator actions to the daemon(s) at their times —
+//! arm, the u0 latch (MAV_CMD_USER_1), the references (SET_POSITION_TARGET_LOCAL_NED) and
+//! the failure injections (MAV_CMD_INJECT_FAILURE) — checking every COMMAND_ACK.
+//! `scratchteam demo` and the end-to-end tests fly with it.
+
+use std::sync::Arc;
+use std::time::Duration;
+
+use anyhow::{Context, bail};
+use link::{Command, CommandResult, Endpoint, Inbound, Link, ReferenceCmd};
+use nalgebra::Vector3;
+use scenario::ScenarioFile;
+use scenario::file::EventSpec;
+use tokio::sync::mpsc;
+
+/// The ground station's identity (system 255, component 190: MISSIONPLANNER).
+pub const GCS: Endpoint = Endpoint {
+    system: 255,
+    component: 190,
+};
+
+/// What the ground station did, for the demo's report and the tests.
+#[derive(Debug, Clone, Default, serde::Serialize)]
+pub struct GcsLog {
+    /// (sim time [s], action, result) per action.
+    pub actions: Vec<(f64, String, String)>,
+}
+
+/// One operator action at a sim time.
+#[derive(Debug, Clone)]
+enum Action {
+    LatchU0,
+    Reference(ReferenceCmd),
+    Failure { robot: u32, off: bool },
+}
+
+fn schedule(file: &ScenarioFile) -> Vec<(f64, Action)> {
+    let s = &file.scenario;
+    let mut out: Vec<(f64, Action)> = Vec::new();
+    if let Some(t) = s.u0_latch_time {
+        out.push((t, Action::LatchU0));
+    }
+    for r in s.references.iter().skip(1) {
+        out.push((
+            r.time,
+            Action::Reference(ReferenceCmd {
+                position: Vector3::from(r.position),
+                yaw: Some(r.yaw),
+            }),
+        ));
+    }
+    for e in &s.events {
+        match e {
+            EventSpec::Failure { time, robot } => out.push((
+                *time,
+                Action::Failure {
+                    robot: *robot,
+                    off: true,
+                },
+            )),
+            EventSpec::Restore { time, robot } => out.push((
+                *time,
+                Action::Failure {
+                    robot: *robot,
+                    off: false,
+                },
+            )),
+            _ => {}
+        }
+    }
+    out.sort_by(|a, b| a.0.total_cmp(&b.0));
+    out
+}
+
+/// A daemon as the ground station sees it: its link, and the COMMAND_ACKs a background
+/// task drains from it (the daemon's telemetry would otherwise fill the socket's buffer
+/// between commands and an ACK arriving then would be dropped).
+struct Daemon {
+    link: Arc<Link>,
+    acks: mpsc::UnboundedReceiver<link::CommandAck>,
+}
+
+/// Flies the scenario's operator script: `shim` receives the shim's ground-station
+/// stream (for sim time), `daemons` reach each daemon (target system 1, component 191).
+pub async fn fly(file: &ScenarioFile, shim: Link, daemons: Vec<Link>) -> anyhow::Result<GcsLog> {
+    // Follow the shim's clock continuously, so that the time an action waits for is the
+    // newest step's, not that of a backlog of queued messages.
+    let (clock, mut sim) = tokio::sync::watch::channel(-1.0_f64);
+    let mut tasks = vec![tokio::spawn(async move {
+        while let Ok(t) = sim_time(&shim).await {
+            if clock.send(t).is_err() {
+                break;
+            }
+        }
+    })];
+    let mut handles = Vec::new();
+    for d in daemons {
+        let link = Arc::new(d);
+        let (tx, acks) = mpsc::unbounded_channel();
+        let rx = link.clone();
+        tasks.push(tokio::spawn(async move {
+            while let Ok((header, m)) = rx.recv().await {
+                if let Ok(Inbound::CommandAck(ack)) = link::decode::decode(&header, &m) {
+                    if tx.send(ack.body).is_err() {
+                        break;
+                    }
+                }
+            }
+        }));
+        handles.push(Daemon { link, acks });
+    }
+    let result = script(file, &mut sim, &mut handles).await;
+    for t in tasks {
+        t.abort();
+    }
+    result
+}
+
+async fn script(
+    file: &ScenarioFile,
+    sim: &mut tokio::sync::watch::Receiver<f64>,
+    daemons: &mut [Daemon],
+) -> anyhow::Result<GcsLog> {
+    let mut log = GcsLog::default();
+    let target = Endpoint {
+        system: 1,
+        component: link::MAV_COMP_ID_ONBOARD_COMPUTER,
+    };
+    // Arm every daemon: each runs the offboard handshake with the PX4 face of the shim,
+    // which it can only do once it has heard PX4's (1 Hz) heartbeat: retry for a while.
+    wait_until(sim, 0.0).await?;
+    for (k, d) in daemons.iter_mut().enumerate() {
+        let mut result = None;
+        for _ in 0..10 {
+            result = command(d, target, Command::Arm(true), true).await?;
+            if result == Some(CommandResult::Accepted) {
+                break;
+            }
+            tokio::time::sleep(Duration::from_millis(500)).await;
+        }
+        if result != Some(CommandResult::Accepted) {
+            bail!("daemon {k} refused to arm: {result:?}");
+        }
+        log.actions
+            .push((0.0, format!("arm daemon {k}"), "ACCEPTED".into()));
+    }
+    for (time, action) in schedule(file) {
+        let now = wait_until(sim, time).await?;
+        match action {
+            Action::LatchU0 => {
+                for d in daemons.iter_mut() {
+                    let r = command(d, target, Command::LatchU0, true).await?;
+                    log.actions.push((now, "latch u0".into(), result_name(r)));
+                }
+            }
+            Action::Reference(r) => {
+                let msg = link::encode::set_position_target(target, (now * 1e6) as u64, &r);
+                for d in daemons.iter() {
+                    d.link.send(&msg).await.context("sending the reference")?;
+                }
+                log.actions.push((
+                    now,
+                    format!("reference {:?}", r.position.as_slice()),
+                    "sent".into(),
+                ));
+            }
+            Action::Failure { robot, off } => {
+                // Only the daemon hosting the robot answers.
+                let mut answered = None;
+                for d in daemons.iter_mut() {
+                    let cmd = Command::InjectFailure {
+                        instance: robot,
+                        off,
+                    };
+                    if let Some(r) = command(d, target, cmd, false).await? {
+                        answered = Some(r);
+                    }
+                }
+                let what = format!("robot {robot} {}", if off { "off" } else { "ok" });
+                match answered {
+                    Some(CommandResult::Accepted) => {
+                        log.actions.push((now, what, "ACCEPTED".into()))
+                    }
+                    other => bail!("failure injection {what} at {now:.2} s: {other:?}"),
+                }
+            }
+        }
+    }
+    Ok(log)
+}
+
+/// Sends a COMMAND_LONG and waits for its ACK (resending twice); `None` when no ACK came
+/// and `must_answer` is false (the daemon does not host that robot).
+async fn command(
+    d: &mut Daemon,
+    target: Endpoint,
+    cmd: Command,
+    must_answer: bool,
+) -> anyhow::Result<Option<CommandResult>> {
+    let msg = link::encode::command_long(target, cmd)?;
+    while d.acks.try_recv().is_ok() {} // answers to earlier commands
+    let wait = Duration::from_millis(if must_answer { 2000 } else { 300 });
+    for _ in 0..3 {
+        d.link.send(&msg).await.context("sending a command")?;
+        let deadline = tokio::time::Instant::now() + wait;
+        while let Ok(Some(ack)) = tokio::time::timeout_at(deadline, d.acks.recv()).await {
+            if ack.command == cmd.id() {
+                return Ok(Some(ack.result));
+            }
+        }
+        if !must_answer {
+            return Ok(None);
+        }
+    }
+    bail!("no COMMAND_ACK for {cmd:?}")
+}
+
+/// Waits until the shim's clock reaches `t` [s]; returns the time seen.
+async fn wait_until(sim: &mut tokio::sync::watch::Receiver<f64>, t: f64) -> anyhow::Result<f64> {
+    loop {
+        let now = *sim.borrow_and_update();
+        if now >= t {
+            return Ok(now);
+        }
+        tokio::time::timeout(Duration::from_secs(10), sim.changed())
+            .await
+            .context("the SITL shim's stream stopped")?
+            .context("the SITL shim's stream ended")?;
+    }
+}
+
+fn result_name(r: Option<CommandResult>) -> String {
+    match r {
+        Some(CommandResult::Accepted) => "ACCEPTED".into(),
+        Some(other) => format!("{other:?}"),
+        None => "no answer".into(),
+    }
+}
+
+/// The shim's sim time from its next HIGHRES_IMU [s].
+async fn sim_time(shim: &Link) -> anyhow::Result<f64> {
+    loop {
+        let (header, m) = tokio::time::timeout(Duration::from_secs(10), shim.recv())
+            .await
+            .context("the SITL shim's stream stopped")??;
+        if let Ok(Inbound::Imu(imu)) = link::decode::decode(&header, &m) {
+            return Ok(imu.time_us as f64 * 1e-6);
+        }
+    }
+}

@@ -40,6 +40,10 @@ enum Command {
     Fly(cmd::fly::Args),
     /// Fly the L-shape scenario end to end: the SITL shim and the daemon as two processes.
     Demo(cmd::demo::Args),
+    /// Inject (or clear) a robot failure through the daemon: MAV_CMD_INJECT_FAILURE.
+    Inject(cmd::inject::Args),
+    /// Live view of the team from the daemon's ground-station link.
+    Status(cmd::status::Args),
 }
 
 fn main() -> ExitCode {
@@ -54,6 +58,8 @@ fn main() -> ExitCode {
         Command::Sitl(args) => cmd::sitl::run(&args),
         Command::Fly(args) => cmd::fly::run(&args),
         Command::Demo(args) => cmd::demo::run(&args),
+        Command::Inject(args) => cmd::inject::run(&args),
+        Command::Status(args) => cmd::status::run(&args),
     };
     match result {
         Ok(code) => code,

@@ -201,7 +201,42 @@ pub fn decode(header: &MavHeader, msg: &MavMessage) -> Result<Inbound, DecodeErr
                 result: CommandResult::from_raw(d.result as u8),
             },
         })),
+        MavMessage::NAMED_VALUE_FLOAT(d) => {
+            let value = f64::from(d.value);
+            if !value.is_finite() {
+                return Err(DecodeError::NonFinite {
+                    message: "NAMED_VALUE_FLOAT",
+                    field: "value",
+                    value,
+                });
+            }
+            Ok(Inbound::Telemetry(Telemetry {
+                from,
+                time_ms: d.time_boot_ms,
+                name: ShortText::from_bytes(&d.name.into()),
+                value,
+            }))
+        }
+        MavMessage::STATUSTEXT(d) => Ok(Inbound::Status(StatusText {
+            from,
+            severity: severity(d.severity),
+            text: ShortText::from_bytes(&d.text.into()),
+        })),
         other => Ok(Inbound::Ignored(mavlink::Message::message_id(other))),
+    }
+}
+
+fn severity(s: mav::MavSeverity) -> Severity {
+    use mav::MavSeverity as S;
+    match s {
+        S::MAV_SEVERITY_EMERGENCY => Severity::Emergency,
+        S::MAV_SEVERITY_ALERT => Severity::Alert,
+        S::MAV_SEVERITY_CRITICAL => Severity::Critical,
+        S::MAV_SEVERITY_ERROR => Severity::Error,
+        S::MAV_SEVERITY_WARNING => Severity::Warning,
+        S::MAV_SEVERITY_NOTICE => Severity::Notice,
+        S::MAV_SEVERITY_INFO => Severity::Info,
+        S::MAV_SEVERITY_DEBUG => Severity::Debug,
     }
 }
 

@@ -91,6 +91,18 @@ pub fn heartbeat_onboard() -> MavMessage {
     })
 }
 
+/// The HEARTBEAT of a ground station (MAV_TYPE_GCS), as QGC and MAVProxy send it.
+pub fn heartbeat_gcs() -> MavMessage {
+    MavMessage::HEARTBEAT(mav::HEARTBEAT_DATA {
+        custom_mode: 0,
+        mavtype: mav::MavType::MAV_TYPE_GCS,
+        autopilot: mav::MavAutopilot::MAV_AUTOPILOT_INVALID,
+        base_mode: mav::MavModeFlag::empty(),
+        system_status: mav::MavState::MAV_STATE_ACTIVE,
+        mavlink_version: 3,
+    })
+}
+
 /// Vehicle type announced by the PX4-like heartbeat.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum VehicleType {

@@ -298,6 +298,56 @@ pub enum Inbound {
     Command(Addressed<Command>),
     /// COMMAND_ACK.
     CommandAck(Addressed<CommandAck>),
+    /// NAMED_VALUE_FLOAT (the daemon's per-robot telemetry, e.g. `u3`, `phi3`).
+    Telemetry(Telemetry),
+    /// STATUSTEXT (one chunk).
+    Status(StatusText),
     /// A message id this crate does not handle.
     Ignored(u32),
+}
+
+/// A short text in a fixed buffer (MAVLink char arrays), so that [`Inbound`] stays `Copy`.
+#[derive(Clone, Copy, PartialEq, Eq)]
+pub struct ShortText<const N: usize> {
+    bytes: [u8; N],
+    len: usize,
+}
+
+impl<const N: usize> ShortText<N> {
+    /// The text up to the first NUL; invalid UTF-8 is cut at the first bad byte.
+    pub fn from_bytes(raw: &[u8; N]) -> Self {
+        let len = raw.iter().position(|&b| b == 0).unwrap_or(N);
+        let len = match std::str::from_utf8(&raw[..len]) {
+            Ok(_) => len,
+            Err(e) => e.valid_up_to(),
+        };
+        Self { bytes: *raw, len }
+    }
+
+    pub fn as_str(&self) -> &str {
+        std::str::from_utf8(&self.bytes[..self.len]).unwrap_or_default()
+    }
+}
+
+impl<const N: usize> std::fmt::Debug for ShortText<N> {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        write!(f, "{:?}", self.as_str())
+    }
+}
+
+/// One NAMED_VALUE_FLOAT.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Telemetry {
+    pub from: Endpoint,
+    pub time_ms: u32,
+    pub name: ShortText<10>,
+    pub value: f64,
+}
+
+/// One STATUSTEXT chunk.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct StatusText {
+    pub from: Endpoint,
+    pub severity: Severity,
+    pub text: ShortText<50>,
 }

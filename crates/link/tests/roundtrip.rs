@@ -357,3 +357,32 @@ fn thrust_to_commands() {
     assert!((cmds[0].1 - 0.5).abs() < 1e-12);
     assert_eq!(cmds[1], (5, 1.0));
 }
+
+#[test]
+fn telemetry_and_statustext_decode() {
+    let h = link::mav::MavHeader {
+        system_id: 1,
+        component_id: 191,
+        sequence: 0,
+    };
+    let msgs = encode::robot_telemetry(2_500_000, 7, &[("u", 3.25)]).unwrap();
+    match link::decode(&h, &msgs[0]).unwrap() {
+        link::Inbound::Telemetry(t) => {
+            assert_eq!(t.name.as_str(), "u7");
+            assert_eq!(t.value, 3.25);
+            assert_eq!(t.time_ms, 2500);
+            assert_eq!(t.from, Endpoint::new(1, 191));
+        }
+        other => panic!("{other:?}"),
+    }
+    let msgs = encode::statustext(link::Severity::Warning, "robot 7 motor off");
+    match link::decode(&h, &msgs[0]).unwrap() {
+        link::Inbound::Status(s) => {
+            assert_eq!(s.text.as_str(), "robot 7 motor off");
+            assert_eq!(s.severity, link::Severity::Warning);
+        }
+        other => panic!("{other:?}"),
+    }
+    let nan = encode::named_value(0, "u1", f64::NAN).unwrap();
+    assert!(link::decode(&h, &nan).is_err());
+}

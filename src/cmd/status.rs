@@ -1,0 +1,132 @@
+//! `scratchteam status --mavlink CONN`: a live view of the team from the daemon's
+//! ground-station link: the daemon's heartbeat, per-robot thrust and integrator (its
+//! NAMED_VALUE_FLOAT telemetry `u<id>`, `phi<id>`), failed robots and the last events
+//! (STATUSTEXT).
+
+use std::collections::BTreeMap;
+use std::io::Write;
+use std::process::ExitCode;
+use std::time::{Duration, Instant};
+
+use anyhow::Context;
+use link::{Inbound, Link};
+
+#[derive(clap::Args)]
+pub struct Args {
+    /// The daemon's ground-station link, e.g. udpout:127.0.0.1:14541.
+    #[arg(long)]
+    mavlink: String,
+    /// Stop after this many seconds (default: until Ctrl-C).
+    #[arg(long)]
+    duration: Option<f64>,
+    /// Print one report at the end instead of redrawing the screen.
+    #[arg(long)]
+    plain: bool,
+}
+
+#[derive(Default)]
+struct View {
+    daemon_heartbeat: Option<Instant>,
+    armed: bool,
+    robots: BTreeMap<u32, (f64, f64, u32)>,
+    events: Vec<String>,
+}
+
+impl View {
+    fn take(&mut self, inbound: Inbound) {
+        match inbound {
+            Inbound::Heartbeat(h) if h.component == link::MAV_COMP_ID_ONBOARD_COMPUTER => {
+                self.daemon_heartbeat = Some(Instant::now());
+                self.armed = h.armed;
+            }
+            Inbound::Telemetry(t) => {
+                let name = t.name.as_str();
+                let (key, id) = name.split_at(
+                    name.find(|c: char| c.is_ascii_digit())
+                        .unwrap_or(name.len()),
+                );
+                if let Ok(id) = id.parse::<u32>() {
+                    let e = self.robots.entry(id).or_insert((f64::NAN, f64::NAN, 0));
+                    match key {
+                        "u" => e.0 = t.value,
+                        "phi" => e.1 = t.value,
+                        _ => {}
+                    }
+                    e.2 = t.time_ms;
+                }
+            }
+            Inbound::Status(s) => {
+                self.events
+                    .push(format!("{:?}: {}", s.severity, s.text.as_str()));
+                if self.events.len() > 8 {
+                    self.events.remove(0);
+                }
+            }
+            _ => {}
+        }
+    }
+
+    fn render(&self) -> String {
+        let mut out = String::new();
+        let hb = match self.daemon_heartbeat {
+            Some(t) => format!(
+                "heartbeat {:.1} s ago, {}",
+                t.elapsed().as_secs_f64(),
+                if self.armed { "ARMED" } else { "disarmed" }
+            ),
+            None => "no heartbeat yet".into(),
+        };
+        out += &format!("daemon: {hb}\n  robot  thrust [N]      phi   state\n");
+        for (id, (u, phi, _)) in &self.robots {
+            let state = if *u == 0.0 { "off / failed" } else { "flying" };
+            out += &format!("  {id:5}  {u:10.3}  {phi:7.3}   {state}\n");
+        }
+        out += "events:\n";
+        for e in &self.events {
+            out += &format!("  {e}\n");
+        }
+        out
+    }
+}
+
+pub fn run(args: &Args) -> anyhow::Result<ExitCode> {
+    let runtime = tokio::runtime::Builder::new_current_thread()
+        .enable_all()
+        .build()?;
+    runtime.block_on(async {
+        let gcs = crate::gcs::GCS;
+        let link = Link::connect(&args.mavlink, gcs.system, gcs.component)
+            .await
+            .with_context(|| format!("connecting to {}", args.mavlink))?;
+        let mut view = View::default();
+        let started = Instant::now();
+        let mut next_heartbeat = Instant::now();
+        let mut next_draw = Instant::now();
+        loop {
+            if args
+                .duration
+                .is_some_and(|d| started.elapsed().as_secs_f64() >= d)
+            {
+                break;
+            }
+            // Our heartbeat tells the daemon where its ground station is.
+            if Instant::now() >= next_heartbeat {
+                link.send(&link::encode::heartbeat_gcs()).await?;
+                next_heartbeat += Duration::from_secs(1);
+            }
+            if let Ok(r) = tokio::time::timeout(Duration::from_millis(100), link.recv()).await {
+                let (h, m) = r?;
+                if let Ok(inbound) = link::decode(&h, &m) {
+                    view.take(inbound);
+                }
+            }
+            if !args.plain && Instant::now() >= next_draw {
+                print!("\x1b[2J\x1b[H{}", view.render());
+                std::io::stdout().flush()?;
+                next_draw += Duration::from_millis(500);
+            }
+        }
+        print!("{}", view.render());
+        Ok(ExitCode::SUCCESS)
+    })
+}

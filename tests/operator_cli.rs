@@ -1,0 +1,84 @@
+//! The operator's tools against a real daemon: `scratchteam inject` gets the daemon's
+//! COMMAND_ACK (ACCEPTED for a robot it hosts, DENIED for an id not in the team) and
+//! `scratchteam status` sees the daemon's heartbeat.
+
+use std::net::UdpSocket;
+use std::path::PathBuf;
+use std::process::{Child, Command, Stdio};
+use std::time::Duration;
+
+fn free_port() -> u16 {
+    UdpSocket::bind("127.0.0.1:0")
+        .unwrap()
+        .local_addr()
+        .unwrap()
+        .port()
+}
+
+struct Killed(Vec<Child>);
+impl Drop for Killed {
+    fn drop(&mut self) {
+        for c in &mut self.0 {
+            let _ = c.kill();
+            let _ = c.wait();
+        }
+    }
+}
+
+fn bin() -> Command {
+    Command::new(env!("CARGO_BIN_EXE_scratchteam"))
+}
+
+#[test]
+fn inject_and_status_talk_to_a_running_daemon() {
+    let root = PathBuf::from(env!("CARGO_MANIFEST_DIR"));
+    let (offboard, gcs) = (free_port(), free_port());
+    let daemon = bin()
+        .current_dir(&root)
+        .args([
+            "fly",
+            "--config",
+            "config/l_shape.toml",
+            "--gains",
+            "config/l_shape.gains.toml",
+        ])
+        .args(["--mavlink", &format!("udpin:127.0.0.1:{offboard}")])
+        .args(["--mavlink", &format!("udpin:127.0.0.1:{gcs}")])
+        .stdout(Stdio::null())
+        .stderr(Stdio::null())
+        .spawn()
+        .unwrap();
+    let _procs = Killed(vec![daemon]);
+    std::thread::sleep(Duration::from_millis(500));
+    let link = format!("udpout:127.0.0.1:{gcs}");
+
+    let out = bin()
+        .args(["inject", "--mavlink", &link, "--robot", "7", "off"])
+        .output()
+        .unwrap();
+    let text = String::from_utf8_lossy(&out.stdout);
+    assert!(
+        out.status.success(),
+        "{text}{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    assert!(text.contains("Accepted"), "{text}");
+
+    let out = bin()
+        .args(["inject", "--mavlink", &link, "--robot", "42", "ok"])
+        .output()
+        .unwrap();
+    assert!(!out.status.success());
+    assert!(String::from_utf8_lossy(&out.stdout).contains("Denied"));
+
+    let out = bin()
+        .args(["status", "--mavlink", &link, "--duration", "2.5", "--plain"])
+        .output()
+        .unwrap();
+    let text = String::from_utf8_lossy(&out.stdout);
+    assert!(out.status.success());
+    assert!(
+        text.contains("daemon: heartbeat") && text.contains("disarmed"),
+        "{text}"
+    );
+}

@@ -24,6 +24,10 @@ struct Demo {
 }
 
 fn demo(scenario: &str, daemons: u8, out: &Path) -> Demo {
+    demo_with(scenario, daemons, out, &[])
+}
+
+fn demo_with(scenario: &str, daemons: u8, out: &Path, extra: &[&str]) -> Demo {
     let started = Instant::now();
     let output = Command::new(env!("CARGO_BIN_EXE_scratchteam"))
         .current_dir(root())
@@ -36,6 +40,7 @@ fn demo(scenario: &str, daemons: u8, out: &Path) -> Demo {
         .arg(daemons.to_string())
         .arg("--out")
         .arg(out)
+        .args(extra)
         .output()
         .unwrap();
     let wall_s = started.elapsed().as_secs_f64();
@@ -97,4 +102,43 @@ fn two_daemons_each_hosting_half_the_robots_fly_the_rectangle() {
     assert!(s["final_position_error_m"].as_f64().unwrap() < 0.3, "{s}");
     assert!(injection_accepted(&d.gcs), "{}", d.gcs);
     std::fs::remove_dir_all(out).ok();
+}
+
+#[test]
+fn signed_demo_flies_the_l_shape_to_survival() {
+    let out = out_dir("l_shape_signed");
+    let keys = out_dir("l_shape_key");
+    std::fs::create_dir_all(&keys).unwrap();
+    let key = keys.join("signing.key");
+    std::fs::write(
+        &key,
+        "7f3a9c0e5b2d4f6189a7c3e1d5b9f20468ace13579bdf02468ace13579bdf024\n",
+    )
+    .unwrap();
+    let d = demo_with(
+        "l_shape_fluctuation.toml",
+        1,
+        &out,
+        &["--signing-key", key.to_str().unwrap()],
+    );
+    let s = &d.summary;
+    assert_eq!(s["survived"], true, "{s}");
+    assert!(s["final_position_error_m"].as_f64().unwrap() < 0.3, "{s}");
+    assert!(injection_accepted(&d.gcs), "{}", d.gcs);
+    // Every command went through signed: nothing was refused.
+    let report: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("daemon0.json")).unwrap()).unwrap();
+    for field in [
+        "rejected_unsigned",
+        "rejected_bad_signature",
+        "rejected_replay",
+        "rejected_system",
+    ] {
+        assert_eq!(report[field], 0, "{field}: {report}");
+    }
+    let log = std::fs::read_to_string(out.join("daemon0.log")).unwrap();
+    assert!(log.contains("MAVLink signing on"), "{log}");
+    assert!(!log.contains("7f3a9c0e"), "the key never reaches the log");
+    std::fs::remove_dir_all(out).ok();
+    std::fs::remove_dir_all(keys).ok();
 }

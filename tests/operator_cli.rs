@@ -82,3 +82,70 @@ fn inject_and_status_talk_to_a_running_daemon() {
         "{text}"
     );
 }
+
+#[test]
+fn inject_signs_when_the_daemon_wants_signed_commands() {
+    let root = PathBuf::from(env!("CARGO_MANIFEST_DIR"));
+    let dir = std::env::temp_dir().join(format!("scratchteam-inject-key-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let key = dir.join("key.hex");
+    std::fs::write(&key, "7f".repeat(32) + "\n").unwrap();
+    let (offboard, gcs) = (free_port(), free_port());
+    let daemon = bin()
+        .current_dir(&root)
+        .args([
+            "fly",
+            "--config",
+            "config/l_shape.toml",
+            "--gains",
+            "config/l_shape.gains.toml",
+        ])
+        .args(["--mavlink", &format!("udpin:127.0.0.1:{offboard}")])
+        .args(["--mavlink", &format!("udpin:127.0.0.1:{gcs}")])
+        .arg("--signing-key")
+        .arg(&key)
+        .stdout(Stdio::null())
+        .stderr(Stdio::null())
+        .spawn()
+        .unwrap();
+    let _procs = Killed(vec![daemon]);
+    std::thread::sleep(Duration::from_millis(500));
+    let link = format!("udpout:127.0.0.1:{gcs}");
+    let unsigned = bin()
+        .args([
+            "inject",
+            "--mavlink",
+            &link,
+            "--robot",
+            "7",
+            "off",
+            "--timeout",
+            "0.3",
+        ])
+        .output()
+        .unwrap();
+    assert!(
+        !unsigned.status.success(),
+        "an unsigned command was answered"
+    );
+    let signed = bin()
+        .args([
+            "inject",
+            "--mavlink",
+            &link,
+            "--robot",
+            "7",
+            "off",
+            "--signing-key",
+        ])
+        .arg(&key)
+        .output()
+        .unwrap();
+    let text = String::from_utf8_lossy(&signed.stdout);
+    assert!(
+        signed.status.success() && text.contains("Accepted"),
+        "{text}{}",
+        String::from_utf8_lossy(&signed.stderr)
+    );
+    std::fs::remove_dir_all(dir).ok();
+}

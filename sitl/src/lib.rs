@@ -70,6 +70,11 @@ pub struct SitlOptions {
     pub out: Option<PathBuf>,
     /// RK4 step of the plant [s].
     pub rk4_step: f64,
+    /// MAVLink 2 signing key file (64 hex characters, docs/security.md): sign everything
+    /// sent, and take only frames signed with this key (and fresh) from every link.
+    pub signing_key: Option<PathBuf>,
+    /// Record every MAVLink frame of every link (both faces) here (`.tlog`).
+    pub tlog: Option<PathBuf>,
 }
 
 impl Default for SitlOptions {
@@ -84,6 +89,8 @@ impl Default for SitlOptions {
             lockstep_timeout: Duration::from_secs(2),
             out: None,
             rk4_step: sim::DEFAULT_STEP,
+            signing_key: None,
+            tlog: None,
         }
     }
 }

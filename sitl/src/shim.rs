@@ -102,9 +102,42 @@ pub(crate) async fn run(
     let (tx, rx) = mpsc::unbounded_channel();
     let mut faces = Vec::new();
     let mut tasks: Vec<JoinHandle<()>> = Vec::new();
+    let tlog = match &opts.tlog {
+        Some(p) => Some(
+            link::TlogWriter::create(p)
+                .with_context(|| format!("creating the tlog {}", p.display()))?,
+        ),
+        None => None,
+    };
+    let record = |l: Link| match &tlog {
+        Some(t) => l.record_to(t.clone()),
+        None => l,
+    };
+    let signing = match &opts.signing_key {
+        Some(p) => {
+            let c = link::SigningConfig::from_key_file(p, 0)
+                .with_context(|| format!("--signing-key {}", p.display()))?;
+            info!(key = %p.display(), "MAVLink signing on: unsigned or badly signed frames are dropped");
+            Some(c)
+        }
+        None => None,
+    };
+    // One replay state for all the links; a link id per socket (two per address).
+    let sign = |socket: usize| -> anyhow::Result<Option<link::SigningConfig>> {
+        match &signing {
+            Some(c) => Ok(Some(c.with_link_id(
+                u8::try_from(socket).context("too many --mavlink links to sign")?,
+            ))),
+            None => Ok(None),
+        }
+    };
     for (i, address) in opts.mavlink.iter().enumerate() {
-        let px4 = Arc::new(Link::connect(address, PX4_SYSTEM, PX4_COMPONENT).await?);
-        let mocap = Arc::new(Link::connect(address, MOCAP_SYSTEM, MOCAP_COMPONENT).await?);
+        let px4 = Arc::new(record(
+            Link::connect_with(address, PX4_SYSTEM, PX4_COMPONENT, sign(2 * i)?).await?,
+        ));
+        let mocap = Arc::new(record(
+            Link::connect_with(address, MOCAP_SYSTEM, MOCAP_COMPONENT, sign(2 * i + 1)?).await?,
+        ));
         // A udpin peer answers whichever socket sent to it last, so both faces listen.
         for link in [px4.clone(), mocap.clone()] {
             tasks.push(tokio::spawn(receive(i, link, tx.clone())));
@@ -692,6 +725,12 @@ impl Shim<'_> {
     ) -> anyhow::Result<SitlRun> {
         for t in &tasks {
             t.abort();
+        }
+        if let Some(t) = self.faces.first().and_then(|f| f.px4.tlog()) {
+            match t.flush() {
+                Ok(()) => info!(frames = t.frames(), path = %t.path().display(), "tlog written"),
+                Err(e) => warn!("tlog {}: {e}", t.path().display()),
+            }
         }
         // The summary's windows follow the scenario as written (a ground station flying
         // with --skip-scenario-failures injects its failures at their times) plus any

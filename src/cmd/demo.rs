@@ -26,6 +26,10 @@ pub struct Args {
     /// Wall-clock SITL instead of lockstep.
     #[arg(long)]
     pub realtime: bool,
+    /// MAVLink 2 signing key FILE (64 hex characters): given to the daemon(s) and the
+    /// shim, and used to sign the ground station's links.
+    #[arg(long, value_name = "FILE")]
+    pub signing_key: Option<PathBuf>,
 }
 
 fn free_udp_port() -> anyhow::Result<u16> {
@@ -62,6 +66,15 @@ impl Drop for Processes {
     }
 }
 
+/// `flight.tlog` for daemon 0, `flight1.tlog` for daemon 1, …
+fn record_name(stem: &str, daemon: usize, ext: &str) -> String {
+    if daemon == 0 {
+        format!("{stem}.{ext}")
+    } else {
+        format!("{stem}{daemon}.{ext}")
+    }
+}
+
 fn spawn(name: &str, args: &[String], log: &Path) -> anyhow::Result<(String, Child)> {
     let exe = std::env::current_exe().context("finding the scratchteam binary")?;
     let file = std::fs::File::create(log).with_context(|| format!("creating {}", log.display()))?;
@@ -82,6 +95,18 @@ pub fn run(args: &Args) -> anyhow::Result<ExitCode> {
         .with_context(|| format!("creating {}", args.out.display()))?;
     let out = args.out.canonicalize()?;
     let n = usize::from(args.daemons);
+    // Checked here (an error names the file), passed on as an absolute path.
+    let signing = match &args.signing_key {
+        Some(p) => Some(
+            link::SigningConfig::from_key_file(p, 0)
+                .with_context(|| format!("--signing-key {}", p.display()))?,
+        ),
+        None => None,
+    };
+    let signing_key = match &args.signing_key {
+        Some(p) => Some(p.canonicalize()?),
+        None => None,
+    };
 
     let gcs_port = free_udp_port()?;
     let offboard: Vec<u16> = (0..n).map(|_| free_udp_port()).collect::<Result<_, _>>()?;
@@ -111,9 +136,21 @@ pub fn run(args: &Args) -> anyhow::Result<ExitCode> {
             if args.realtime { "monotonic" } else { "link" }.into(),
             "--summary".into(),
             out.join(format!("daemon{k}.json")).display().to_string(),
+            // Flight records: flight.tlog / controller.csv (daemon 0), flight1.tlog, …
+            "--tlog".into(),
+            out.join(record_name("flight", k, "tlog"))
+                .display()
+                .to_string(),
+            "--controller-csv".into(),
+            out.join(record_name("controller", k, "csv"))
+                .display()
+                .to_string(),
         ];
         if n > 1 {
             a.extend(["--robots".into(), hosted.join(",")]);
+        }
+        if let Some(key) = &signing_key {
+            a.extend(["--signing-key".into(), key.display().to_string()]);
         }
         procs.0.push(spawn(
             &format!("daemon {k}"),
@@ -137,6 +174,9 @@ pub fn run(args: &Args) -> anyhow::Result<ExitCode> {
         "--out".into(),
         out.join("sitl").display().to_string(),
     ];
+    if let Some(key) = &signing_key {
+        a.extend(["--signing-key".into(), key.display().to_string()]);
+    }
     for p in offboard.iter().chain(std::iter::once(&gcs_port)) {
         a.extend(["--mavlink".into(), format!("udpout:127.0.0.1:{p}")]);
     }
@@ -147,19 +187,23 @@ pub fn run(args: &Args) -> anyhow::Result<ExitCode> {
         .enable_all()
         .build()?;
     let log = runtime.block_on(async {
-        let shim = link::Link::connect(
+        // One replay state, a link id per link (0: the shim, 1..: the daemons).
+        let sign = |id: u8| signing.as_ref().map(|c| c.with_link_id(id));
+        let shim = link::Link::connect_with(
             &format!("udpin:127.0.0.1:{gcs_port}"),
             crate::gcs::GCS.system,
             crate::gcs::GCS.component,
+            sign(0),
         )
         .await?;
         let mut daemons = Vec::new();
-        for p in &daemon_gcs {
+        for (k, p) in daemon_gcs.iter().enumerate() {
             daemons.push(
-                link::Link::connect(
+                link::Link::connect_with(
                     &format!("udpout:127.0.0.1:{p}"),
                     crate::gcs::GCS.system,
                     crate::gcs::GCS.component,
+                    sign(k as u8 + 1),
                 )
                 .await?,
             );
@@ -241,6 +285,11 @@ pub fn run(args: &Args) -> anyhow::Result<ExitCode> {
         out.join("sitl").join("timeseries.csv").display()
     );
     println!("logs:        {}", out.display());
+    println!(
+        "records:     {} {}",
+        out.join("flight.tlog").display(),
+        out.join("controller.csv").display()
+    );
     for f in figures {
         println!("figure:      {}", f.display());
     }

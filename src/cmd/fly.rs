@@ -35,6 +35,20 @@ pub struct Args {
     /// Write the run's measurements (tick lateness, latencies, counters) as JSON here.
     #[arg(long)]
     summary: Option<PathBuf>,
+    /// Record every MAVLink frame the daemon sends and receives here (.tlog).
+    #[arg(long)]
+    tlog: Option<PathBuf>,
+    /// Write the controller's internals per flying tick here (CSV).
+    #[arg(long)]
+    controller_csv: Option<PathBuf>,
+    /// MAVLink 2 signing key FILE (64 hex characters; the key is never taken on the
+    /// command line). Commands must then be signed with it; the daemon signs what it sends.
+    #[arg(long, value_name = "FILE")]
+    signing_key: Option<PathBuf>,
+    /// System id whose COMMAND_LONG / SET_POSITION_TARGET_LOCAL_NED are accepted,
+    /// repeatable (default: 255, the ground station).
+    #[arg(long = "allow-system", value_name = "N")]
+    allow_system: Vec<u8>,
 }
 
 #[derive(Clone, Copy, clap::ValueEnum)]
@@ -58,6 +72,12 @@ pub fn run(args: &Args) -> anyhow::Result<ExitCode> {
     opts.system_id = args.system_id;
     opts.mocap_system = args.mocap_system;
     opts.summary = args.summary.clone();
+    opts.tlog = args.tlog.clone();
+    opts.controller_csv = args.controller_csv.clone();
+    opts.signing_key = args.signing_key.clone();
+    if !args.allow_system.is_empty() {
+        opts.allowed_systems = args.allow_system.clone();
+    }
     let runtime = tokio::runtime::Builder::new_multi_thread()
         .worker_threads(2)
         .thread_name("scratchteam-fly")

@@ -22,6 +22,9 @@ pub struct Args {
     /// The vehicle's system id.
     #[arg(long, default_value_t = 1)]
     system_id: u8,
+    /// MAVLink 2 signing key FILE (64 hex characters), the daemon's: the command is signed.
+    #[arg(long)]
+    signing_key: Option<std::path::PathBuf>,
     /// Seconds to wait for the ACK (the command is sent up to three times).
     #[arg(long, default_value_t = 1.0)]
     timeout: f64,
@@ -39,7 +42,14 @@ pub fn run(args: &Args) -> anyhow::Result<ExitCode> {
         .build()?;
     runtime.block_on(async {
         let gcs = crate::gcs::GCS;
-        let link = Link::connect(&args.mavlink, gcs.system, gcs.component)
+        let signing = match &args.signing_key {
+            Some(path) => Some(
+                link::SigningConfig::from_key_file(path, 0)
+                    .with_context(|| format!("--signing-key {}", path.display()))?,
+            ),
+            None => None,
+        };
+        let link = Link::connect_with(&args.mavlink, gcs.system, gcs.component, signing)
             .await
             .with_context(|| format!("connecting to {}", args.mavlink))?;
         let target = Endpoint::new(args.system_id, link::MAV_COMP_ID_ONBOARD_COMPUTER);

@@ -41,6 +41,13 @@ pub struct Args {
     /// RK4 step of the plant [s].
     #[arg(long, default_value_t = sim::DEFAULT_STEP)]
     rk4_step: f64,
+    /// Record every MAVLink frame the shim sends and receives here (.tlog).
+    #[arg(long)]
+    tlog: Option<PathBuf>,
+    /// MAVLink 2 signing key FILE (64 hex characters; the key is never taken on the
+    /// command line): sign what the shim sends, take only frames signed with it.
+    #[arg(long, value_name = "FILE")]
+    signing_key: Option<PathBuf>,
 }
 
 pub fn run(args: &Args) -> anyhow::Result<ExitCode> {
@@ -60,6 +67,8 @@ pub fn run(args: &Args) -> anyhow::Result<ExitCode> {
     opts.lockstep_timeout = Duration::from_secs_f64(args.lockstep_timeout);
     opts.out = args.out.clone();
     opts.rk4_step = args.rk4_step;
+    opts.tlog = args.tlog.clone();
+    opts.signing_key = args.signing_key.clone();
     let runtime = tokio::runtime::Builder::new_multi_thread()
         .enable_all()
         .build()?;

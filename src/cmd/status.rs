@@ -19,6 +19,10 @@ pub struct Args {
     /// Stop after this many seconds (default: until Ctrl-C).
     #[arg(long)]
     duration: Option<f64>,
+    /// MAVLink 2 signing key FILE (64 hex characters), the daemon's: our heartbeat is
+    /// signed and the daemon's signed messages are verified.
+    #[arg(long)]
+    signing_key: Option<std::path::PathBuf>,
     /// Print one report at the end instead of redrawing the screen.
     #[arg(long)]
     plain: bool,
@@ -95,7 +99,14 @@ pub fn run(args: &Args) -> anyhow::Result<ExitCode> {
         .build()?;
     runtime.block_on(async {
         let gcs = crate::gcs::GCS;
-        let link = Link::connect(&args.mavlink, gcs.system, gcs.component)
+        let signing = match &args.signing_key {
+            Some(path) => Some(
+                link::SigningConfig::from_key_file(path, 0)
+                    .with_context(|| format!("--signing-key {}", path.display()))?,
+            ),
+            None => None,
+        };
+        let link = Link::connect_with(&args.mavlink, gcs.system, gcs.component, signing)
             .await
             .with_context(|| format!("connecting to {}", args.mavlink))?;
         let mut view = View::default();

@@ -19,6 +19,7 @@ mod core;
 pub mod estimator;
 pub mod hist;
 pub mod options;
+mod record;
 pub mod report;
 mod robot;
 mod rx;
@@ -30,13 +31,13 @@ use std::sync::{Arc, Mutex};
 use std::time::{Duration, Instant};
 
 use anyhow::Context;
-use link::{Endpoint, Link};
+use link::{Endpoint, Link, SigningConfig};
 use tokio::sync::{broadcast, mpsc, watch};
 
 pub use clock::Tick;
 pub use hist::Stats;
-pub use options::{Clock, DEFAULT_MAVLINK, FlyOptions, HandshakeOptions};
-pub use report::FlightReport;
+pub use options::{Clock, DEFAULT_ALLOWED_SYSTEMS, DEFAULT_MAVLINK, FlyOptions, HandshakeOptions};
+pub use report::{FlightReport, Rejections};
 pub use startup::{Setup, prepare};
 
 use crate::core::{Core, CoreConfig};
@@ -87,11 +88,31 @@ pub async fn fly(
     if opts.mavlink.is_empty() {
         anyhow::bail!("no --mavlink address given");
     }
+    let tlog = match &opts.tlog {
+        Some(p) => Some(
+            link::TlogWriter::create(p)
+                .with_context(|| format!("creating the --tlog {}", p.display()))?,
+        ),
+        None => None,
+    };
+    let record = match &opts.controller_csv {
+        Some(p) => Some(
+            record::ControllerCsv::create(p, &hosted_ids)
+                .with_context(|| format!("creating the --controller-csv {}", p.display()))?,
+        ),
+        None => None,
+    };
+    let signing = signing_config(&opts)?;
     let mut links = Vec::with_capacity(opts.mavlink.len());
     for addr in &opts.mavlink {
-        let l = Link::connect(addr, opts.system_id, opts.component_id)
+        let link_id = u8::try_from(links.len()).context("more than 256 --mavlink links")?;
+        let signing = signing.as_ref().map(|c| c.with_link_id(link_id));
+        let mut l = Link::connect_with(addr, opts.system_id, opts.component_id, signing)
             .await
             .with_context(|| format!("opening --mavlink {addr}"))?;
+        if let Some(t) = &tlog {
+            l = l.record_to(t.clone());
+        }
         tracing::info!("link {}: {addr}", links.len());
         links.push(Arc::new(l));
     }
@@ -113,6 +134,8 @@ pub async fn fly(
             me,
             mocap_system: opts.mocap_system,
             clock: opts.clock,
+            require_signed: signing.is_some(),
+            allowed_systems: opts.allowed_systems.clone(),
         };
         rx_tasks.push(tokio::spawn(rx.run()));
     }
@@ -145,6 +168,7 @@ pub async fn fly(
         robots: writer_robots,
         result_wait: result_wait(opts.clock, period),
         metrics: metrics.clone(),
+        record,
     };
     let writer_task = tokio::spawn(writer.run(snap_tx.subscribe(), results_rx));
 
@@ -198,6 +222,12 @@ pub async fn fly(
     for t in &rx_tasks {
         t.abort();
     }
+    if let Some(t) = &tlog {
+        match t.flush() {
+            Ok(()) => tracing::info!("tlog: {} frames in {}", t.frames(), t.path().display()),
+            Err(e) => tracing::error!("tlog {}: {e}", t.path().display()),
+        }
+    }
 
     let decode_errors = shared
         .decode_errors
@@ -211,6 +241,7 @@ pub async fn fly(
             started.elapsed().as_secs_f64(),
             decode_errors,
             skipped_frames,
+            shared.rejections(),
         )
     };
     tracing::info!(
@@ -227,6 +258,29 @@ pub async fn fly(
             .with_context(|| format!("writing the summary {}", path.display()))?;
     }
     Ok(report)
+}
+
+/// The links' signing set-up from `--signing-key` (an error names the file), and the
+/// start-up line saying whether commands are authenticated.
+fn signing_config(opts: &FlyOptions) -> anyhow::Result<Option<SigningConfig>> {
+    let Some(path) = &opts.signing_key else {
+        tracing::warn!(
+            "no --signing-key: commands (arm, failure injection, references) are unauthenticated; anyone who can reach a link and claim a system in {:?} can send them (docs/security.md)",
+            opts.allowed_systems
+        );
+        return Ok(None);
+    };
+    let mut c = SigningConfig::from_key_file(path, 0)
+        .with_context(|| format!("--signing-key {}", path.display()))?;
+    // Unsigned frames reach the receive tasks, which decide per message: PX4's serial link
+    // and the mocap bridge may be unsigned, ground-station commands may not.
+    c.accept_unsigned = true;
+    tracing::info!(
+        "MAVLink signing on: commands must be signed with the key in {} and come from systems {:?}; outgoing frames are signed",
+        path.display(),
+        opts.allowed_systems
+    );
+    Ok(Some(c))
 }
 
 /// Resolves on ctrl-c or (Unix) SIGTERM: the `shutdown` future the CLI passes to [`fly`].

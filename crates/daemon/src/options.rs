@@ -78,7 +78,22 @@ pub struct FlyOptions {
     pub angular_accel_cutoff_hz: f64,
     /// Interval of the self-measurement log lines.
     pub stats_interval: Duration,
+    /// MAVLink 2 signing key file (64 hex characters, docs/security.md). With it, ground
+    /// station commands (COMMAND_LONG, SET_POSITION_TARGET_LOCAL_NED) are accepted only
+    /// signed with this key and fresh, and the daemon signs what it sends.
+    pub signing_key: Option<PathBuf>,
+    /// Systems whose COMMAND_LONG and SET_POSITION_TARGET_LOCAL_NED are accepted (with or
+    /// without a key); default: the ground station, 255. PX4's ACKs and heartbeats are
+    /// not commands: they are accepted from PX4's own id (the daemon's system, component 1).
+    pub allowed_systems: Vec<u8>,
+    /// Record every MAVLink frame of every link here (`.tlog`, docs/operations.md).
+    pub tlog: Option<PathBuf>,
+    /// Write the controller's internals per tick here (CSV, docs/operations.md).
+    pub controller_csv: Option<PathBuf>,
 }
+
+/// Default `--allow-system`: the ground station.
+pub const DEFAULT_ALLOWED_SYSTEMS: [u8; 1] = [255];
 
 /// Default `--mavlink`.
 pub const DEFAULT_MAVLINK: &str = "udpin:0.0.0.0:14540";
@@ -101,6 +116,10 @@ impl FlyOptions {
             px4_timeout: Duration::from_millis(1500),
             angular_accel_cutoff_hz: crate::estimator::DEFAULT_CUTOFF_HZ,
             stats_interval: Duration::from_secs(10),
+            signing_key: None,
+            allowed_systems: DEFAULT_ALLOWED_SYSTEMS.to_vec(),
+            tlog: None,
+            controller_csv: None,
         }
     }
 }

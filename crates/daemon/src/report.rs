@@ -58,6 +58,25 @@ pub struct FlightReport {
     pub px4_heartbeat_losses: u64,
     /// Commands addressed to this daemon.
     pub commands: u64,
+    /// Ground-station messages (COMMAND_LONG, SET_POSITION_TARGET_LOCAL_NED) dropped
+    /// because they were unsigned while a signing key is set.
+    pub rejected_unsigned: u64,
+    /// Signed frames (any message) dropped because the signature did not verify.
+    pub rejected_bad_signature: u64,
+    /// Signed frames (any message) dropped as replays: timestamp not newer than the
+    /// stream's last one, or a new stream more than a minute old.
+    pub rejected_replay: u64,
+    /// Ground-station messages dropped because their system is not in `--allow-system`.
+    pub rejected_system: u64,
+}
+
+/// The authentication counters of [`FlightReport`].
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
+pub struct Rejections {
+    pub unsigned: u64,
+    pub bad_signature: u64,
+    pub replay: u64,
+    pub system: u64,
 }
 
 /// Shared, updated by the snapshot task and the writer.
@@ -124,6 +143,7 @@ impl Metrics {
         duration_s: f64,
         decode_errors: u64,
         link_skipped_frames: u64,
+        rejected: Rejections,
     ) -> FlightReport {
         let monotonic = clock == crate::Clock::Monotonic;
         FlightReport {
@@ -151,6 +171,10 @@ impl Metrics {
             handshakes_failed: self.handshakes_failed,
             px4_heartbeat_losses: self.px4_heartbeat_losses,
             commands: self.commands,
+            rejected_unsigned: rejected.unsigned,
+            rejected_bad_signature: rejected.bad_signature,
+            rejected_replay: rejected.replay,
+            rejected_system: rejected.system,
         }
     }
 }

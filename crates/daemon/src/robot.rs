@@ -5,7 +5,7 @@
 use std::sync::Arc;
 use std::time::Instant;
 
-use control::{BroadcastError, RobotController, RobotStep};
+use control::{BroadcastError, Reference, RobotController, RobotStep};
 use link::Endpoint;
 use tokio::sync::{broadcast, mpsc};
 
@@ -19,6 +19,8 @@ pub(crate) struct Snapshot {
     pub flying: bool,
     /// The broadcast error (eq. (error)); set whenever `flying`.
     pub error: Option<BroadcastError>,
+    /// The reference `error` is taken against (for the controller record).
+    pub reference: Option<Reference>,
     /// Failed flag per hosted robot (bit = hosted index): forced to 0 N at the actuator.
     pub failed: u64,
     /// Where the motor message goes: PX4's link and address.

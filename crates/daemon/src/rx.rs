@@ -9,12 +9,13 @@ use std::time::{Duration, Instant};
 use link::mav::MavHeader;
 use link::{
     Addressed, Command, CommandAck, Endpoint, Heartbeat, Inbound, Link, LinkError,
-    MAV_AUTOPILOT_PX4, MAV_COMP_ID_AUTOPILOT1, ReferenceCmd,
+    MAV_AUTOPILOT_PX4, MAV_COMP_ID_AUTOPILOT1, ReferenceCmd, SignatureStatus,
 };
 use tokio::sync::mpsc;
 
 use crate::clock::Tick;
 use crate::options::Clock;
+use crate::report::Rejections;
 use crate::state::{Latest, Pose, Stamped};
 
 /// What the snapshot task decides on, in arrival order.
@@ -41,6 +42,10 @@ pub(crate) struct Shared {
     /// Last HIGHRES_IMU stamp seen from PX4 on any link (u64::MAX: none yet).
     pub last_imu_stamp: AtomicU64,
     pub link_ticks: AtomicU64,
+    pub rejected_unsigned: AtomicU64,
+    pub rejected_bad_signature: AtomicU64,
+    pub rejected_replay: AtomicU64,
+    pub rejected_system: AtomicU64,
 }
 
 impl Shared {
@@ -50,6 +55,20 @@ impl Shared {
             decode_errors: AtomicU64::new(0),
             last_imu_stamp: AtomicU64::new(u64::MAX),
             link_ticks: AtomicU64::new(0),
+            rejected_unsigned: AtomicU64::new(0),
+            rejected_bad_signature: AtomicU64::new(0),
+            rejected_replay: AtomicU64::new(0),
+            rejected_system: AtomicU64::new(0),
+        }
+    }
+
+    pub fn rejections(&self) -> Rejections {
+        let n = |a: &AtomicU64| a.load(Ordering::Relaxed);
+        Rejections {
+            unsigned: n(&self.rejected_unsigned),
+            bad_signature: n(&self.rejected_bad_signature),
+            replay: n(&self.rejected_replay),
+            system: n(&self.rejected_system),
         }
     }
 
@@ -102,16 +121,30 @@ pub(crate) struct Rx {
     pub me: Endpoint,
     pub mocap_system: u8,
     pub clock: Clock,
+    /// Ground-station messages must be signed with the links' key (the links have one).
+    pub require_signed: bool,
+    /// Systems whose COMMAND_LONG / SET_POSITION_TARGET_LOCAL_NED are accepted.
+    pub allowed_systems: Vec<u8>,
+}
+
+/// Why a frame was dropped before it reached the snapshot task.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+enum Refusal {
+    Unsigned,
+    BadSignature,
+    Replay,
+    System,
 }
 
 impl Rx {
     pub async fn run(self) {
         let mut decode_warn = RateLimited::new(Duration::from_secs(1));
         let mut io_warn = RateLimited::new(Duration::from_secs(1));
+        let mut auth_warn = RateLimited::new(Duration::from_secs(1));
         let mut last_repeat: Option<Instant> = None;
         loop {
-            let (header, msg) = match self.link.recv().await {
-                Ok(x) => x,
+            let (header, msg, signature) = match self.link.recv_frame().await {
+                Ok(r) => (r.header, r.message, r.signature),
                 Err(LinkError::Closed) => {
                     tracing::warn!("link {}: closed by the peer", self.index);
                     return;
@@ -127,6 +160,29 @@ impl Rx {
             let received = Instant::now();
             match link::decode(&header, &msg) {
                 Ok(inbound) => {
+                    if let Some(why) = self.refuse(&inbound, signature) {
+                        self.count(why);
+                        if let Some(n) = auth_warn.due(received) {
+                            tracing::warn!(
+                                "link {}: dropped {} from {}/{}: {} (+{n} suppressed)",
+                                self.index,
+                                match inbound {
+                                    Inbound::Command(_) => "a COMMAND_LONG",
+                                    Inbound::Reference(_) => "a SET_POSITION_TARGET_LOCAL_NED",
+                                    _ => "a signed frame",
+                                },
+                                header.system_id,
+                                header.component_id,
+                                match why {
+                                    Refusal::Unsigned => "unsigned, a signing key is set",
+                                    Refusal::BadSignature => "bad signature",
+                                    Refusal::Replay => "replayed signature timestamp",
+                                    Refusal::System => "system not in --allow-system",
+                                }
+                            );
+                        }
+                        continue;
+                    }
                     if !self
                         .route(&header, inbound, received, &mut last_repeat)
                         .await
@@ -147,6 +203,39 @@ impl Rx {
                 }
             }
         }
+    }
+
+    /// Frames with a bad or replayed signature are dropped whatever they carry. Ground
+    /// station messages addressed to us (COMMAND_LONG, SET_POSITION_TARGET_LOCAL_NED) must
+    /// come from an allowed system and, with a key, be signed with it.
+    fn refuse(&self, inbound: &Inbound, signature: SignatureStatus) -> Option<Refusal> {
+        match signature {
+            SignatureStatus::Rejected => return Some(Refusal::BadSignature),
+            SignatureStatus::Replayed => return Some(Refusal::Replay),
+            SignatureStatus::Unsigned | SignatureStatus::Verified | SignatureStatus::Unchecked => {}
+        }
+        let from = match inbound {
+            Inbound::Command(c) if c.is_for(self.me) => c.from,
+            Inbound::Reference(r) if r.is_for(self.me) => r.from,
+            _ => return None,
+        };
+        if !self.allowed_systems.contains(&from.system) {
+            return Some(Refusal::System);
+        }
+        if self.require_signed && signature != SignatureStatus::Verified {
+            return Some(Refusal::Unsigned);
+        }
+        None
+    }
+
+    fn count(&self, why: Refusal) {
+        let c = match why {
+            Refusal::Unsigned => &self.shared.rejected_unsigned,
+            Refusal::BadSignature => &self.shared.rejected_bad_signature,
+            Refusal::Replay => &self.shared.rejected_replay,
+            Refusal::System => &self.shared.rejected_system,
+        };
+        c.fetch_add(1, Ordering::Relaxed);
     }
 
     fn is_px4(&self, h: &MavHeader) -> bool {

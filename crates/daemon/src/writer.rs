@@ -11,6 +11,7 @@ use link::{Link, MotorOutput, encode};
 use team::thrust::ThrustCurve;
 use tokio::sync::{broadcast, mpsc};
 
+use crate::record::ControllerCsv;
 use crate::report::Metrics;
 use crate::robot::{RobotResult, Snapshot};
 use crate::rx::RateLimited;
@@ -31,6 +32,8 @@ pub(crate) struct Writer {
     /// How long to wait for the robots' results of a tick.
     pub result_wait: Duration,
     pub metrics: Arc<Mutex<Metrics>>,
+    /// The controller record (`--controller-csv`), written after the motor message.
+    pub record: Option<ControllerCsv>,
 }
 
 fn lock(m: &Mutex<Metrics>) -> std::sync::MutexGuard<'_, Metrics> {
@@ -39,7 +42,7 @@ fn lock(m: &Mutex<Metrics>) -> std::sync::MutexGuard<'_, Metrics> {
 
 impl Writer {
     pub async fn run(
-        self,
+        mut self,
         mut snapshots: broadcast::Receiver<Arc<Snapshot>>,
         mut results: mpsc::Receiver<RobotResult>,
     ) {
@@ -50,6 +53,7 @@ impl Writer {
         let mut next_telemetry = 0u64;
         let mut warn = RateLimited::new(Duration::from_secs(1));
         let mut sent_any = false;
+        let mut record = self.record.take();
         loop {
             let s = match snapshots.recv().await {
                 Ok(s) => s,
@@ -152,6 +156,12 @@ impl Writer {
                 sent_any = true;
                 tracing::info!("motor stream to PX4 started ({:?})", self.output);
             }
+            if let Some(r) = &mut record {
+                if s.flying {
+                    r.row(&s, &steps);
+                }
+                r.flush_due(done);
+            }
             if s.last {
                 break;
             }
@@ -172,6 +182,9 @@ impl Writer {
                     }
                 }
             }
+        }
+        if let Some(r) = &mut record {
+            r.finish();
         }
     }
 }

@@ -4,21 +4,33 @@
 //!
 //! Signing is done here rather than inside rust-mavlink's connection: the connection is
 //! opened without signing (so it hands over every CRC-valid frame), and this wrapper signs
-//! outgoing frames and verifies incoming ones with rust-mavlink's `SigningData` (which also
-//! keeps the per-stream timestamps that reject replays). That way the caller learns, per
-//! frame, whether it was unsigned, signed and verified, or signed and rejected.
+//! outgoing frames and verifies incoming ones itself (the SHA-256 signature is rust-mavlink's
+//! `calculate_signature`). That way the caller learns, per frame, whether it was unsigned,
+//! signed and verified, signed with a wrong signature, or a replay.
+//!
+//! Replay protection follows the MAVLink 2 signing spec (and the reference C library): a
+//! logical stream is (link id, system id, component id) as carried in the frame; a signed
+//! frame is accepted only if its timestamp is strictly greater than the last accepted one
+//! of its stream, and the first frame of a stream only if its timestamp is at most one
+//! minute behind our own timestamp. The state is shared by every clone of one
+//! [`SigningConfig`], i.e. by all the links of a process that use it, so a frame captured
+//! on one link cannot be replayed on another (rust-mavlink's `SigningData` keeps it per
+//! connection, which lets that through).
 
+use std::collections::HashMap;
 use std::io;
 use std::path::Path;
 use std::sync::atomic::{AtomicU8, AtomicU64, Ordering};
+use std::sync::{Arc, Mutex};
+use std::time::SystemTime;
 
 use mavlink::dialects::common::MavMessage;
 use mavlink::{
     AsyncMavConnection, MAVLinkMessageRaw, MAVLinkV2MessageRaw, MavHeader, MavlinkVersion, Message,
-    SigningData,
 };
 use thiserror::Error;
 
+use crate::tlog::TlogWriter;
 use crate::types::Endpoint;
 
 /// A connection failure.
@@ -40,10 +52,13 @@ pub enum LinkError {
     Key(String),
 }
 
-/// MAVLink 2 signing set-up of one link.
+/// MAVLink 2 signing set-up of one link. Clones share the replay-protection state (the
+/// per-stream timestamps and our own timestamp): give every link of one process a clone
+/// ([`SigningConfig::with_link_id`]) of one config.
 #[derive(Clone)]
 pub struct SigningConfig {
     key: [u8; 32],
+    replay: Arc<Mutex<ReplayState>>,
     /// The link id put into outgoing signatures.
     pub link_id: u8,
     /// Sign every outgoing frame.
@@ -69,9 +84,18 @@ impl SigningConfig {
     pub fn new(key: [u8; 32], link_id: u8) -> Self {
         Self {
             key,
+            replay: Arc::new(Mutex::new(ReplayState::default())),
             link_id,
             sign_outgoing: true,
             accept_unsigned: false,
+        }
+    }
+
+    /// A clone (sharing the replay state) that signs with another link id.
+    pub fn with_link_id(&self, link_id: u8) -> Self {
+        Self {
+            link_id,
+            ..self.clone()
         }
     }
 
@@ -109,8 +133,12 @@ pub enum SignatureStatus {
     Unsigned,
     /// Signed, and the signature (and its timestamp) checked out with our key.
     Verified,
-    /// Signed, but the signature is wrong, or its timestamp is a replay.
+    /// Signed, but the signature is wrong (another key, or altered).
     Rejected,
+    /// Signed with our key, but its timestamp is not newer than the last accepted frame of
+    /// its stream (link id, system, component), or, for a stream's first frame, more than a
+    /// minute behind our timestamp: a replay.
+    Replayed,
     /// Signed, but this link has no key to check it with.
     Unchecked,
 }
@@ -123,10 +151,71 @@ pub struct Received {
     pub signature: SignatureStatus,
 }
 
-struct Signing {
-    data: SigningData,
-    sign_outgoing: bool,
-    accept_unsigned: bool,
+/// One minute in signature-timestamp units (10 us).
+const NEW_STREAM_WINDOW: u64 = 6_000_000;
+
+/// Replay-protection state shared by the links of one key.
+#[derive(Debug, Default)]
+struct ReplayState {
+    /// Our timestamp: the newest of the wall clock, what we sent (+1) and what we accepted.
+    timestamp: u64,
+    /// Last accepted timestamp per (link id, system, component).
+    streams: HashMap<(u8, u8, u8), u64>,
+}
+
+/// Now as a signature timestamp: 10 us units since 2015-01-01 00:00 UTC (0 if the clock
+/// is earlier).
+fn wall_timestamp() -> u64 {
+    let us = SystemTime::now()
+        .duration_since(SystemTime::UNIX_EPOCH)
+        .map(|d| d.as_micros())
+        .unwrap_or(0);
+    (us.saturating_sub(1_420_070_400u128 * 1_000_000) / 10) as u64
+}
+
+struct Signing(SigningConfig);
+
+impl Signing {
+    fn state(&self) -> std::sync::MutexGuard<'_, ReplayState> {
+        // Every update is a plain assignment: a poisoned lock holds consistent state.
+        self.0.replay.lock().unwrap_or_else(|p| p.into_inner())
+    }
+
+    fn sign(&self, raw: &mut MAVLinkV2MessageRaw) {
+        let mut st = self.state();
+        st.timestamp = st.timestamp.max(wall_timestamp());
+        let ts = st.timestamp.to_le_bytes();
+        raw.signature_timestamp_bytes_mut()
+            .copy_from_slice(&ts[..6]);
+        *raw.signature_link_id_mut() = self.0.link_id;
+        let mut sig = [0u8; 6];
+        raw.calculate_signature(&self.0.key, &mut sig);
+        raw.signature_value_mut().copy_from_slice(&sig);
+        st.timestamp += 1;
+    }
+
+    /// Signature first (a forged frame must not touch the state), then freshness.
+    fn verify(&self, raw: &MAVLinkV2MessageRaw) -> SignatureStatus {
+        let mut sig = [0u8; 6];
+        raw.calculate_signature(&self.0.key, &mut sig);
+        if sig[..] != raw.signature_value()[..] {
+            return SignatureStatus::Rejected;
+        }
+        let ts = raw.signature_timestamp();
+        let stream = (raw.signature_link_id(), raw.system_id(), raw.component_id());
+        let mut st = self.state();
+        st.timestamp = st.timestamp.max(wall_timestamp());
+        let fresh = match st.streams.get(&stream) {
+            Some(&last) => ts > last,
+            None => ts + NEW_STREAM_WINDOW >= st.timestamp,
+        };
+        if !fresh {
+            return SignatureStatus::Replayed;
+        }
+        st.streams.insert(stream, ts);
+        st.timestamp = st.timestamp.max(ts);
+        SignatureStatus::Verified
+    }
 }
 
 /// An open MAVLink 2 link. All methods take `&self`, so one `Link` can be shared
@@ -137,6 +226,7 @@ pub struct Link {
     sequence: AtomicU8,
     signing: Option<Signing>,
     skipped: AtomicU64,
+    tlog: Option<TlogWriter>,
 }
 
 impl Link {
@@ -166,23 +256,28 @@ impl Link {
             })?;
         conn.set_protocol_version(MavlinkVersion::V2);
         conn.set_allow_recv_any_version(false);
-        let signing = signing.map(|c| Signing {
-            sign_outgoing: c.sign_outgoing,
-            accept_unsigned: c.accept_unsigned,
-            data: SigningData::from_config(mavlink::SigningConfig::new(
-                c.key,
-                c.link_id,
-                c.sign_outgoing,
-                c.accept_unsigned,
-            )),
-        });
+        let signing = signing.map(Signing);
         Ok(Self {
             conn,
             me: Endpoint::new(system_id, component_id),
             sequence: AtomicU8::new(0),
             signing,
             skipped: AtomicU64::new(0),
+            tlog: None,
         })
+    }
+
+    /// Record every frame this link sends and receives, as the raw bytes that go on and
+    /// come off the wire (signature included), into `tlog`. Several links may share one
+    /// writer (clones of it).
+    pub fn record_to(mut self, tlog: TlogWriter) -> Self {
+        self.tlog = Some(tlog);
+        self
+    }
+
+    /// The telemetry log this link records to, if any.
+    pub fn tlog(&self) -> Option<&TlogWriter> {
+        self.tlog.as_ref()
     }
 
     /// The system/component id this link sends as.
@@ -212,19 +307,25 @@ impl Link {
         };
         let mut raw = MAVLinkV2MessageRaw::new();
         match &self.signing {
-            Some(s) if s.sign_outgoing => {
+            Some(s) if s.0.sign_outgoing => {
                 raw.serialize_message_for_signing(header, msg);
-                s.data.sign_message(&mut raw);
+                s.sign(&mut raw);
             }
             _ => raw.serialize_message(header, msg),
         }
-        self.conn
+        let sent = self
+            .conn
             .send_raw(&MAVLinkMessageRaw::V2(raw))
             .await
             .map_err(|e| match e {
                 mavlink::error::MessageWriteError::Io(io) => LinkError::Io(io),
                 other => LinkError::Write(other.to_string()),
-            })
+            })?;
+        // 0 bytes: a udpin link with no peer yet, nothing went on the wire.
+        if let (Some(t), true) = (&self.tlog, sent > 0) {
+            t.record(raw.raw_bytes());
+        }
+        Ok(sent)
     }
 
     /// The next CRC-valid, decodable MAVLink 2 frame with its signature status, including
@@ -248,6 +349,12 @@ impl Link {
                     continue;
                 }
             };
+            if let Some(t) = &self.tlog {
+                t.record(match &raw {
+                    MAVLinkMessageRaw::V1(r) => r.raw_bytes(),
+                    MAVLinkMessageRaw::V2(r) => r.raw_bytes(),
+                });
+            }
             let MAVLinkMessageRaw::V2(raw) = raw else {
                 // The connection is set to MAVLink 2 only; be defensive all the same.
                 self.skipped.fetch_add(1, Ordering::Relaxed);
@@ -257,13 +364,7 @@ impl Link {
             let signature = match (&self.signing, signed) {
                 (_, false) => SignatureStatus::Unsigned,
                 (None, true) => SignatureStatus::Unchecked,
-                (Some(s), true) => {
-                    if s.data.verify_signature(&raw) {
-                        SignatureStatus::Verified
-                    } else {
-                        SignatureStatus::Rejected
-                    }
-                }
+                (Some(s), true) => s.verify(&raw),
             };
             let header = MavHeader {
                 system_id: raw.system_id(),
@@ -292,14 +393,14 @@ impl Link {
     }
 
     /// The next accepted message: like [`Link::recv_frame`], but frames with a rejected
-    /// signature are dropped, and so are unsigned frames when signing is configured
+    /// signature or a replayed timestamp are dropped, and so are unsigned frames when signing is configured
     /// without `accept_unsigned`.
     pub async fn recv(&self) -> Result<(MavHeader, MavMessage), LinkError> {
         loop {
             let r = self.recv_frame().await?;
             let accept = match (r.signature, &self.signing) {
-                (SignatureStatus::Rejected, _) => false,
-                (SignatureStatus::Unsigned, Some(s)) => s.accept_unsigned,
+                (SignatureStatus::Rejected | SignatureStatus::Replayed, _) => false,
+                (SignatureStatus::Unsigned, Some(s)) => s.0.accept_unsigned,
                 _ => true,
             };
             if accept {

@@ -5,7 +5,8 @@
 //! - [`types`]: domain values (no MAVLink type in them);
 //! - [`decode()`]: MAVLink message -> [`Inbound`], every float checked;
 //! - [`encode`]: outbound message builders, motor output (pluggable), telemetry;
-//! - [`connection`]: an async MAVLink 2 [`Link`] with optional signing.
+//! - [`connection`]: an async MAVLink 2 [`Link`] with optional signing;
+//! - [`tlog`]: `.tlog` flight records of every frame a [`Link`] sends and receives.
 //!
 //! The MAVLink dialect is rust-mavlink's `common`, re-exported as [`mav`].
 
@@ -13,11 +14,13 @@ pub mod connection;
 pub mod decode;
 pub mod encode;
 pub mod frames;
+pub mod tlog;
 pub mod types;
 
 pub use connection::{Link, LinkError, Received, SignatureStatus, SigningConfig};
 pub use decode::{DecodeError, decode};
 pub use encode::{EncodeError, MotorOutput, decode_motor, motor_message};
+pub use tlog::TlogWriter;
 pub use types::*;
 
 /// The MAVLink `common` dialect (messages, enums) and the frame header.

@@ -262,3 +262,66 @@ async fn wrong_key_and_unsigned_frames_are_dropped() {
 async fn bad_address_is_an_error() {
     assert!(Link::connect("nonsense:1:2", 1, 191).await.is_err());
 }
+
+#[tokio::test(flavor = "current_thread")]
+async fn replays_are_refused_on_every_link_of_one_key() {
+    let cfg = SigningConfig::new(key(), 0);
+    let (p1, p2) = (free_port(), free_port());
+    let a = Link::connect_with(
+        &format!("udpin:127.0.0.1:{p1}"),
+        1,
+        191,
+        Some(cfg.with_link_id(0)),
+    )
+    .await
+    .unwrap();
+    let b = Link::connect_with(
+        &format!("udpin:127.0.0.1:{p2}"),
+        1,
+        191,
+        Some(cfg.with_link_id(1)),
+    )
+    .await
+    .unwrap();
+
+    // Capture one signed frame's bytes.
+    let cap = std::net::UdpSocket::bind("127.0.0.1:0").unwrap();
+    cap.set_read_timeout(Some(WAIT)).unwrap();
+    let signer = Link::connect_with(
+        &format!("udpout:{}", cap.local_addr().unwrap()),
+        255,
+        190,
+        Some(SigningConfig::new(key(), 5)),
+    )
+    .await
+    .unwrap();
+    signer.send(&encode::heartbeat_onboard()).await.unwrap();
+    let mut buf = [0u8; 512];
+    let n = cap.recv(&mut buf).unwrap();
+    let frame = &buf[..n];
+
+    let out = std::net::UdpSocket::bind("127.0.0.1:0").unwrap();
+    out.send_to(frame, ("127.0.0.1", p1)).unwrap();
+    assert_eq!(status(&a).await, SignatureStatus::Verified);
+    out.send_to(frame, ("127.0.0.1", p1)).unwrap();
+    assert_eq!(status(&a).await, SignatureStatus::Replayed);
+    // The other link of the same key knows the stream too.
+    out.send_to(frame, ("127.0.0.1", p2)).unwrap();
+    assert_eq!(status(&b).await, SignatureStatus::Replayed);
+    // recv() drops replays; the next fresh frame passes.
+    out.send_to(frame, ("127.0.0.1", p1)).unwrap();
+    signer.send(&encode::heartbeat_onboard()).await.unwrap();
+    let m = cap.recv(&mut buf).unwrap();
+    out.send_to(&buf[..m], ("127.0.0.1", p1)).unwrap();
+    let (h, _) = tokio::time::timeout(WAIT, a.recv()).await.unwrap().unwrap();
+    assert_eq!(h.system_id, 255);
+    assert_eq!(a.skipped(), 1);
+}
+
+async fn status(l: &Link) -> SignatureStatus {
+    tokio::time::timeout(WAIT, l.recv_frame())
+        .await
+        .unwrap()
+        .unwrap()
+        .signature
+}

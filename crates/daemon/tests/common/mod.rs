@@ -390,8 +390,14 @@ impl Drop for Gcs {
 
 impl Gcs {
     pub async fn connect(port: u16) -> Self {
+        Self::connect_with(port, 255, None).await
+    }
+
+    /// A ground station with system id `system`, signing (and requiring signed answers)
+    /// when given a config.
+    pub async fn connect_with(port: u16, system: u8, signing: Option<SigningConfig>) -> Self {
         let link = Arc::new(
-            Link::connect(&format!("udpout:127.0.0.1:{port}"), 255, 190)
+            Link::connect_with(&format!("udpout:127.0.0.1:{port}"), system, 190, signing)
                 .await
                 .unwrap(),
         );
@@ -445,6 +451,27 @@ impl Gcs {
             }
         }
     }
+}
+
+/// The test signing key.
+pub fn test_key() -> [u8; 32] {
+    std::array::from_fn(|i| (i as u8).wrapping_mul(37).wrapping_add(11))
+}
+
+/// `test_key()` as a key file (64 hex characters, owner-only permissions) in a fresh
+/// temporary directory named after `tag`.
+pub fn write_key_file(tag: &str) -> PathBuf {
+    let dir = std::env::temp_dir().join(format!("daemon-key-{tag}-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let path = dir.join("signing.key");
+    let hex: String = test_key().iter().map(|b| format!("{b:02x}")).collect();
+    std::fs::write(&path, hex + "\n").unwrap();
+    #[cfg(unix)]
+    {
+        use std::os::unix::fs::PermissionsExt;
+        std::fs::set_permissions(&path, std::fs::Permissions::from_mode(0o600)).unwrap();
+    }
+    path
 }
 
 /// Daemon options for the tests: lockstep, three links (PX4, GCS, mocap), fast handshake.

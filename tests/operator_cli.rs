@@ -78,7 +78,7 @@ fn inject_and_status_talk_to_a_running_daemon() {
     let text = String::from_utf8_lossy(&out.stdout);
     assert!(out.status.success());
     assert!(
-        text.contains("daemon: heartbeat") && text.contains("disarmed"),
+        text.contains("daemon: heartbeat") && text.contains("not flying"),
         "{text}"
     );
 }

@@ -31,7 +31,9 @@ pub struct Args {
 #[derive(Default)]
 struct View {
     daemon_heartbeat: Option<Instant>,
-    armed: bool,
+    /// Largest tick lateness of the daemon's last telemetry interval [us].
+    late_us: Option<f64>,
+    late_worst_us: f64,
     robots: BTreeMap<u32, (f64, f64, u32)>,
     events: Vec<String>,
 }
@@ -41,7 +43,10 @@ impl View {
         match inbound {
             Inbound::Heartbeat(h) if h.component == link::MAV_COMP_ID_ONBOARD_COMPUTER => {
                 self.daemon_heartbeat = Some(Instant::now());
-                self.armed = h.armed;
+            }
+            Inbound::Telemetry(t) if t.name.as_str() == "late_us" => {
+                self.late_us = Some(t.value);
+                self.late_worst_us = self.late_worst_us.max(t.value);
             }
             Inbound::Telemetry(t) => {
                 let name = t.name.as_str();
@@ -76,11 +81,22 @@ impl View {
             Some(t) => format!(
                 "heartbeat {:.1} s ago, {}",
                 t.elapsed().as_secs_f64(),
-                if self.armed { "ARMED" } else { "disarmed" }
+                if self.robots.is_empty() {
+                    "not flying (no telemetry)"
+                } else {
+                    "flying"
+                }
             ),
             None => "no heartbeat yet".into(),
         };
-        out += &format!("daemon: {hb}\n  robot  thrust [N]      phi   state\n");
+        out += &format!("daemon: {hb}\n");
+        if let Some(late) = self.late_us {
+            out += &format!(
+                "tick lateness: {late:.0} us (max of the last 0.1 s), worst seen {:.0} us\n",
+                self.late_worst_us
+            );
+        }
+        out += "  robot  thrust [N]      phi   state\n";
         for (id, (u, phi, _)) in &self.robots {
             let state = if *u == 0.0 { "off / failed" } else { "flying" };
             out += &format!("  {id:5}  {u:10.3}  {phi:7.3}   {state}\n");

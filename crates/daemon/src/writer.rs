@@ -51,6 +51,8 @@ impl Writer {
         let mut thrust = vec![0.0f64; n];
         let mut steps: Vec<Option<RobotStep>> = vec![None; n];
         let mut next_telemetry = 0u64;
+        // Largest tick lateness since the last telemetry, sent as `late_us` for operators.
+        let mut late_max = Duration::ZERO;
         let mut warn = RateLimited::new(Duration::from_secs(1));
         let mut sent_any = false;
         let mut record = self.record.take();
@@ -165,8 +167,17 @@ impl Writer {
             if s.last {
                 break;
             }
+            late_max = late_max.max(s.tick.lateness);
             if s.flying && s.tick.time_us >= next_telemetry {
                 next_telemetry = s.tick.time_us + TELEMETRY_INTERVAL_US;
+                if let Ok(m) =
+                    encode::named_value(s.tick.time_us, "late_us", late_max.as_secs_f64() * 1e6)
+                {
+                    for l in &self.links {
+                        let _ = l.send(&m).await;
+                    }
+                }
+                late_max = Duration::ZERO;
                 for (k, r) in self.robots.iter().enumerate() {
                     let phi = steps[k].map_or(0.0, |st| st.phi);
                     let u = cmds[k].2;

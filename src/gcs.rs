@@ -20,6 +20,22 @@ pub const GCS: Endpoint = Endpoint {
     component: 190,
 };
 
+/// The signing configuration of a `--signing-key FILE` option (errors name the file).
+pub fn signing(key: Option<&std::path::Path>) -> anyhow::Result<Option<link::SigningConfig>> {
+    key.map(|path| {
+        link::SigningConfig::from_key_file(path, 0)
+            .with_context(|| format!("--signing-key {}", path.display()))
+    })
+    .transpose()
+}
+
+/// A ground-station link (system 255, component 190), signed when `signing` is given.
+pub async fn connect(address: &str, signing: Option<link::SigningConfig>) -> anyhow::Result<Link> {
+    Link::connect_with(address, GCS.system, GCS.component, signing)
+        .await
+        .with_context(|| format!("connecting to {address}"))
+}
+
 /// What the ground station did, for the demo's report and the tests.
 #[derive(Debug, Clone, Default, serde::Serialize)]
 pub struct GcsLog {

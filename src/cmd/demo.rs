@@ -96,13 +96,7 @@ pub fn run(args: &Args) -> anyhow::Result<ExitCode> {
     let out = args.out.canonicalize()?;
     let n = usize::from(args.daemons);
     // Checked here (an error names the file), passed on as an absolute path.
-    let signing = match &args.signing_key {
-        Some(p) => Some(
-            link::SigningConfig::from_key_file(p, 0)
-                .with_context(|| format!("--signing-key {}", p.display()))?,
-        ),
-        None => None,
-    };
+    let signing = crate::gcs::signing(args.signing_key.as_deref())?;
     let signing_key = match &args.signing_key {
         Some(p) => Some(p.canonicalize()?),
         None => None,
@@ -189,23 +183,11 @@ pub fn run(args: &Args) -> anyhow::Result<ExitCode> {
     let log = runtime.block_on(async {
         // One replay state, a link id per link (0: the shim, 1..: the daemons).
         let sign = |id: u8| signing.as_ref().map(|c| c.with_link_id(id));
-        let shim = link::Link::connect_with(
-            &format!("udpin:127.0.0.1:{gcs_port}"),
-            crate::gcs::GCS.system,
-            crate::gcs::GCS.component,
-            sign(0),
-        )
-        .await?;
+        let shim = crate::gcs::connect(&format!("udpin:127.0.0.1:{gcs_port}"), sign(0)).await?;
         let mut daemons = Vec::new();
         for (k, p) in daemon_gcs.iter().enumerate() {
             daemons.push(
-                link::Link::connect_with(
-                    &format!("udpout:127.0.0.1:{p}"),
-                    crate::gcs::GCS.system,
-                    crate::gcs::GCS.component,
-                    sign(k as u8 + 1),
-                )
-                .await?,
+                crate::gcs::connect(&format!("udpout:127.0.0.1:{p}"), sign(k as u8 + 1)).await?,
             );
         }
         crate::gcs::fly(&file, shim, daemons).await

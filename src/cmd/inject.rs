@@ -5,8 +5,8 @@
 use std::process::ExitCode;
 use std::time::Duration;
 
-use anyhow::{Context, bail};
-use link::{Command, CommandResult, Endpoint, Inbound, Link};
+use anyhow::bail;
+use link::{Command, CommandResult, Endpoint, Inbound};
 
 #[derive(clap::Args)]
 pub struct Args {
@@ -41,17 +41,8 @@ pub fn run(args: &Args) -> anyhow::Result<ExitCode> {
         .enable_all()
         .build()?;
     runtime.block_on(async {
-        let gcs = crate::gcs::GCS;
-        let signing = match &args.signing_key {
-            Some(path) => Some(
-                link::SigningConfig::from_key_file(path, 0)
-                    .with_context(|| format!("--signing-key {}", path.display()))?,
-            ),
-            None => None,
-        };
-        let link = Link::connect_with(&args.mavlink, gcs.system, gcs.component, signing)
-            .await
-            .with_context(|| format!("connecting to {}", args.mavlink))?;
+        let signing = crate::gcs::signing(args.signing_key.as_deref())?;
+        let link = crate::gcs::connect(&args.mavlink, signing).await?;
         let target = Endpoint::new(args.system_id, link::MAV_COMP_ID_ONBOARD_COMPUTER);
         let cmd = Command::InjectFailure {
             instance: args.robot,

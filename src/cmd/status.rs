@@ -8,8 +8,7 @@ use std::io::Write;
 use std::process::ExitCode;
 use std::time::{Duration, Instant};
 
-use anyhow::Context;
-use link::{Inbound, Link};
+use link::Inbound;
 
 #[derive(clap::Args)]
 pub struct Args {
@@ -114,17 +113,8 @@ pub fn run(args: &Args) -> anyhow::Result<ExitCode> {
         .enable_all()
         .build()?;
     runtime.block_on(async {
-        let gcs = crate::gcs::GCS;
-        let signing = match &args.signing_key {
-            Some(path) => Some(
-                link::SigningConfig::from_key_file(path, 0)
-                    .with_context(|| format!("--signing-key {}", path.display()))?,
-            ),
-            None => None,
-        };
-        let link = Link::connect_with(&args.mavlink, gcs.system, gcs.component, signing)
-            .await
-            .with_context(|| format!("connecting to {}", args.mavlink))?;
+        let signing = crate::gcs::signing(args.signing_key.as_deref())?;
+        let link = crate::gcs::connect(&args.mavlink, signing).await?;
         let mut view = View::default();
         let started = Instant::now();
         let mut next_heartbeat = Instant::now();

@@ -90,49 +90,15 @@ impl OutputCoeffs {
         }
     }
 
-    /// `C = [C0, C1, C2, C3]` of eq. (out2) for gravity `g`.
+    /// `C = [C0, C1, C2, C3]` of eq. (out2) for gravity `g` (the team model's).
     pub fn c_matrix(&self, g: f64) -> OutputMatrix {
-        let mut c = OutputMatrix::zeros();
-        // C0: positions
-        c[(0, 0)] = self.cx[0];
-        c[(1, 1)] = self.cy[0];
-        c[(2, 2)] = self.cz[0];
-        // C1: velocities
-        c[(0, 3)] = self.cx[1];
-        c[(1, 4)] = self.cy[1];
-        c[(2, 5)] = self.cz[1];
-        // C2: angles (xddot = g theta, yddot = -g phi)
-        c[(0, 7)] = g * self.cx[2];
-        c[(1, 6)] = -g * self.cy[2];
-        c[(3, 8)] = self.cpsi[0];
-        // C3: angular rates
-        c[(0, 10)] = g * self.cx[3];
-        c[(1, 9)] = -g * self.cy[3];
-        c[(3, 11)] = self.cpsi[1];
-        c
+        team::model::c_matrix(g, &self.cx, &self.cy, &self.cz, &self.cpsi)
     }
 
-    /// `Dhat` of eq. (out4_0) for gravity `g`; columns act on
+    /// `Dhat` of eq. (out4_0) for gravity `g` (the team model's); columns act on
     /// `[zddot_e, phiddot_e, thetaddot_e, psiddot_e]`.
     pub fn d_hat(&self, g: f64) -> Matrix4<f64> {
-        Matrix4::new(
-            0.0,
-            0.0,
-            g * self.cx[4],
-            0.0,
-            0.0,
-            -g * self.cy[4],
-            0.0,
-            0.0,
-            self.cz[2],
-            0.0,
-            0.0,
-            0.0,
-            0.0,
-            0.0,
-            0.0,
-            self.cpsi[2],
-        )
+        team::model::d_hat(g, &self.cx, &self.cy, &self.cz, &self.cpsi)
     }
 
     /// Both matrices.

@@ -223,6 +223,10 @@ impl Signing {
 pub struct Link {
     conn: Box<dyn AsyncMavConnection<MavMessage> + Sync + Send>,
     me: Endpoint,
+    /// Held from numbering and signing a frame until it is on the wire, so that frames of
+    /// concurrent senders leave in the order of their sequence numbers and signature
+    /// timestamps (a receiver refuses a signed frame older than the last one it accepted).
+    send_order: tokio::sync::Mutex<()>,
     sequence: AtomicU8,
     signing: Option<Signing>,
     skipped: AtomicU64,
@@ -260,6 +264,7 @@ impl Link {
         Ok(Self {
             conn,
             me: Endpoint::new(system_id, component_id),
+            send_order: tokio::sync::Mutex::new(()),
             sequence: AtomicU8::new(0),
             signing,
             skipped: AtomicU64::new(0),
@@ -300,6 +305,7 @@ impl Link {
     /// configured. Returns the bytes written: 0 on a `udpin` link that has not yet heard
     /// from a peer (it has nowhere to send to).
     pub async fn send(&self, msg: &MavMessage) -> Result<usize, LinkError> {
+        let _order = self.send_order.lock().await;
         let header = MavHeader {
             system_id: self.me.system,
             component_id: self.me.component,

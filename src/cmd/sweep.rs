@@ -121,5 +121,46 @@ fn write(dir: &Path, results: &[CaseResult]) -> anyhow::Result<()> {
         results,
     )?;
     std::fs::write(dir.join("robustness.md"), sweep::table(results))?;
+    survival_picture(&dir.join("survival.png"), results)
+}
+
+/// survival.png: per failing robot, the share of flights each controller survived.
+fn survival_picture(path: &Path, results: &[CaseResult]) -> anyhow::Result<()> {
+    let mut robots: Vec<Option<u32>> = results.iter().map(|r| r.case.robot).collect();
+    robots.sort();
+    robots.dedup();
+    let mut controllers: Vec<scenario::ControllerKind> =
+        results.iter().map(|r| r.case.controller).collect();
+    controllers.sort_by_key(|c| c.name());
+    controllers.dedup();
+    let series = controllers
+        .iter()
+        .map(|&c| {
+            let values = robots
+                .iter()
+                .map(|&robot| {
+                    let cell: Vec<&CaseResult> = results
+                        .iter()
+                        .filter(|r| r.case.controller == c && r.case.robot == robot)
+                        .collect();
+                    let ok = cell.iter().filter(|r| r.survived).count();
+                    100.0 * ok as f64 / cell.len().max(1) as f64
+                })
+                .collect();
+            (c.name().to_string(), values)
+        })
+        .collect::<Vec<_>>();
+    let labels: Vec<String> = robots
+        .iter()
+        .map(|r| r.map_or("none".to_string(), |id| format!("robot {id}")))
+        .collect();
+    plot::bar_chart(
+        path,
+        "Survival over the design envelope, by failing robot",
+        "flights survived [%]",
+        &labels,
+        &series,
+        100.0,
+    )?;
     Ok(())
 }

@@ -17,7 +17,7 @@ use crate::{PlotError, TimeSeries};
 
 /// Font family name the embedded DejaVu Sans is registered under; it is
 /// also plotters' default family, so every label uses it.
-const FONT: &str = "sans-serif";
+pub(crate) const FONT: &str = "sans-serif";
 
 const TITLE_PX: u32 = 30;
 const DESC_PX: u32 = 22;
@@ -29,7 +29,7 @@ const DASH_PX: u32 = 9;
 const GAP_PX: u32 = 6;
 
 /// matplotlib's "tab10" cycle, the look of the paper's figures.
-const PALETTE: [RGBColor; 10] = [
+pub(crate) const PALETTE: [RGBColor; 10] = [
     RGBColor(31, 119, 180),
     RGBColor(255, 127, 14),
     RGBColor(44, 160, 44),
@@ -73,7 +73,7 @@ fn register_fonts() -> Result<(), PlotError> {
 }
 
 /// Draws into a white RGB canvas of `opts`' size and writes it to `path` as PNG.
-fn render(
+pub(crate) fn render(
     path: &Path,
     opts: PlotOptions,
     draw: impl FnOnce(&Area<'_>) -> Result<(), DrawError>,

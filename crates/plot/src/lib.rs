@@ -19,6 +19,7 @@
 //! # Ok::<(), plot::PlotError>(())
 //! ```
 
+mod bars;
 mod decimate;
 mod error;
 mod figures;
@@ -26,6 +27,7 @@ mod series;
 
 use std::path::{Path, PathBuf};
 
+pub use bars::bar_chart;
 pub use decimate::MAX_POINTS_PER_LINE;
 pub use error::PlotError;
 pub use figures::{PlotOptions, plot_all_with};

@@ -379,3 +379,22 @@ fn nan_values_and_in_memory_series_still_plot() {
         Err(PlotError::MissingColumn { .. })
     ));
 }
+
+#[test]
+fn bar_chart_writes_a_png_and_checks_lengths() {
+    let dir = std::env::temp_dir().join(format!("plot-bars-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let path = dir.join("bars.png");
+    let categories: Vec<String> = ["none", "robot 1", "robot 2"].map(String::from).to_vec();
+    let series = vec![
+        ("vgassc".to_string(), vec![100.0, 80.0, 60.0]),
+        ("pid".to_string(), vec![90.0, 40.0, 0.0]),
+    ];
+    plot::bar_chart(&path, "survival", "%", &categories, &series, 100.0).unwrap();
+    let bytes = std::fs::read(&path).unwrap();
+    assert_eq!(&bytes[..8], b"\x89PNG\r\n\x1a\n");
+    let short = vec![("pid".to_string(), vec![1.0])];
+    let err = plot::bar_chart(&path, "x", "%", &categories, &short, 100.0).unwrap_err();
+    assert!(err.to_string().contains("pid"), "{err}");
+    std::fs::remove_dir_all(dir).ok();
+}

@@ -500,6 +500,20 @@ async fn stream_loss_disarms_and_the_team_falls() {
     .await
     .unwrap()
     .unwrap();
+    // The fake daemon receives asynchronously: give the shim's last STATUSTEXT time to
+    // arrive before stopping it.
+    for _ in 0..100 {
+        if log
+            .lock()
+            .unwrap()
+            .statustext
+            .iter()
+            .any(|t| t.contains("stream lost"))
+        {
+            break;
+        }
+        tokio::time::sleep(Duration::from_millis(20)).await;
+    }
     d.abort();
     let r = &run.report;
     assert_eq!(r.stream_losses, 1, "{r:#?}");

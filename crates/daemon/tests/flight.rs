@@ -314,13 +314,14 @@ async fn arm_fails_without_px4_and_on_heartbeat_loss_motors_stop() {
             })
         })
         .await;
-    assert!(
-        vehicle
-            .seen()
-            .statustext
-            .iter()
-            .any(|t| t.contains("PX4 heartbeat lost"))
-    );
+    // The STATUSTEXT and the zero motor command leave at about the same time.
+    vehicle
+        .wait_for("the heartbeat-loss STATUSTEXT", |s| {
+            s.statustext
+                .iter()
+                .any(|t| t.contains("PX4 heartbeat lost"))
+        })
+        .await;
     stop.send(()).unwrap();
     let report = tokio::time::timeout(WAIT, daemon)
         .await

@@ -5,21 +5,16 @@
 //! yaw towards east (NED +0.5 rad) is paper yaw -0.5 rad. A NED/ENU or FRD/FLU mix-up
 //! anywhere between the message and the plant moves the payload elsewhere.
 
-use std::net::UdpSocket;
+mod common;
+
+use common::{Killed, free_port};
+
 use std::path::PathBuf;
 use std::process::{Child, Command, Stdio};
 use std::time::{Duration, Instant};
 
 use link::mav::{self, MavMessage};
 use link::{CommandResult, Endpoint, Inbound, Link};
-
-fn free_port() -> u16 {
-    UdpSocket::bind("127.0.0.1:0")
-        .unwrap()
-        .local_addr()
-        .unwrap()
-        .port()
-}
 
 fn spawn(args: &[String], log: &std::path::Path) -> Child {
     let file = std::fs::File::create(log).unwrap();
@@ -30,16 +25,6 @@ fn spawn(args: &[String], log: &std::path::Path) -> Child {
         .stdin(Stdio::null())
         .spawn()
         .unwrap()
-}
-
-struct Killed(Vec<Child>);
-impl Drop for Killed {
-    fn drop(&mut self) {
-        for c in &mut self.0 {
-            let _ = c.kill();
-            let _ = c.wait();
-        }
-    }
 }
 
 #[test]

@@ -2,28 +2,13 @@
 //! COMMAND_ACK (ACCEPTED for a robot it hosts, DENIED for an id not in the team) and
 //! `scratchteam status` sees the daemon's heartbeat.
 
-use std::net::UdpSocket;
+mod common;
+
+use common::{Killed, free_port};
+
 use std::path::PathBuf;
-use std::process::{Child, Command, Stdio};
+use std::process::{Command, Stdio};
 use std::time::Duration;
-
-fn free_port() -> u16 {
-    UdpSocket::bind("127.0.0.1:0")
-        .unwrap()
-        .local_addr()
-        .unwrap()
-        .port()
-}
-
-struct Killed(Vec<Child>);
-impl Drop for Killed {
-    fn drop(&mut self) {
-        for c in &mut self.0 {
-            let _ = c.kill();
-            let _ = c.wait();
-        }
-    }
-}
 
 fn bin() -> Command {
     Command::new(env!("CARGO_BIN_EXE_scratchteam"))

@@ -8,11 +8,14 @@
 //! - [`motors`]: motor messages -> per-robot commands (merged, NaN = "not mine") -> newtons;
 //! - [`vehicle`]: which command PX4 would accept when;
 //! - [`streams`]: realtime stream rates;
+//! - [`faults`]: link faults per stream (loss, latency, jitter, duplicates, reordering,
+//!   drop-outs) from a faults file;
 //! - [`run`] / [`run_full`]: the shim itself, lockstep or realtime.
 //!
 //! All frame conversion happens in `link` (`link::encode` builds every outbound message
 //! from paper-frame values).
 
+pub mod faults;
 pub mod motors;
 mod shim;
 pub mod streams;
@@ -75,6 +78,9 @@ pub struct SitlOptions {
     pub signing_key: Option<PathBuf>,
     /// Record every MAVLink frame of every link (both faces) here (`.tlog`).
     pub tlog: Option<PathBuf>,
+    /// Link faults per stream (`--faults FILE`, [`faults::FaultConfig::load`]), applied
+    /// from the first step on; `None`: a clean link.
+    pub faults: Option<faults::FaultConfig>,
 }
 
 impl Default for SitlOptions {
@@ -91,6 +97,7 @@ impl Default for SitlOptions {
             rk4_step: sim::DEFAULT_STEP,
             signing_key: None,
             tlog: None,
+            faults: None,
         }
     }
 }
@@ -171,6 +178,8 @@ pub struct SitlReport {
     pub disarmed_at_s: Option<f64>,
     /// The run was ended by the shutdown future before the scenario was over.
     pub interrupted: bool,
+    /// What the link faults did, per stream (counted for every stream, faults or not).
+    pub faults: faults::FaultReport,
 }
 
 /// Everything a run produced.

@@ -86,6 +86,19 @@ impl MotorCommands {
         self.stamp.iter().filter(|s| **s == Some(time_us)).count()
     }
 
+    /// Whether every robot holds a command stamped `time_us` or later.
+    pub fn complete_since(&self, time_us: u64) -> bool {
+        self.stamp.iter().all(|s| s.is_some_and(|s| s >= time_us))
+    }
+
+    /// How many robots hold a command stamped `time_us` or later.
+    pub fn count_since(&self, time_us: u64) -> usize {
+        self.stamp
+            .iter()
+            .filter(|s| s.is_some_and(|s| s >= time_us))
+            .count()
+    }
+
     /// Normalized command of robot `j`.
     pub fn command(&self, j: usize) -> f64 {
         self.command[j]
@@ -180,6 +193,8 @@ mod tests {
         second[4..8].copy_from_slice(&[0.25; 4]);
         m.apply(ME, &hil(5000, second));
         assert!(m.complete(5000));
+        assert!(m.complete_since(5000) && m.complete_since(4000) && !m.complete_since(5001));
+        assert_eq!((m.count_since(5000), m.count_since(5001)), (8, 0));
         for j in 0..8 {
             let ch = team.robots[j].channel as usize;
             let want = if ch < 4 { 0.5 } else { 0.25 };

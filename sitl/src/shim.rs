@@ -24,6 +24,7 @@ use tokio::task::JoinHandle;
 use tokio::time::{Instant, sleep, sleep_until};
 use tracing::{debug, info, warn};
 
+use crate::faults::{FaultChannel, FaultConfig, FaultReport, Stream};
 use crate::motors::{MotorCommands, MotorUpdate};
 use crate::streams::{DEFAULT_INTERVAL, Rate};
 use crate::vehicle::{self, Effect, Vehicle};
@@ -52,6 +53,7 @@ struct Face {
 const GCS_LOCKSTEP_DECIMATION: u64 = 10;
 
 /// A received message and the face (address index) it came in on.
+#[derive(Clone)]
 struct Received {
     face: usize,
     header: MavHeader,
@@ -98,6 +100,15 @@ pub(crate) async fn run(
         anyhow::bail!("no MAVLink address given");
     }
     let flight = Flight::new(&file, &team, opts.rk4_step)?;
+    if let Some(f) = &opts.faults {
+        f.validate()?;
+        let faulty: Vec<&str> = Stream::ALL
+            .iter()
+            .filter(|&&s| !f.is_clean(s))
+            .map(|s| s.name())
+            .collect();
+        info!(seed = f.seed, streams = ?faulty, "link faults from the first step on");
+    }
 
     let (tx, rx) = mpsc::unbounded_channel();
     let mut faces = Vec::new();
@@ -158,6 +169,9 @@ pub(crate) async fn run(
     let now = Instant::now();
     let motors = MotorCommands::new(&team, opts.output, team.initial_u0());
     let mut shim = Shim {
+        links: LinkFaults::new(opts.faults.as_ref()),
+        heard: motors.clone(),
+        last_motor_sim_us: 0,
         streams: [
             Rate::new(Some(DEFAULT_INTERVAL), now),
             Rate::new(Some(DEFAULT_INTERVAL), now),
@@ -182,6 +196,7 @@ pub(crate) async fn run(
             armed_at_s: None,
             disarmed_at_s: None,
             interrupted: false,
+            faults: FaultReport::default(),
         },
         opts: &opts,
         team: &team,
@@ -264,6 +279,73 @@ async fn heartbeats(links: Vec<Arc<Link>>, state: Arc<AtomicU8>) {
     }
 }
 
+/// The fault channel of every stream (docs/sitl.md, "Link faults"). Outbound streams are
+/// faulted once, before the faces: every face gets the same packets.
+struct LinkFaults {
+    seed: Option<u64>,
+    attitude: FaultChannel<MavMessage>,
+    local_position: FaultChannel<MavMessage>,
+    mocap: FaultChannel<MavMessage>,
+    imu: FaultChannel<MavMessage>,
+    motors: FaultChannel<Received>,
+    /// HIGHRES_IMU goes through untouched (a daemon answering another stamp than the
+    /// step's is then worth a warning).
+    imu_clean: bool,
+}
+
+impl LinkFaults {
+    fn new(config: Option<&FaultConfig>) -> Self {
+        let seed = config.map_or(0, |c| c.seed);
+        let stream = |s: Stream| config.and_then(|c| c.stream(s));
+        Self {
+            seed: config.map(|c| c.seed),
+            attitude: FaultChannel::new(stream(Stream::Attitude), seed, Stream::Attitude),
+            local_position: FaultChannel::new(
+                stream(Stream::LocalPosition),
+                seed,
+                Stream::LocalPosition,
+            ),
+            mocap: FaultChannel::new(stream(Stream::Mocap), seed, Stream::Mocap),
+            imu: FaultChannel::new(stream(Stream::Imu), seed, Stream::Imu),
+            motors: FaultChannel::new(stream(Stream::Motors), seed, Stream::Motors),
+            imu_clean: config.is_none_or(|c| c.is_clean(Stream::Imu)),
+        }
+    }
+
+    /// The packets of every outbound stream due at `now_us`, in sending order
+    /// (ATTITUDE_QUATERNION, LOCAL_POSITION_NED, ODOMETRY, HIGHRES_IMU).
+    fn release(&mut self, now_us: u64) -> [Vec<MavMessage>; 4] {
+        [
+            self.attitude.release(now_us),
+            self.local_position.release(now_us),
+            self.mocap.release(now_us),
+            self.imu.release(now_us),
+        ]
+    }
+
+    fn next_release_us(&self) -> Option<u64> {
+        [
+            self.attitude.next_release_us(),
+            self.local_position.next_release_us(),
+            self.mocap.next_release_us(),
+            self.imu.next_release_us(),
+            self.motors.next_release_us(),
+        ]
+        .into_iter()
+        .flatten()
+        .min()
+    }
+
+    fn report(&self, into: &mut FaultReport) {
+        into.seed = self.seed;
+        into.attitude = self.attitude.counts();
+        into.local_position = self.local_position.counts();
+        into.mocap = self.mocap.counts();
+        into.imu = self.imu.counts();
+        into.motors = self.motors.counts();
+    }
+}
+
 struct Shim<'a> {
     opts: &'a SitlOptions,
     team: &'a Team,
@@ -274,9 +356,17 @@ struct Shim<'a> {
     _tx: mpsc::UnboundedSender<Received>,
     hb_state: Arc<AtomicU8>,
     vehicle: Vehicle,
+    /// The commands the plant flies: motor messages as delivered through the `motors`
+    /// faults.
     motors: MotorCommands,
-    /// Wall time of the last motor message (stream liveness).
+    /// The stamps of the motor messages as received, before the `motors` faults: what a
+    /// lockstep step waits for (a message the faults drop or delay has still come).
+    heard: MotorCommands,
+    links: LinkFaults,
+    /// Wall time of the last motor message delivered (stream liveness).
     last_motor: Option<Instant>,
+    /// Simulated time of the last motor message delivered [us] (lockstep liveness).
+    last_motor_sim_us: u64,
     /// ATTITUDE_QUATERNION, HIGHRES_IMU, LOCAL_POSITION_NED, mocap ODOMETRY.
     streams: [Rate; 4],
     samples: Vec<Sample>,
@@ -327,6 +417,7 @@ impl Shim<'_> {
         self.flight_start = Some(start);
         // Step 0 waits for commands answering its own publication.
         self.motors.clear_stamps();
+        self.heard.clear_stamps();
         let period = Duration::from_secs_f64(self.flight.period());
         let mut next = start;
         while !self.flight.finished() {
@@ -354,12 +445,22 @@ impl Shim<'_> {
             let t_us = stamp_us(t);
             let m = self.flight.measure();
             let reference = self.flight.reference();
-            self.publish().await;
+            let newest_imu = self.publish().await;
             if self.lockstep() {
-                if self.vehicle.flying() {
-                    self.wait_for_step(t_us).await;
-                } else {
-                    self.drain().await;
+                match newest_imu {
+                    Some(want) if self.vehicle.flying() => self.wait_for_step(want).await,
+                    // No HIGHRES_IMU went out this step (the imu faults dropped or delayed
+                    // it): no answer can come, fly the last commands at once.
+                    None if self.vehicle.flying() => {
+                        self.report.faults.steps_without_imu += 1;
+                        self.drain().await;
+                    }
+                    _ => self.drain().await,
+                }
+                // Delayed motor messages due now.
+                self.release_motors(t_us);
+                if self.vehicle.flying() && !self.motors.complete_since(t_us) {
+                    self.report.faults.stale_command_steps += 1;
                 }
             } else {
                 next += period;
@@ -405,13 +506,15 @@ impl Shim<'_> {
             .collect()
     }
 
-    /// Lockstep: handle messages until every robot channel holds a command stamped
-    /// `t_us`, the vehicle stops flying, or the timeout (a missed step).
+    /// Lockstep: handle messages until a motor message stamped `t_us` (or later) has been
+    /// received for every robot channel (whether the `motors` faults then pass it, delay
+    /// it or drop it), the vehicle stops flying, or the timeout (a missed step). `t_us` is
+    /// the newest HIGHRES_IMU stamp sent this step: the step's own without imu faults.
     async fn wait_for_step(&mut self, t_us: u64) {
         let deadline = Instant::now() + self.opts.lockstep_timeout;
         self.waiting_for = Some(t_us);
         loop {
-            if self.motors.complete(t_us) {
+            if self.heard.complete_since(t_us) {
                 break;
             }
             if !self.vehicle.flying() {
@@ -426,8 +529,8 @@ impl Shim<'_> {
                     self.report.missed_steps += 1;
                     warn!(
                         t_us,
-                        have = self.motors.count_at(t_us),
-                        of = self.motors.len(),
+                        have = self.heard.count_since(t_us),
+                        of = self.heard.len(),
                         "lockstep: step's commands did not all arrive in time, flying the last ones"
                     );
                     break;
@@ -439,17 +542,48 @@ impl Shim<'_> {
         self.waiting_for = None;
     }
 
-    /// Handle messages until `deadline`.
+    /// Handle messages until `deadline` (realtime: releasing delayed packets when due).
     async fn pump_until(&mut self, deadline: Instant) {
         loop {
+            let wake = self.next_release().map_or(deadline, |t| t.min(deadline));
             tokio::select! {
                 biased;
                 msg = self.rx.recv() => if let Some(m) = msg { self.handle(m).await },
-                _ = sleep_until(deadline) => break,
+                _ = sleep_until(wake) => {
+                    if wake >= deadline {
+                        break;
+                    }
+                    let (now_us, _) = self.fault_clock();
+                    self.send_released(now_us).await;
+                    self.release_motors(now_us);
+                }
             }
             self.check_stream(Instant::now()).await;
         }
         self.check_stream(Instant::now()).await;
+    }
+
+    /// Realtime, flying: when the next delayed packet is due (wall clock). Lockstep
+    /// releases only at steps.
+    fn next_release(&self) -> Option<Instant> {
+        if self.lockstep() {
+            return None;
+        }
+        let start = self.flight_start?;
+        let us = self.links.next_release_us()?;
+        Some(start + Duration::from_micros(us))
+    }
+
+    /// The clocks of the faults [us]: (delays, drop-out windows). Delays run on simulated
+    /// time in lockstep and on wall time since the first step in realtime; drop-out windows
+    /// are always in simulated time.
+    fn fault_clock(&self) -> (u64, u64) {
+        let sim_us = stamp_us(self.flight.time());
+        let now_us = match (self.lockstep(), self.flight_start) {
+            (false, Some(start)) => start.elapsed().as_micros() as u64,
+            _ => sim_us,
+        };
+        (now_us, sim_us)
     }
 
     /// Handle whatever is queued, without waiting.
@@ -460,8 +594,17 @@ impl Shim<'_> {
     }
 
     /// Stream loss while flying: PX4's offboard-loss failsafe (leave offboard, disarm).
+    /// Lockstep also counts the stream lost when no motor message has been delivered for
+    /// [`STREAM_TIMEOUT`] of simulated time (as PX4 SITL in lockstep would), so that a
+    /// motor drop-out the shim flies through quickly still ends in the failsafe.
     async fn check_stream(&mut self, now: Instant) {
-        if self.vehicle.flying() && !self.stream_live(now) && self.vehicle.stream_lost() {
+        let sim_lost = self.lockstep()
+            && stamp_us(self.flight.time()).saturating_sub(self.last_motor_sim_us)
+                > STREAM_TIMEOUT.as_micros() as u64;
+        if self.vehicle.flying()
+            && (!self.stream_live(now) || sim_lost)
+            && self.vehicle.stream_lost()
+        {
             self.report.stream_losses += 1;
             self.report.disarmed_at_s = Some(self.flight.time());
             warn!(
@@ -479,7 +622,9 @@ impl Shim<'_> {
 
     /// State of this step (or the frozen t = 0 state) to every face. Lockstep: every
     /// enabled stream, HIGHRES_IMU always and last. Realtime: the streams that are due.
-    async fn publish(&mut self) {
+    /// From the first step on, through the link faults: what goes out is what the faults
+    /// release now. Returns the newest HIGHRES_IMU stamp that went out.
+    async fn publish(&mut self) -> Option<u64> {
         let t_us = stamp_us(self.flight.time());
         let m = self.flight.measure();
         let now = Instant::now();
@@ -497,21 +642,20 @@ impl Shim<'_> {
             }
             due
         };
-        let mut px4_msgs = Vec::with_capacity(2);
-        if att {
-            px4_msgs.push(encode::attitude_quaternion(&AttitudeSample {
+        let attitude = att.then(|| {
+            encode::attitude_quaternion(&AttitudeSample {
                 time_us: t_us,
                 attitude: m.attitude,
                 body_rates: m.body_rates,
-            }));
-        }
-        if pos {
-            px4_msgs.push(encode::local_position_ned(&PositionSample {
+            })
+        });
+        let position = pos.then(|| {
+            encode::local_position_ned(&PositionSample {
                 time_us: t_us,
                 position: m.position,
                 velocity: m.velocity,
-            }));
-        }
+            })
+        });
         let odometry = mocap.then(|| {
             encode::odometry(&PoseSample {
                 time_us: t_us,
@@ -528,21 +672,54 @@ impl Shim<'_> {
                 gyro_body: m.body_rates,
             })
         });
+        if self.flight_start.is_none() {
+            // Frozen before arming: no faults (the handshake needs the stream).
+            let batch = [attitude, position, odometry, imu].map(|m| m.into_iter().collect());
+            return self.send_batch(batch).await;
+        }
+        let (now_us, sim_us) = self.fault_clock();
+        let l = &mut self.links;
+        for (channel, msg) in [
+            (&mut l.attitude, attitude),
+            (&mut l.local_position, position),
+            (&mut l.mocap, odometry),
+            (&mut l.imu, imu),
+        ] {
+            if let Some(msg) = msg {
+                channel.offer(msg, now_us, sim_us);
+            }
+        }
+        self.send_released(now_us).await
+    }
+
+    /// Sends the outbound packets the faults release at `now_us`; the newest HIGHRES_IMU
+    /// stamp among them.
+    async fn send_released(&mut self, now_us: u64) -> Option<u64> {
+        let batch = self.links.release(now_us);
+        self.send_batch(batch).await
+    }
+
+    /// ATTITUDE_QUATERNION, LOCAL_POSITION_NED, ODOMETRY (mocap face), HIGHRES_IMU last, to
+    /// every face (lockstep: a ground-station face only every
+    /// [`GCS_LOCKSTEP_DECIMATION`]-th step). Returns the newest HIGHRES_IMU stamp.
+    async fn send_batch(&self, batch: [Vec<MavMessage>; 4]) -> Option<u64> {
+        let [attitude, position, odometry, imu] = &batch;
         let step = (self.flight.time() / self.flight.period()).round() as u64;
         for face in &self.faces {
             if self.lockstep() && !face.offboard && step % GCS_LOCKSTEP_DECIMATION != 0 {
                 continue;
             }
-            for msg in &px4_msgs {
+            for msg in attitude.iter().chain(position) {
                 send(&face.px4, msg).await;
             }
-            if let Some(msg) = &odometry {
+            for msg in odometry {
                 send(&face.mocap, msg).await;
             }
-            if let Some(msg) = &imu {
+            for msg in imu {
                 send(&face.px4, msg).await;
             }
         }
+        imu.iter().filter_map(imu_stamp).max()
     }
 
     async fn statustext(&self, severity: Severity, text: &str) {
@@ -571,44 +748,35 @@ impl Shim<'_> {
 
     async fn handle(&mut self, r: Received) {
         let now = Instant::now();
-        let counts = &mut self.report.motor_messages;
-        let update = self.motors.apply(PX4, &r.message);
-        if !matches!(update, MotorUpdate::NotMotor) {
+        let heard = self.heard.apply(PX4, &r.message);
+        if !matches!(heard, MotorUpdate::NotMotor) {
             self.faces[r.face].offboard = true;
-        }
-        match update {
-            MotorUpdate::NotMotor => {}
-            MotorUpdate::NotForUs => {
-                counts.received += 1;
+            let counts = &mut self.report.motor_messages;
+            counts.received += 1;
+            if heard == MotorUpdate::NotForUs {
                 counts.not_for_us += 1;
                 return;
             }
-            MotorUpdate::Ignored { stale } => {
-                counts.received += 1;
-                counts.ignored += 1;
-                counts.stale_channels += stale as u64;
-                self.last_motor = Some(now);
-                return;
-            }
-            MotorUpdate::Applied { stale, .. } => {
-                counts.received += 1;
-                counts.applied += 1;
-                counts.stale_channels += stale as u64;
-                self.last_motor = Some(now);
-                if let Some(want) = self.waiting_for {
-                    let got = motor_stamp(&r.message);
-                    if got != Some(want) && !self.warned_stamp {
-                        self.warned_stamp = true;
-                        warn!(
-                            ?got,
-                            want,
-                            "lockstep: motor command stamped with another time than the \
-                             step's HIGHRES_IMU (is the daemon running with --clock link?)"
-                        );
-                    }
+            if let (Some(want), MotorUpdate::Applied { .. }) = (self.waiting_for, heard) {
+                let got = motor_stamp(&r.message);
+                if got != Some(want) && self.links.imu_clean && !self.warned_stamp {
+                    self.warned_stamp = true;
+                    warn!(
+                        ?got,
+                        want,
+                        "lockstep: motor command stamped with another time than the \
+                         step's HIGHRES_IMU (is the daemon running with --clock link?)"
+                    );
                 }
-                return;
             }
+            if self.flight_start.is_some() {
+                let (now_us, sim_us) = self.fault_clock();
+                self.links.motors.offer(r, now_us, sim_us);
+                self.release_motors(now_us);
+            } else {
+                self.deliver(&r.message, now);
+            }
+            return;
         }
         match link::decode(&r.header, &r.message) {
             Ok(Inbound::Command(c)) => {
@@ -641,6 +809,37 @@ impl Shim<'_> {
                 }
             }
         }
+    }
+
+    /// Delivers the motor messages the `motors` faults release at `now_us`.
+    fn release_motors(&mut self, now_us: u64) {
+        let released = self.links.motors.release(now_us);
+        if released.is_empty() {
+            return;
+        }
+        let now = Instant::now();
+        for r in released {
+            self.deliver(&r.message, now);
+        }
+    }
+
+    /// A motor message reaches the motor input: the robots take their commands from it
+    /// (newest stamp wins), and it keeps the stream live.
+    fn deliver(&mut self, msg: &MavMessage, now: Instant) {
+        let counts = &mut self.report.motor_messages;
+        match self.motors.apply(PX4, msg) {
+            MotorUpdate::NotMotor | MotorUpdate::NotForUs => return,
+            MotorUpdate::Ignored { stale } => {
+                counts.ignored += 1;
+                counts.stale_channels += stale as u64;
+            }
+            MotorUpdate::Applied { stale, .. } => {
+                counts.applied += 1;
+                counts.stale_channels += stale as u64;
+            }
+        }
+        self.last_motor = Some(now);
+        self.last_motor_sim_us = stamp_us(self.flight.time());
     }
 
     async fn answer(&mut self, face: usize, to: Endpoint, command: u16, result: CommandResult) {
@@ -759,6 +958,7 @@ impl Shim<'_> {
         } else {
             0.0
         };
+        self.links.report(&mut r.faults);
         r.skipped_frames = self
             .faces
             .iter()
@@ -797,6 +997,13 @@ impl Shim<'_> {
             report: self.report,
             samples: self.samples,
         })
+    }
+}
+
+fn imu_stamp(msg: &MavMessage) -> Option<u64> {
+    match msg {
+        MavMessage::HIGHRES_IMU(d) => Some(d.time_usec),
+        _ => None,
     }
 }
 

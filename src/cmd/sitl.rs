@@ -1,4 +1,5 @@
-//! `scratchteam sitl --scenario S [--mavlink CONN]... [--lockstep|--realtime] [--out DIR]`:
+//! `scratchteam sitl --scenario S [--mavlink CONN]... [--lockstep|--realtime] [--out DIR]
+//! [--faults FILE [--fault-seed N]]`:
 //! the SITL shim (crate `sitl`): the team plant behind a PX4-like MAVLink face and a mocap
 //! bridge (docs/sitl.md).
 
@@ -48,6 +49,13 @@ pub struct Args {
     /// command line): sign what the shim sends, take only frames signed with it.
     #[arg(long, value_name = "FILE")]
     signing_key: Option<PathBuf>,
+    /// Link faults per stream from this TOML FILE (loss, latency, jitter, duplicates,
+    /// reordering, drop-outs; docs/sitl.md "Link faults", examples in sitl/faults/).
+    #[arg(long, value_name = "FILE")]
+    faults: Option<PathBuf>,
+    /// Seed of the link faults' random draws, instead of the faults file's `seed`.
+    #[arg(long, value_name = "N", requires = "faults")]
+    fault_seed: Option<u64>,
 }
 
 pub fn run(args: &Args) -> anyhow::Result<ExitCode> {
@@ -69,6 +77,13 @@ pub fn run(args: &Args) -> anyhow::Result<ExitCode> {
     opts.rk4_step = args.rk4_step;
     opts.tlog = args.tlog.clone();
     opts.signing_key = args.signing_key.clone();
+    if let Some(path) = &args.faults {
+        let mut faults = sitl::faults::FaultConfig::load(path)?;
+        if let Some(seed) = args.fault_seed {
+            faults.seed = seed;
+        }
+        opts.faults = Some(faults);
+    }
     let runtime = tokio::runtime::Builder::new_multi_thread()
         .enable_all()
         .build()?;

@@ -113,6 +113,18 @@ pub async fn fly(file: &ScenarioFile, shim: Link, daemons: Vec<Link>) -> anyhow:
     let mut handles = Vec::new();
     for d in daemons {
         let link = Arc::new(d);
+        // A ground station's 1 Hz HEARTBEAT, as QGroundControl sends it: the daemon's
+        // link-loss failsafe watches it (docs/safety.md).
+        let hb = link.clone();
+        tasks.push(tokio::spawn(async move {
+            let mut every = tokio::time::interval(Duration::from_secs(1));
+            loop {
+                every.tick().await;
+                if let Err(e) = hb.send(&link::encode::heartbeat_gcs()).await {
+                    tracing::warn!("ground-station heartbeat: {e}");
+                }
+            }
+        }));
         let (tx, acks) = mpsc::unbounded_channel();
         let rx = link.clone();
         tasks.push(tokio::spawn(async move {

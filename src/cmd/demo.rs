@@ -30,6 +30,9 @@ pub struct Args {
     /// shim, and used to sign the ground station's links.
     #[arg(long, value_name = "FILE")]
     pub signing_key: Option<PathBuf>,
+    /// Link faults for the shim (docs/sitl.md, e.g. sitl/faults/mocap_gap_1s.toml).
+    #[arg(long, value_name = "FILE")]
+    pub faults: Option<PathBuf>,
 }
 
 fn free_udp_port() -> anyhow::Result<u16> {
@@ -170,6 +173,9 @@ pub fn run(args: &Args) -> anyhow::Result<ExitCode> {
     ];
     if let Some(key) = &signing_key {
         a.extend(["--signing-key".into(), key.display().to_string()]);
+    }
+    if let Some(f) = &args.faults {
+        a.extend(["--faults".into(), f.display().to_string()]);
     }
     for p in offboard.iter().chain(std::iter::once(&gcs_port)) {
         a.extend(["--mavlink".into(), format!("udpout:127.0.0.1:{p}")]);

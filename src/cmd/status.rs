@@ -30,6 +30,10 @@ pub struct Args {
 #[derive(Default)]
 struct View {
     daemon_heartbeat: Option<Instant>,
+    /// MAV_STATE of the daemon's last heartbeat: CRITICAL while a failsafe holds or descends.
+    daemon_state: u8,
+    /// The last failsafe STATUSTEXT.
+    failsafe: Option<String>,
     /// Largest tick lateness of the daemon's last telemetry interval [us].
     late_us: Option<f64>,
     late_worst_us: f64,
@@ -42,6 +46,7 @@ impl View {
         match inbound {
             Inbound::Heartbeat(h) if h.component == link::MAV_COMP_ID_ONBOARD_COMPUTER => {
                 self.daemon_heartbeat = Some(Instant::now());
+                self.daemon_state = h.system_status;
             }
             Inbound::Telemetry(t) if t.name.as_str() == "late_us" => {
                 self.late_us = Some(t.value);
@@ -64,6 +69,9 @@ impl View {
                 }
             }
             Inbound::Status(s) => {
+                if s.text.as_str().starts_with("failsafe ") {
+                    self.failsafe = Some(s.text.as_str().to_owned());
+                }
                 self.events
                     .push(format!("{:?}: {}", s.severity, s.text.as_str()));
                 if self.events.len() > 8 {
@@ -89,6 +97,15 @@ impl View {
             None => "no heartbeat yet".into(),
         };
         out += &format!("daemon: {hb}\n");
+        let state = match self.daemon_state {
+            link::MAV_STATE_CRITICAL => "ACTIVE (holding or descending)",
+            _ if self.daemon_heartbeat.is_none() => "unknown",
+            _ => "none",
+        };
+        out += &format!("failsafe: {state}\n");
+        if let Some(f) = &self.failsafe {
+            out += &format!("  last: {f}\n");
+        }
         if let Some(late) = self.late_us {
             out += &format!(
                 "tick lateness: {late:.0} us (max of the last 0.1 s), worst seen {:.0} us\n",

@@ -17,14 +17,12 @@ use link::{
 use tokio::sync::{broadcast, mpsc, watch};
 
 use crate::clock::Tick;
+use crate::failsafe::{Failsafe, FailsafeEvent, PoseObservation, Rule, State, Verdict};
 use crate::options::{Clock, HandshakeOptions};
 use crate::report::Metrics;
 use crate::robot::{RobotCmd, Snapshot};
 use crate::rx::{Event, Shared};
 use crate::state::{Estimator, Freshness, PositionSource};
-
-/// Flying without a current pose for this long stops the motors.
-pub(crate) const NO_POSE_LIMIT: Duration = Duration::from_millis(500);
 /// After arming, a PX4 heartbeat saying "disarmed" is believed only after this long
 /// (heartbeats are 1 Hz and may predate the ARM).
 pub(crate) const ARM_HEARTBEAT_GRACE: Duration = Duration::from_millis(1500);
@@ -84,11 +82,21 @@ pub(crate) struct CoreConfig {
     pub team_ids: Vec<u32>,
     pub hosted_ids: Vec<u32>,
     pub robot_cmds: Vec<mpsc::UnboundedSender<RobotCmd>>,
+    /// 0-based quadrant of every robot of the team, by id (the quadrant-loss rule).
+    pub quadrants: Vec<(u32, usize)>,
     pub estimator: Estimator,
     pub freshness: Freshness,
+    pub failsafe: Failsafe,
     pub handshake: HandshakeOptions,
-    pub px4_timeout: Duration,
     pub stats_interval: Duration,
+}
+
+/// A ground station whose heartbeat the link-loss rule watches.
+#[derive(Debug, Clone, Copy)]
+struct Gcs {
+    system: u8,
+    last_heard: Instant,
+    lost: bool,
 }
 
 pub(crate) struct Core {
@@ -99,8 +107,10 @@ pub(crate) struct Core {
     last_error: Option<BroadcastError>,
     last_yaw: Option<f64>,
     pose_ok: bool,
-    no_pose_since: Option<Instant>,
     px4: Option<Px4>,
+    gcs: Option<Gcs>,
+    /// Failed robots of the whole team (injections for robots of other daemons too).
+    team_failed: std::collections::BTreeSet<u32>,
     flying: bool,
     /// A flying snapshot went out since the last arming (lockstep: the shim's first step
     /// after arming repeats the frozen stamp 0 and must be answered once).
@@ -111,6 +121,9 @@ pub(crate) struct Core {
     px4_armed_by_us: bool,
     stream_since: Option<Instant>,
     last_tick: Option<Tick>,
+    /// The failsafe's clock [us]: the largest tick time seen (a reordered HIGHRES_IMU in
+    /// lockstep carries an older stamp; the failsafe's time never runs backwards).
+    failsafe_now_us: u64,
     last_heartbeat: Option<Instant>,
     last_stats: Instant,
 }
@@ -143,8 +156,9 @@ impl Core {
             last_error: None,
             last_yaw: None,
             pose_ok: false,
-            no_pose_since: None,
             px4: None,
+            gcs: None,
+            team_failed: std::collections::BTreeSet::new(),
             flying: false,
             stepped_since_arm: false,
             armed_at: None,
@@ -153,6 +167,7 @@ impl Core {
             px4_armed_by_us: false,
             stream_since: None,
             last_tick: None,
+            failsafe_now_us: 0,
             last_heartbeat: None,
             last_stats: Instant::now(),
         }
@@ -186,6 +201,11 @@ impl Core {
         }
         self.stop_for_shutdown().await;
         self
+    }
+
+    /// Every failsafe event of the run.
+    pub fn failsafe_events(&self) -> &[FailsafeEvent] {
+        self.c.failsafe.events()
     }
 
     /// After the writer sent its zeros: disarm PX4 if we armed it, say goodbye.
@@ -241,7 +261,85 @@ impl Core {
             Event::Reference(r) => self.on_reference(r),
             Event::Command { link, cmd } => self.on_command(link, cmd).await,
             Event::Ack(a) => self.on_ack(a).await,
+            Event::GcsHeartbeat { system } => self.on_gcs_heartbeat(system).await,
+            Event::BadInput {
+                link,
+                from,
+                error,
+                suppressed,
+            } => {
+                let more = if suppressed > 0 {
+                    format!(" (+{suppressed} more)")
+                } else {
+                    String::new()
+                };
+                let text = format!(
+                    "input dropped: {error} from {}/{} link {link}{more}",
+                    from.system, from.component
+                );
+                self.status(Severity::Warning, &text).await;
+            }
         }
+    }
+
+    // ---- failsafe -------------------------------------------------------------------
+
+    /// Log and announce what the failsafe did since the last call.
+    async fn report_failsafe(&mut self) {
+        let events: Vec<FailsafeEvent> = self.c.failsafe.take_new().to_vec();
+        for e in events {
+            let sev = if e.critical() {
+                Severity::Critical
+            } else {
+                Severity::Warning
+            };
+            let text = format!("failsafe {}: {}", e.rule.name(), e.text);
+            if e.critical() {
+                tracing::error!("{text} (t = {:.3} s)", e.time_s);
+            } else {
+                tracing::warn!("{text} (t = {:.3} s)", e.time_s);
+            }
+            self.status(sev, &text).await;
+        }
+    }
+
+    async fn on_gcs_heartbeat(&mut self, system: u8) {
+        let now = Instant::now();
+        let back = self.gcs.is_some_and(|g| g.lost);
+        match &mut self.gcs {
+            Some(g) if g.system == system || g.lost => {
+                g.system = system;
+                g.last_heard = now;
+                g.lost = false;
+            }
+            Some(_) => {}
+            None => {
+                tracing::info!(
+                    "ground station {system} heard: link-loss failsafe after {:.1} s of silence",
+                    self.c.failsafe.config().gcs_timeout
+                );
+                self.gcs = Some(Gcs {
+                    system,
+                    last_heard: now,
+                    lost: false,
+                });
+            }
+        }
+        if back {
+            let text = format!("ground station {system} heartbeat back");
+            self.status(Severity::Notice, &text).await;
+        }
+    }
+
+    /// The quadrant number (1..4) whose robots have all failed, if any.
+    fn lost_quadrant(&self) -> Option<usize> {
+        (0..4usize)
+            .find(|&q| {
+                let mut robots = self.c.quadrants.iter().filter(|(_, rq)| *rq == q);
+                robots.clone().next().is_some()
+                    && robots.all(|(id, _)| self.team_failed.contains(id))
+            })
+            .map(|q| q + 1)
     }
 
     // ---- ticks ----------------------------------------------------------------------
@@ -265,6 +363,8 @@ impl Core {
             return; // lockstep: a repeated stamp is not a new step
         }
         self.last_tick = Some(t);
+        self.failsafe_now_us = self.failsafe_now_us.max(t.time_us);
+        let now_us = self.failsafe_now_us;
 
         let inputs = {
             let latest = self.c.shared.latest();
@@ -273,10 +373,11 @@ impl Core {
                 .measure(&latest, &self.c.freshness, now, t.time_us)
         };
         let mut error = None;
+        let mut reference = self.reference;
         match inputs {
             Some(i) => {
                 self.last_yaw = Some(i.yaw);
-                let r = match self.reference {
+                let operator = match self.reference {
                     Some(r) => r,
                     None => {
                         let r = Reference {
@@ -294,11 +395,28 @@ impl Core {
                         r
                     }
                 };
-                let e = BroadcastError::new(&i.measurement, &r);
-                error = Some(e);
-                self.last_error = error;
+                let verdict = if self.flying {
+                    let pose = PoseObservation {
+                        from_mocap: i.position_source == PositionSource::Mocap,
+                        z: i.measurement.position.z,
+                        vz: i.measurement.velocity.z,
+                        tilt: i.measurement.euler.x.abs().max(i.measurement.euler.y.abs()),
+                    };
+                    self.c.failsafe.tick(now_us, Some(pose), operator)
+                } else {
+                    Verdict::Fly(operator)
+                };
+                match verdict {
+                    Verdict::Fly(r) => {
+                        reference = Some(r);
+                        let e = BroadcastError::new(&i.measurement, &r);
+                        error = Some(e);
+                        self.last_error = error;
+                    }
+                    Verdict::HoldLastError => error = self.last_error,
+                    Verdict::Cut(rule) => self.failsafe_cut(rule).await,
+                }
                 self.pose_ok = true;
-                self.no_pose_since = None;
                 let mut m = lock(&self.c.metrics);
                 m.pose_age
                     .record_duration(now.saturating_duration_since(i.pose_received));
@@ -313,15 +431,21 @@ impl Core {
                 self.pose_ok = false;
                 if self.flying {
                     lock(&self.c.metrics).stale_ticks += 1;
-                    let since = *self.no_pose_since.get_or_insert(now);
-                    if now - since >= NO_POSE_LIMIT {
-                        self.stop_flying("no current pose for 0.5 s").await;
-                    } else {
-                        error = self.last_error;
+                    // Arming needs a reference, so a flying core has one.
+                    let verdict = self
+                        .reference
+                        .map(|r| self.c.failsafe.tick(now_us, None, r));
+                    match verdict {
+                        Some(Verdict::HoldLastError) => error = self.last_error,
+                        Some(Verdict::Cut(rule)) => self.failsafe_cut(rule).await,
+                        Some(Verdict::Fly(_)) | None => {
+                            self.stop_flying("no pose and no reference").await;
+                        }
                     }
                 }
             }
         }
+        self.report_failsafe().await;
         let flying = self.flying;
         self.stepped_since_arm |= flying;
         let px4 = self.px4.map(|p| (p.link, p.endpoint));
@@ -333,7 +457,7 @@ impl Core {
                 tick: t,
                 flying,
                 error: if flying { error } else { None },
-                reference: self.reference,
+                reference,
                 failed: self.failed,
                 px4,
                 built: Instant::now(),
@@ -408,6 +532,14 @@ impl Core {
     // ---- references and commands ----------------------------------------------------
 
     fn on_reference(&mut self, r: Addressed<ReferenceCmd>) {
+        if self.flying && self.c.failsafe.state() == State::Descending {
+            tracing::warn!(
+                "reference from {}/{} ignored: failsafe descent",
+                r.from.system,
+                r.from.component
+            );
+            return;
+        }
         let yaw = r
             .body
             .yaw
@@ -463,6 +595,7 @@ impl Core {
             vec![k]
         } else if self.c.team_ids.contains(&instance) {
             tracing::info!("failure injection for robot {instance}: hosted by another daemon");
+            self.note_team_failures(&[instance], off).await;
             return; // its daemon answers
         } else {
             tracing::warn!("failure injection for robot {instance}: not in the team");
@@ -497,6 +630,27 @@ impl Core {
             format!("failure cleared: robot {} motor ok", ids(&which))
         };
         self.status(Severity::Warning, &text).await;
+        self.note_team_failures(&which, off).await;
+    }
+
+    /// Keep the team-wide failure set; a quadrant with every robot failed triggers the
+    /// quadrant-loss rule.
+    async fn note_team_failures(&mut self, ids: &[u32], off: bool) {
+        for &id in ids {
+            if off {
+                self.team_failed.insert(id);
+            } else {
+                self.team_failed.remove(&id);
+            }
+        }
+        if let (true, Some(q)) = (off, self.lost_quadrant()) {
+            let text = format!("every robot of quadrant {q} has failed");
+            tracing::error!("{text}");
+            self.status(Severity::Critical, &text).await;
+            if self.flying {
+                self.c.failsafe.trigger(Rule::QuadrantFailed);
+            }
+        }
     }
 
     // ---- handshake ------------------------------------------------------------------
@@ -659,7 +813,7 @@ impl Core {
         self.stepped_since_arm = false;
         self.armed_at = Some(now);
         self.px4_armed_by_us = true;
-        self.no_pose_since = None;
+        self.c.failsafe.arm();
         lock(&self.c.metrics).handshakes_completed += 1;
         let (link, gcs) = hs.requester;
         self.ack(
@@ -739,6 +893,21 @@ impl Core {
 
     /// Safe state: motors 0 from the next tick, the handshake (if any) failed.
     async fn stop_flying(&mut self, why: &str) {
+        if self.flying {
+            tracing::error!("{why}: motors off");
+            self.status(Severity::Critical, &format!("{why}: motors off"))
+                .await;
+        }
+        self.stop_motors(why).await;
+    }
+
+    /// A failsafe cut: its events (which say "motors off") announced, then the safe state.
+    async fn failsafe_cut(&mut self, rule: Rule) {
+        self.report_failsafe().await;
+        self.stop_motors(&format!("failsafe {}", rule.name())).await;
+    }
+
+    async fn stop_motors(&mut self, why: &str) {
         if let Some(hs) = self.handshake.take() {
             self.fail_handshake(hs, why).await;
         }
@@ -746,9 +915,6 @@ impl Core {
             return;
         }
         self.flying = false;
-        tracing::error!("{why}: motors off");
-        self.status(Severity::Critical, &format!("{why}: motors off"))
-            .await;
         if self.px4_armed_by_us {
             self.start_disarm().await;
         }
@@ -762,23 +928,36 @@ impl Core {
             .is_none_or(|t| now.saturating_duration_since(t) >= HEARTBEAT_PERIOD)
         {
             self.last_heartbeat = Some(now);
-            let hb = encode::heartbeat_onboard();
+            let state = if self.flying && self.c.failsafe.state() != State::Normal {
+                link::mav::MavState::MAV_STATE_CRITICAL
+            } else {
+                link::mav::MavState::MAV_STATE_ACTIVE
+            };
+            let hb = encode::heartbeat_onboard_in(state);
             for k in 0..self.c.links.len() {
                 self.send(k, &hb).await;
             }
         }
         if let Some(p) = &mut self.px4 {
-            if !p.lost && now.saturating_duration_since(p.last_heard) > self.c.px4_timeout {
+            let timeout = Duration::from_secs_f64(self.c.failsafe.config().px4_timeout);
+            if !p.lost && now.saturating_duration_since(p.last_heard) > timeout {
                 p.lost = true;
                 lock(&self.c.metrics).px4_heartbeat_losses += 1;
                 if self.flying || self.handshake.is_some() {
-                    self.stop_flying("PX4 heartbeat lost").await;
+                    let t = self.failsafe_now_us;
+                    let text = format!(
+                        "PX4 heartbeat lost for {:.1} s: motors off",
+                        timeout.as_secs_f64()
+                    );
+                    self.c.failsafe.record_cut(t, Rule::Px4Heartbeat, text);
+                    self.failsafe_cut(Rule::Px4Heartbeat).await;
                 } else {
                     tracing::warn!("PX4 heartbeat lost");
                     self.status(Severity::Warning, "PX4 heartbeat lost").await;
                 }
             }
         }
+        self.poll_gcs(now).await;
         self.poll_handshake(now).await;
         self.poll_disarm(now).await;
         if now.saturating_duration_since(self.last_stats) >= self.c.stats_interval {
@@ -790,6 +969,27 @@ impl Core {
                 .load(std::sync::atomic::Ordering::Relaxed);
             lock(&self.c.metrics).log_window(self.c.clock == Clock::Monotonic, decode_errors);
         }
+    }
+
+    /// Ground-station link loss while flying: the failsafe's `gcs_action` at the next tick.
+    async fn poll_gcs(&mut self, now: Instant) {
+        let timeout = Duration::from_secs_f64(self.c.failsafe.config().gcs_timeout);
+        let Some(g) = &mut self.gcs else { return };
+        if g.lost || now.saturating_duration_since(g.last_heard) <= timeout {
+            return;
+        }
+        g.lost = true;
+        let system = g.system;
+        lock(&self.c.metrics).gcs_losses += 1;
+        if self.flying {
+            self.c.failsafe.trigger(Rule::GcsLink);
+        }
+        let text = format!(
+            "ground station {system} heartbeat lost for {:.1} s",
+            timeout.as_secs_f64()
+        );
+        tracing::warn!("{text}");
+        self.status(Severity::Warning, &text).await;
     }
 
     // ---- output ---------------------------------------------------------------------

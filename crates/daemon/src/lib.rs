@@ -17,7 +17,9 @@
 pub mod clock;
 mod core;
 pub mod estimator;
+pub mod failsafe;
 pub mod hist;
+pub mod inbound;
 pub mod options;
 mod record;
 pub mod report;
@@ -41,10 +43,11 @@ pub use report::{FlightReport, Rejections};
 pub use startup::{Setup, prepare};
 
 use crate::core::{Core, CoreConfig};
-use crate::report::Metrics;
+use crate::failsafe::Failsafe;
+use crate::report::{Metrics, Outside};
 use crate::robot::robot_task;
 use crate::rx::{Rx, Shared};
-use crate::state::{Estimator, Freshness, MAX_INPUT_AGE};
+use crate::state::{Estimator, Freshness};
 use crate::writer::{Writer, WriterRobot};
 
 /// How long the writer waits for the robots' results of one tick: half a period on the
@@ -74,6 +77,10 @@ pub async fn fly(
             .context("start-up checks panicked")??
     };
     let team = &setup.team;
+    let failsafe = opts
+        .failsafe
+        .clone()
+        .unwrap_or_else(|| team.config.failsafe.clone());
     let period = Duration::from_secs_f64(team.config.flight.control_period);
     let hosted_ids = setup.hosted_ids();
     tracing::info!(
@@ -179,6 +186,7 @@ pub async fn fly(
             shared: shared.clone(),
             metrics: metrics.clone(),
             team_ids: team.robots.iter().map(|r| r.id).collect(),
+            quadrants: team.robots.iter().map(|r| (r.id, r.quadrant)).collect(),
             hosted_ids: hosted_ids.clone(),
             robot_cmds,
             estimator: Estimator::new(
@@ -188,10 +196,10 @@ pub async fn fly(
             ),
             freshness: Freshness {
                 clock: opts.clock,
-                max_age: MAX_INPUT_AGE,
+                max_age: Duration::from_secs_f64(failsafe.max_input_age),
             },
+            failsafe: Failsafe::new(failsafe),
             handshake: opts.handshake,
-            px4_timeout: opts.px4_timeout,
             stats_interval: opts.stats_interval,
         },
         snap_tx,
@@ -239,9 +247,12 @@ pub async fn fly(
             opts.clock,
             hosted_ids,
             started.elapsed().as_secs_f64(),
-            decode_errors,
-            skipped_frames,
-            shared.rejections(),
+            Outside {
+                decode_errors,
+                link_skipped_frames: skipped_frames,
+                rejected: shared.rejections(),
+                failsafe_events: core.failsafe_events().to_vec(),
+            },
         )
     };
     tracing::info!(

@@ -72,8 +72,8 @@ pub struct FlyOptions {
     pub summary: Option<PathBuf>,
     /// Handshake timing.
     pub handshake: HandshakeOptions,
-    /// PX4 heartbeat silence after which the daemon stops the motors.
-    pub px4_timeout: Duration,
+    /// Failsafe rules in place of the team config's `[failsafe]` (docs/safety.md).
+    pub failsafe: Option<team::FailsafeConfig>,
     /// Cut-off of the first-order low-pass on the differentiated body rates [Hz].
     pub angular_accel_cutoff_hz: f64,
     /// Interval of the self-measurement log lines.
@@ -113,7 +113,7 @@ impl FlyOptions {
             mocap_system: 200,
             summary: None,
             handshake: HandshakeOptions::default(),
-            px4_timeout: Duration::from_millis(1500),
+            failsafe: None,
             angular_accel_cutoff_hz: crate::estimator::DEFAULT_CUTOFF_HZ,
             stats_interval: Duration::from_secs(10),
             signing_key: None,

@@ -5,6 +5,7 @@ use std::collections::BTreeMap;
 
 use serde::Serialize;
 
+use crate::failsafe::FailsafeEvent;
 use crate::hist::{Stats, Windowed};
 
 /// What the daemon measured of itself over the run.
@@ -56,6 +57,10 @@ pub struct FlightReport {
     pub handshakes_failed: u64,
     /// PX4 heartbeat losses (motors stopped).
     pub px4_heartbeat_losses: u64,
+    /// Ground-station heartbeat losses (the link-loss rule).
+    pub gcs_losses: u64,
+    /// What the failsafe did, in order (docs/safety.md).
+    pub failsafe_events: Vec<FailsafeEvent>,
     /// Commands addressed to this daemon.
     pub commands: u64,
     /// Ground-station messages (COMMAND_LONG, SET_POSITION_TARGET_LOCAL_NED) dropped
@@ -79,6 +84,15 @@ pub struct Rejections {
     pub system: u64,
 }
 
+/// What the report takes from outside the metrics: the receive side's counters and the
+/// failsafe's events.
+pub(crate) struct Outside {
+    pub decode_errors: u64,
+    pub link_skipped_frames: u64,
+    pub rejected: Rejections,
+    pub failsafe_events: Vec<FailsafeEvent>,
+}
+
 /// Shared, updated by the snapshot task and the writer.
 #[derive(Debug, Default)]
 pub(crate) struct Metrics {
@@ -100,6 +114,7 @@ pub(crate) struct Metrics {
     pub handshakes_completed: u64,
     pub handshakes_failed: u64,
     pub px4_heartbeat_losses: u64,
+    pub gcs_losses: u64,
     pub commands: u64,
 }
 
@@ -141,10 +156,14 @@ impl Metrics {
         clock: crate::Clock,
         robots: Vec<u32>,
         duration_s: f64,
-        decode_errors: u64,
-        link_skipped_frames: u64,
-        rejected: Rejections,
+        outside: Outside,
     ) -> FlightReport {
+        let Outside {
+            decode_errors,
+            link_skipped_frames,
+            rejected,
+            failsafe_events,
+        } = outside;
         let monotonic = clock == crate::Clock::Monotonic;
         FlightReport {
             clock: clock.name().to_owned(),
@@ -170,6 +189,8 @@ impl Metrics {
             handshakes_completed: self.handshakes_completed,
             handshakes_failed: self.handshakes_failed,
             px4_heartbeat_losses: self.px4_heartbeat_losses,
+            gcs_losses: self.gcs_losses,
+            failsafe_events,
             commands: self.commands,
             rejected_unsigned: rejected.unsigned,
             rejected_bad_signature: rejected.bad_signature,

@@ -8,18 +8,19 @@ use std::time::{Duration, Instant};
 
 use link::mav::MavHeader;
 use link::{
-    Addressed, Command, CommandAck, Endpoint, Heartbeat, Inbound, Link, LinkError,
-    MAV_AUTOPILOT_PX4, MAV_COMP_ID_AUTOPILOT1, ReferenceCmd, SignatureStatus,
+    Addressed, Command, CommandAck, DecodeError, Endpoint, Heartbeat, Inbound, Link, LinkError,
+    MAV_AUTOPILOT_PX4, MAV_COMP_ID_AUTOPILOT1, MAV_TYPE_GCS, ReferenceCmd, SignatureStatus,
 };
 use tokio::sync::mpsc;
 
 use crate::clock::Tick;
+use crate::inbound::{self, Sample};
 use crate::options::Clock;
 use crate::report::Rejections;
-use crate::state::{Latest, Pose, Stamped};
+use crate::state::Latest;
 
 /// What the snapshot task decides on, in arrival order.
-#[derive(Debug, Clone, Copy)]
+#[derive(Debug, Clone)]
 pub(crate) enum Event {
     Tick(Tick),
     Px4Heartbeat {
@@ -32,6 +33,18 @@ pub(crate) enum Event {
         cmd: Addressed<Command>,
     },
     Ack(Addressed<CommandAck>),
+    /// A HEARTBEAT of a ground station from an allowed system (signed, with a key).
+    GcsHeartbeat {
+        system: u8,
+    },
+    /// A message failed `link::decode` (non-finite or out-of-range field): dropped. Sent
+    /// at most once per second per link, with the count since the last one.
+    BadInput {
+        link: usize,
+        from: Endpoint,
+        error: DecodeError,
+        suppressed: u64,
+    },
 }
 
 /// State shared by the receive tasks.
@@ -169,6 +182,7 @@ impl Rx {
                                 match inbound {
                                     Inbound::Command(_) => "a COMMAND_LONG",
                                     Inbound::Reference(_) => "a SET_POSITION_TARGET_LOCAL_NED",
+                                    Inbound::Heartbeat(_) => "a ground-station HEARTBEAT",
                                     _ => "a signed frame",
                                 },
                                 header.system_id,
@@ -199,6 +213,15 @@ impl Rx {
                             header.system_id,
                             header.component_id
                         );
+                        let ev = Event::BadInput {
+                            link: self.index,
+                            from: Endpoint::new(header.system_id, header.component_id),
+                            error: e,
+                            suppressed: n,
+                        };
+                        if self.events.send(ev).await.is_err() {
+                            return;
+                        }
                     }
                 }
             }
@@ -206,8 +229,9 @@ impl Rx {
     }
 
     /// Frames with a bad or replayed signature are dropped whatever they carry. Ground
-    /// station messages addressed to us (COMMAND_LONG, SET_POSITION_TARGET_LOCAL_NED) must
-    /// come from an allowed system and, with a key, be signed with it.
+    /// station messages addressed to us (COMMAND_LONG, SET_POSITION_TARGET_LOCAL_NED) and
+    /// ground-station heartbeats must come from an allowed system and, with a key, be
+    /// signed with it.
     fn refuse(&self, inbound: &Inbound, signature: SignatureStatus) -> Option<Refusal> {
         match signature {
             SignatureStatus::Rejected => return Some(Refusal::BadSignature),
@@ -217,6 +241,10 @@ impl Rx {
         let from = match inbound {
             Inbound::Command(c) if c.is_for(self.me) => c.from,
             Inbound::Reference(r) if r.is_for(self.me) => r.from,
+            // A spoofed ground-station heartbeat would hide a link loss (docs/safety.md).
+            Inbound::Heartbeat(h) if h.mav_type == MAV_TYPE_GCS => {
+                Endpoint::new(h.system, h.component)
+            }
             _ => return None,
         };
         if !self.allowed_systems.contains(&from.system) {
@@ -238,10 +266,6 @@ impl Rx {
         c.fetch_add(1, Ordering::Relaxed);
     }
 
-    fn is_px4(&self, h: &MavHeader) -> bool {
-        h.system_id == self.me.system && h.component_id == MAV_COMP_ID_AUTOPILOT1
-    }
-
     /// Returns false when the snapshot task is gone.
     async fn route(
         &self,
@@ -250,7 +274,20 @@ impl Rx {
         received: Instant,
         last_repeat: &mut Option<Instant>,
     ) -> bool {
+        if let Some(sample) = inbound::sensor_sample(h, &inbound, self.me, self.mocap_system) {
+            sample.store(&mut self.shared.latest(), received);
+            let Sample::Imu(s) = sample else {
+                return true;
+            };
+            return match self.link_tick(s.time_us, received, last_repeat) {
+                Some(ev) => self.events.send(ev).await.is_ok(),
+                None => true,
+            };
+        }
         let event = match inbound {
+            Inbound::Heartbeat(hb) if hb.mav_type == MAV_TYPE_GCS => {
+                Some(Event::GcsHeartbeat { system: hb.system })
+            }
             Inbound::Heartbeat(hb) => (hb.autopilot == MAV_AUTOPILOT_PX4
                 && hb.component == MAV_COMP_ID_AUTOPILOT1
                 && hb.system == self.me.system)
@@ -258,53 +295,6 @@ impl Rx {
                     link: self.index,
                     hb,
                 }),
-            Inbound::Attitude(s) if self.is_px4(h) => {
-                self.shared.latest().attitude = Some(Stamped {
-                    sample: s,
-                    received,
-                });
-                None
-            }
-            Inbound::LocalPosition(s) if self.is_px4(h) => {
-                self.shared.latest().local = Some(Stamped {
-                    sample: s,
-                    received,
-                });
-                None
-            }
-            Inbound::Imu(s) if self.is_px4(h) => {
-                self.shared.latest().imu = Some(Stamped {
-                    sample: s,
-                    received,
-                });
-                self.link_tick(s.time_us, received, last_repeat)
-            }
-            Inbound::Odometry(p) if h.system_id == self.mocap_system => {
-                self.shared.latest().put_mocap(
-                    Pose {
-                        time_us: p.time_us,
-                        position: p.position,
-                        velocity: Some(p.velocity),
-                        attitude: p.attitude,
-                        body_rates: p.body_rates,
-                    },
-                    received,
-                );
-                None
-            }
-            Inbound::Mocap(p) if h.system_id == self.mocap_system => {
-                self.shared.latest().put_mocap(
-                    Pose {
-                        time_us: p.time_us,
-                        position: p.position,
-                        velocity: None,
-                        attitude: p.attitude,
-                        body_rates: p.body_rates,
-                    },
-                    received,
-                );
-                None
-            }
             Inbound::Reference(r) if r.is_for(self.me) => Some(Event::Reference(r)),
             Inbound::Command(c) if c.is_for(self.me) => Some(Event::Command {
                 link: self.index,

@@ -3,6 +3,7 @@
 //! and sends the motor message(s) stamped with the tick's time to PX4. Also sends the
 //! per-robot telemetry at 10 Hz.
 
+use std::collections::VecDeque;
 use std::sync::{Arc, Mutex};
 use std::time::{Duration, Instant};
 
@@ -50,6 +51,8 @@ impl Writer {
         let all: u64 = if n == 64 { u64::MAX } else { (1u64 << n) - 1 };
         let mut thrust = vec![0.0f64; n];
         let mut steps: Vec<Option<RobotStep>> = vec![None; n];
+        // Results not yet matched to their tick's snapshot, per robot, oldest first.
+        let mut queued: Vec<VecDeque<RobotResult>> = vec![VecDeque::new(); n];
         let mut next_telemetry = 0u64;
         // Largest tick lateness since the last telemetry, sent as `late_us` for operators.
         let mut late_max = Duration::ZERO;
@@ -66,19 +69,31 @@ impl Writer {
                 Err(broadcast::error::RecvError::Closed) => break,
             };
             let mut got: u64 = 0;
-            if s.flying {
+            // The robot tasks answer a flying tick only when it carries an error.
+            if s.flying && s.error.is_some() {
                 let deadline = tokio::time::Instant::now() + self.result_wait;
-                while got != all {
-                    match tokio::time::timeout_at(deadline, results.recv()).await {
-                        Ok(Some(r)) => {
-                            // A result of an older tick arrived late: its value is still
-                            // the robot's newest, keep it; a newer one (we lagged) counts.
-                            thrust[r.robot] = r.step.u;
-                            steps[r.robot] = Some(r.step);
-                            if r.tick >= s.tick.index {
-                                got |= 1 << r.robot;
+                loop {
+                    for (k, q) in queued.iter_mut().enumerate() {
+                        // A result of an older tick arrived late: its value is still the
+                        // robot's newest, keep it. One of a newer tick (the robots ran
+                        // ahead while snapshots queued up) waits for its own snapshot.
+                        while let Some(r) = q.front().copied() {
+                            if r.tick > s.tick.index {
+                                break;
+                            }
+                            q.pop_front();
+                            thrust[k] = r.step.u;
+                            steps[k] = Some(r.step);
+                            if r.tick == s.tick.index {
+                                got |= 1 << k;
                             }
                         }
+                    }
+                    if got == all {
+                        break;
+                    }
+                    match tokio::time::timeout_at(deadline, results.recv()).await {
+                        Ok(Some(r)) => queued[r.robot].push_back(r),
                         Ok(None) | Err(_) => break,
                     }
                 }
@@ -92,9 +107,10 @@ impl Writer {
                         }
                     }
                 }
-            } else {
+            } else if !s.flying {
                 // Pre-flight / stopped: discard anything left over.
                 while results.try_recv().is_ok() {}
+                queued.iter_mut().for_each(VecDeque::clear);
             }
             let cmds: Vec<(u32, ThrustCurve, f64)> = self
                 .robots

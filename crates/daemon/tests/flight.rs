@@ -245,7 +245,24 @@ async fn subset_sends_only_its_own_group_and_ignores_other_robots() {
         )
         .await;
     assert_eq!(ack, None);
-    // Robot 10 is ours.
+    // Robot 9 is ours (quadrant 3 keeps robots 7 and 8).
+    let ack = gcs
+        .command(
+            Command::InjectFailure {
+                instance: 9,
+                off: true,
+            },
+            Duration::from_secs(5),
+        )
+        .await;
+    assert_eq!(ack, Some(CommandResult::Accepted));
+    let after = *vehicle.steps.borrow();
+    vehicle.wait_steps(after + 3).await;
+    let m = vehicle.last_motor(1).unwrap();
+    assert_eq!(m.controls[0], 0.0);
+    assert!(m.controls[1] > 0.2);
+    // Robot 10 is quadrant 4 alone: its failure loses a moment axis, and the
+    // quadrant-loss failsafe (default: cut) stops every motor of this daemon.
     let ack = gcs
         .command(
             Command::InjectFailure {
@@ -256,11 +273,19 @@ async fn subset_sends_only_its_own_group_and_ignores_other_robots() {
         )
         .await;
     assert_eq!(ack, Some(CommandResult::Accepted));
-    let after = *vehicle.steps.borrow();
-    vehicle.wait_steps(after + 3).await;
-    let m = vehicle.last_motor(1).unwrap();
-    assert_eq!(m.controls[1], 0.0);
-    assert!(m.controls[0] > 0.2);
+    vehicle
+        .wait_for("the quadrant-loss failsafe", |s| {
+            s.statustext
+                .iter()
+                .any(|t| t.contains("every robot of quadrant 4"))
+                && s.statustext
+                    .iter()
+                    .any(|t| t.contains("failsafe quadrant_failed"))
+                && s.motors
+                    .last()
+                    .is_some_and(|m| m.controls[..2].iter().all(|&c| c == 0.0))
+        })
+        .await;
 
     stop.send(()).unwrap();
     let report = tokio::time::timeout(WAIT, daemon)
@@ -276,6 +301,12 @@ async fn subset_sends_only_its_own_group_and_ignores_other_robots() {
         })
         .await;
     assert_eq!(report.robots, vec![9, 10]);
+    let cuts: Vec<_> = report
+        .failsafe_events
+        .iter()
+        .map(|e| (e.rule, e.action))
+        .collect();
+    assert_eq!(cuts, [(daemon::failsafe::Rule::QuadrantFailed, "cut")]);
     assert!(vehicle.seen().motors.iter().all(|m| m.group == 1));
 }
 
@@ -284,7 +315,10 @@ async fn arm_fails_without_px4_and_on_heartbeat_loss_motors_stop() {
     let ports = free_ports();
     let output = MotorOutput::HilActuatorControls;
     let mut opts = options(ports, output, None);
-    opts.px4_timeout = Duration::from_millis(400);
+    opts.failsafe = Some(team::FailsafeConfig {
+        px4_timeout: 0.4,
+        ..Default::default()
+    });
     let (stop, daemon) = start(opts);
     let mut gcs = Gcs::connect(ports[1]).await;
     // No PX4 yet: FAILED.

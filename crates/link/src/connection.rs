@@ -26,12 +26,14 @@ use std::time::SystemTime;
 
 use mavlink::dialects::common::MavMessage;
 use mavlink::{
-    AsyncMavConnection, MAVLinkMessageRaw, MAVLinkV2MessageRaw, MavHeader, MavlinkVersion, Message,
+    AsyncMavConnection, MAVLinkMessageRaw, MAVLinkV2MessageRaw, MavHeader, MavlinkReader,
+    MavlinkVersion, Message,
 };
 use thiserror::Error;
 
 use crate::tlog::TlogWriter;
 use crate::types::Endpoint;
+use crate::udp::{self, UdpTransport};
 
 /// A connection failure.
 #[derive(Debug, Error)]
@@ -218,10 +220,141 @@ impl Signing {
     }
 }
 
+/// One message as the MAVLink 2 frame [`Link::send`] puts on the wire: signed with
+/// `signing` when it signs outgoing frames.
+fn serialize(
+    header: MavHeader,
+    msg: &MavMessage,
+    signing: Option<&Signing>,
+) -> MAVLinkV2MessageRaw {
+    let mut raw = MAVLinkV2MessageRaw::new();
+    match signing {
+        Some(s) if s.0.sign_outgoing => {
+            raw.serialize_message_for_signing(header, msg);
+            s.sign(&mut raw);
+        }
+        _ => raw.serialize_message(header, msg),
+    }
+    raw
+}
+
+/// What a link makes of one CRC-valid frame: its header, parsed message and signature
+/// status (checked with `signing`, which records an accepted timestamp). `None` (the
+/// frame is skipped) for a MAVLink 1 frame or a payload that does not parse (unknown
+/// message id, invalid enum value).
+fn receive_raw(raw: &MAVLinkMessageRaw, signing: Option<&Signing>) -> Option<Received> {
+    let MAVLinkMessageRaw::V2(raw) = raw else {
+        // The connection is set to MAVLink 2 only; be defensive all the same.
+        return None;
+    };
+    let signed = raw.incompatibility_flags() & mavlink::consts::v2::IFLAG_SIGNED != 0;
+    let signature = match (signing, signed) {
+        (_, false) => SignatureStatus::Unsigned,
+        (None, true) => SignatureStatus::Unchecked,
+        (Some(s), true) => s.verify(raw),
+    };
+    let header = MavHeader {
+        system_id: raw.system_id(),
+        component_id: raw.component_id(),
+        sequence: raw.sequence(),
+    };
+    match MavMessage::parse(MavlinkVersion::V2, raw.message_id(), raw.payload()) {
+        Ok(message) => Some(Received {
+            header,
+            message,
+            signature,
+        }),
+        Err(e) => {
+            log::debug!(
+                "skipping MAVLink message {} from {}/{}: {e}",
+                raw.message_id(),
+                header.system_id,
+                header.component_id
+            );
+            None
+        }
+    }
+}
+
+/// One message as the bytes of the MAVLink 2 frame a [`Link`] with `signing` would send
+/// (signed when `signing` signs outgoing frames; the signature timestamp advances the
+/// config's shared state as [`Link::send`] does). For tests, fuzz seeds and tools.
+pub fn frame_bytes(
+    header: MavHeader,
+    msg: &MavMessage,
+    signing: Option<&SigningConfig>,
+) -> Vec<u8> {
+    let signing = signing.map(|c| Signing(c.clone()));
+    serialize(header, msg, signing.as_ref())
+        .raw_bytes()
+        .to_vec()
+}
+
+/// The frames in a byte stream, read and checked exactly as [`Link::recv_frame`] reads
+/// them off a transport (the same rust-mavlink frame decoder, MAVLink 2 only, CRC
+/// checked, signature status from `signing`, undecodable payloads skipped), without a
+/// socket: for replaying recorded bytes, tests and the fuzz target (fuzz/).
+pub fn parse_frames<'a>(bytes: &'a [u8], signing: Option<&SigningConfig>) -> FrameParser<'a> {
+    FrameParser {
+        reader: MavlinkReader::new(bytes),
+        signing: signing.map(|c| Signing(c.clone())),
+        skipped: 0,
+    }
+}
+
+/// Iterator of [`parse_frames`]: every frame [`Link::recv_frame`] would return, in order.
+pub struct FrameParser<'a> {
+    reader: MavlinkReader<&'a [u8]>,
+    signing: Option<Signing>,
+    skipped: u64,
+}
+
+impl FrameParser<'_> {
+    /// CRC-valid frames skipped so far (MAVLink 1, undecodable payload), as
+    /// [`Link::skipped`] counts them (without the signature checks of [`Link::recv`]).
+    pub fn skipped(&self) -> u64 {
+        self.skipped
+    }
+}
+
+impl Iterator for FrameParser<'_> {
+    type Item = Received;
+
+    fn next(&mut self) -> Option<Received> {
+        loop {
+            let raw = match self
+                .reader
+                .read_raw_message::<MavMessage>(MavlinkVersion::V2)
+            {
+                Ok(raw) => raw,
+                // The end of the bytes (a partial frame at the end is dropped).
+                Err(mavlink::error::MessageReadError::Io(_)) => return None,
+                Err(e) => {
+                    log::debug!("skipping unreadable MAVLink frame: {e}");
+                    self.skipped += 1;
+                    continue;
+                }
+            };
+            match receive_raw(&raw, self.signing.as_ref()) {
+                Some(r) => return Some(r),
+                None => self.skipped += 1,
+            }
+        }
+    }
+}
+
+/// What carries a link's frames.
+enum Transport {
+    /// `udpin:` / `udpout:`: ours, one datagram parsed at a time (crate::udp).
+    Udp(UdpTransport),
+    /// Serial, TCP: rust-mavlink's connection.
+    Mav(Box<dyn AsyncMavConnection<MavMessage> + Sync + Send>),
+}
+
 /// An open MAVLink 2 link. All methods take `&self`, so one `Link` can be shared
 /// (e.g. in an `Arc`) by a receiving task and a sending task.
 pub struct Link {
-    conn: Box<dyn AsyncMavConnection<MavMessage> + Sync + Send>,
+    transport: Transport,
     me: Endpoint,
     /// Held from numbering and signing a frame until it is on the wire, so that frames of
     /// concurrent senders leave in the order of their sequence numbers and signature
@@ -252,17 +385,24 @@ impl Link {
         component_id: u8,
         signing: Option<SigningConfig>,
     ) -> Result<Self, LinkError> {
-        let mut conn = mavlink::connect_async::<MavMessage>(address)
-            .await
-            .map_err(|source| LinkError::Connect {
-                address: address.to_owned(),
-                source,
-            })?;
-        conn.set_protocol_version(MavlinkVersion::V2);
-        conn.set_allow_recv_any_version(false);
+        let failed = |source| LinkError::Connect {
+            address: address.to_owned(),
+            source,
+        };
+        let transport = match udp::parse_address(address) {
+            Some((mode, at)) => Transport::Udp(UdpTransport::open(mode, at).await.map_err(failed)?),
+            None => {
+                let mut conn = mavlink::connect_async::<MavMessage>(address)
+                    .await
+                    .map_err(failed)?;
+                conn.set_protocol_version(MavlinkVersion::V2);
+                conn.set_allow_recv_any_version(false);
+                Transport::Mav(conn)
+            }
+        };
         let signing = signing.map(Signing);
         Ok(Self {
-            conn,
+            transport,
             me: Endpoint::new(system_id, component_id),
             send_order: tokio::sync::Mutex::new(()),
             sequence: AtomicU8::new(0),
@@ -311,22 +451,18 @@ impl Link {
             component_id: self.me.component,
             sequence: self.sequence.fetch_add(1, Ordering::Relaxed),
         };
-        let mut raw = MAVLinkV2MessageRaw::new();
-        match &self.signing {
-            Some(s) if s.0.sign_outgoing => {
-                raw.serialize_message_for_signing(header, msg);
-                s.sign(&mut raw);
+        let raw = serialize(header, msg, self.signing.as_ref());
+        let sent = match &self.transport {
+            Transport::Udp(u) => u.send(raw.raw_bytes()).await?,
+            Transport::Mav(conn) => {
+                conn.send_raw(&MAVLinkMessageRaw::V2(raw))
+                    .await
+                    .map_err(|e| match e {
+                        mavlink::error::MessageWriteError::Io(io) => LinkError::Io(io),
+                        other => LinkError::Write(other.to_string()),
+                    })?
             }
-            _ => raw.serialize_message(header, msg),
-        }
-        let sent = self
-            .conn
-            .send_raw(&MAVLinkMessageRaw::V2(raw))
-            .await
-            .map_err(|e| match e {
-                mavlink::error::MessageWriteError::Io(io) => LinkError::Io(io),
-                other => LinkError::Write(other.to_string()),
-            })?;
+        };
         // 0 bytes: a udpin link with no peer yet, nothing went on the wire.
         if let (Some(t), true) = (&self.tlog, sent > 0) {
             t.record(raw.raw_bytes());
@@ -340,8 +476,43 @@ impl Link {
     /// on garbage input.
     pub async fn recv_frame(&self) -> Result<Received, LinkError> {
         loop {
-            let raw = match self.conn.recv_raw().await {
-                Ok(raw) => raw,
+            let (raw, from) = match &self.transport {
+                Transport::Udp(u) => {
+                    let (raw, from) = u.recv_raw(&self.skipped).await?;
+                    (raw, Some(from))
+                }
+                Transport::Mav(conn) => (self.recv_mav(conn.as_ref()).await?, None),
+            };
+            if let Some(t) = &self.tlog {
+                t.record(match &raw {
+                    MAVLinkMessageRaw::V1(r) => r.raw_bytes(),
+                    MAVLinkMessageRaw::V2(r) => r.raw_bytes(),
+                });
+            }
+            match receive_raw(&raw, self.signing.as_ref()) {
+                Some(r) => {
+                    if let (Transport::Udp(u), Some(from)) = (&self.transport, from) {
+                        // The reply address follows the last valid frame, signed or not
+                        // (PX4 and the mocap bridge may not sign), never garbage.
+                        u.reply_to(from);
+                    }
+                    return Ok(r);
+                }
+                None => {
+                    self.skipped.fetch_add(1, Ordering::Relaxed);
+                }
+            }
+        }
+    }
+
+    /// The next frame of a rust-mavlink connection (serial, TCP); unreadable ones counted.
+    async fn recv_mav(
+        &self,
+        conn: &(dyn AsyncMavConnection<MavMessage> + Sync + Send),
+    ) -> Result<MAVLinkMessageRaw, LinkError> {
+        loop {
+            match conn.recv_raw().await {
+                Ok(raw) => return Ok(raw),
                 Err(mavlink::error::MessageReadError::Io(e)) => {
                     return Err(if e.kind() == io::ErrorKind::UnexpectedEof {
                         LinkError::Closed
@@ -351,47 +522,6 @@ impl Link {
                 }
                 Err(e) => {
                     log::debug!("skipping unreadable MAVLink frame: {e}");
-                    self.skipped.fetch_add(1, Ordering::Relaxed);
-                    continue;
-                }
-            };
-            if let Some(t) = &self.tlog {
-                t.record(match &raw {
-                    MAVLinkMessageRaw::V1(r) => r.raw_bytes(),
-                    MAVLinkMessageRaw::V2(r) => r.raw_bytes(),
-                });
-            }
-            let MAVLinkMessageRaw::V2(raw) = raw else {
-                // The connection is set to MAVLink 2 only; be defensive all the same.
-                self.skipped.fetch_add(1, Ordering::Relaxed);
-                continue;
-            };
-            let signed = raw.incompatibility_flags() & mavlink::consts::v2::IFLAG_SIGNED != 0;
-            let signature = match (&self.signing, signed) {
-                (_, false) => SignatureStatus::Unsigned,
-                (None, true) => SignatureStatus::Unchecked,
-                (Some(s), true) => s.verify(&raw),
-            };
-            let header = MavHeader {
-                system_id: raw.system_id(),
-                component_id: raw.component_id(),
-                sequence: raw.sequence(),
-            };
-            match MavMessage::parse(MavlinkVersion::V2, raw.message_id(), raw.payload()) {
-                Ok(message) => {
-                    return Ok(Received {
-                        header,
-                        message,
-                        signature,
-                    });
-                }
-                Err(e) => {
-                    log::debug!(
-                        "skipping MAVLink message {} from {}/{}: {e}",
-                        raw.message_id(),
-                        header.system_id,
-                        header.component_id
-                    );
                     self.skipped.fetch_add(1, Ordering::Relaxed);
                 }
             }

@@ -81,12 +81,18 @@ fn result(r: CommandResult) -> mav::MavResult {
 
 /// The daemon's HEARTBEAT: MAV_TYPE_ONBOARD_CONTROLLER, MAV_AUTOPILOT_INVALID, active.
 pub fn heartbeat_onboard() -> MavMessage {
+    heartbeat_onboard_in(mav::MavState::MAV_STATE_ACTIVE)
+}
+
+/// The daemon's HEARTBEAT with a MAV_STATE: ACTIVE, or CRITICAL while a failsafe holds or
+/// descends (docs/safety.md).
+pub fn heartbeat_onboard_in(state: mav::MavState) -> MavMessage {
     MavMessage::HEARTBEAT(mav::HEARTBEAT_DATA {
         custom_mode: 0,
         mavtype: mav::MavType::MAV_TYPE_ONBOARD_CONTROLLER,
         autopilot: mav::MavAutopilot::MAV_AUTOPILOT_INVALID,
         base_mode: mav::MavModeFlag::empty(),
-        system_status: mav::MavState::MAV_STATE_ACTIVE,
+        system_status: state,
         mavlink_version: 3,
     })
 }

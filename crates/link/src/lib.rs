@@ -5,7 +5,8 @@
 //! - [`types`]: domain values (no MAVLink type in them);
 //! - [`decode()`]: MAVLink message -> [`Inbound`], every float checked;
 //! - [`encode`]: outbound message builders, motor output (pluggable), telemetry;
-//! - [`connection`]: an async MAVLink 2 [`Link`] with optional signing;
+//! - [`connection`]: an async MAVLink 2 [`Link`] with optional signing, and the same
+//!   frame reading over a byte buffer ([`parse_frames`]);
 //! - [`tlog`]: `.tlog` flight records of every frame a [`Link`] sends and receives.
 //!
 //! The MAVLink dialect is rust-mavlink's `common`, re-exported as [`mav`].
@@ -16,8 +17,12 @@ pub mod encode;
 pub mod frames;
 pub mod tlog;
 pub mod types;
+mod udp;
 
-pub use connection::{Link, LinkError, Received, SignatureStatus, SigningConfig};
+pub use connection::{
+    FrameParser, Link, LinkError, Received, SignatureStatus, SigningConfig, frame_bytes,
+    parse_frames,
+};
 pub use decode::{DecodeError, decode};
 pub use encode::{EncodeError, MotorOutput, decode_motor, motor_message};
 pub use tlog::TlogWriter;

@@ -15,6 +15,12 @@ pub const MAV_AUTOPILOT_PX4: u8 = 12;
 pub const MAV_MODE_FLAG_SAFETY_ARMED: u8 = 128;
 /// `MAV_MODE_FLAG_CUSTOM_MODE_ENABLED`.
 pub const MAV_MODE_FLAG_CUSTOM_MODE_ENABLED: u8 = 1;
+/// `MAV_TYPE_GCS`: the type a ground station's HEARTBEAT carries.
+pub const MAV_TYPE_GCS: u8 = 6;
+/// `MAV_STATE_ACTIVE` / `MAV_STATE_CRITICAL`: the daemon's heartbeat state, normal or
+/// in a failsafe (docs/safety.md).
+pub const MAV_STATE_ACTIVE: u8 = 4;
+pub const MAV_STATE_CRITICAL: u8 = 5;
 
 /// PX4's `custom_mode` layout (`px4_custom_mode`): bits 0..15 reserved, main mode in bits
 /// 16..23, sub mode in bits 24..31.

@@ -27,6 +27,84 @@ pub struct TeamConfig {
     /// Tuning of the cascade PID baseline (appendix); default: the control crate's.
     #[serde(default)]
     pub pid: Option<PidTuning>,
+    /// The flight daemon's failsafe rules (docs/safety.md); not design-relevant.
+    #[serde(default)]
+    pub failsafe: FailsafeConfig,
+}
+
+/// What the daemon does when a failsafe rule's hold time is over (docs/safety.md).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum FailsafeAction {
+    /// Controlled descent: the reference sinks at `descent_rate` from where it is, and
+    /// the motors stop once the payload is within `land_height` of `ground_z`.
+    Descend,
+    /// Motors off at once (PX4 disarmed).
+    Cut,
+    /// Keep flying (the rule is only reported).
+    Continue,
+}
+
+impl FailsafeAction {
+    pub fn name(self) -> &'static str {
+        match self {
+            FailsafeAction::Descend => "descend",
+            FailsafeAction::Cut => "cut",
+            FailsafeAction::Continue => "continue",
+        }
+    }
+}
+
+/// The failsafe rules of `scratchteam fly`: ages, hold times and reactions. Times in
+/// seconds of the daemon's clock (simulated time in lockstep) except the two heartbeat
+/// timeouts, which are always wall time.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct FailsafeConfig {
+    /// Mocap, PX4-estimate and IMU samples older than this are not used [s].
+    pub max_input_age: f64,
+    /// Mocap stale while PX4's estimate (LOCAL_POSITION_NED + ATTITUDE_QUATERNION) is
+    /// current: fly on PX4's estimate this long, then `mocap_action` [s].
+    pub mocap_hold: f64,
+    pub mocap_action: FailsafeAction,
+    /// No current pose at all: fly on the last good error this long, then cut [s].
+    pub pose_hold: f64,
+    /// PX4 heartbeat silence after which the motors stop [s] (wall time).
+    pub px4_timeout: f64,
+    /// Ground-station heartbeat silence, once one was heard, before `gcs_action` [s]
+    /// (wall time).
+    pub gcs_timeout: f64,
+    pub gcs_action: FailsafeAction,
+    /// Every robot of one quadrant failed: the team has lost a moment axis.
+    pub quadrant_action: FailsafeAction,
+    /// Roll or pitch beyond this cuts the motors, as PX4's failure detector does
+    /// (FD_FAIL_R / FD_FAIL_P, 60 deg by default) [deg].
+    pub max_tilt_deg: f64,
+    /// Sink rate of the controlled descent [m/s].
+    pub descent_rate: f64,
+    /// Height of the ground in the mocap frame (paper frame, z up) [m].
+    pub ground_z: f64,
+    /// Controlled descent: the motors stop once the payload is this close to the ground [m].
+    pub land_height: f64,
+}
+
+impl Default for FailsafeConfig {
+    fn default() -> Self {
+        Self {
+            max_input_age: 0.1,
+            mocap_hold: 0.5,
+            mocap_action: FailsafeAction::Descend,
+            pose_hold: 0.5,
+            px4_timeout: 1.5,
+            gcs_timeout: 5.0,
+            gcs_action: FailsafeAction::Descend,
+            quadrant_action: FailsafeAction::Cut,
+            max_tilt_deg: 60.0,
+            descent_rate: 0.4,
+            ground_z: 0.0,
+            land_height: 0.05,
+        }
+    }
 }
 
 /// Bandwidth-style tuning of the cascade PID baseline the paper compares against.

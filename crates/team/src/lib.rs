@@ -17,7 +17,7 @@ use std::path::{Path, PathBuf};
 
 use nalgebra::{Vector2, Vector3};
 
-pub use config::TeamConfig;
+pub use config::{FailsafeAction, FailsafeConfig, TeamConfig};
 pub use diagnostics::{ConfigError, Diagnostic, FieldPath, Severity};
 
 /// A robot of the team with its type resolved.

@@ -5,7 +5,8 @@ use nalgebra::Vector2;
 use serde::de::DeserializeOwned;
 
 use crate::config::{
-    DesignConfig, FlightConfig, PayloadConfig, PidTuning, RobotConfig, RobotTypeConfig, TeamConfig,
+    DesignConfig, FailsafeAction, FailsafeConfig, FlightConfig, PayloadConfig, PidTuning,
+    RobotConfig, RobotTypeConfig, TeamConfig,
 };
 use crate::diagnostics::{Diagnostic, FieldPath, Severity, SourceMap};
 use crate::{Team, margins, model};
@@ -49,7 +50,7 @@ fn parse(text: &str, diags: &mut Vec<Diagnostic>) -> Option<TeamConfig> {
             return None;
         }
     };
-    const KNOWN: [&str; 7] = [
+    const KNOWN: [&str; 8] = [
         "name",
         "payload",
         "robot_type",
@@ -57,6 +58,7 @@ fn parse(text: &str, diags: &mut Vec<Diagnostic>) -> Option<TeamConfig> {
         "design",
         "flight",
         "pid",
+        "failsafe",
     ];
     for key in table.keys().filter(|k| !KNOWN.contains(&k.as_str())) {
         diags.push(Diagnostic::error(
@@ -78,6 +80,10 @@ fn parse(text: &str, diags: &mut Vec<Diagnostic>) -> Option<TeamConfig> {
         None => Some(None),
         Some(_) => section(&table, "pid", diags).map(Some),
     };
+    let failsafe: Option<FailsafeConfig> = match table.get("failsafe") {
+        None => Some(FailsafeConfig::default()),
+        Some(_) => section(&table, "failsafe", diags),
+    };
     if diags.len() > before {
         return None;
     }
@@ -89,6 +95,7 @@ fn parse(text: &str, diags: &mut Vec<Diagnostic>) -> Option<TeamConfig> {
         design: design?,
         flight: flight?,
         pid: pid?,
+        failsafe: failsafe?,
     })
 }
 
@@ -479,6 +486,52 @@ fn check_fields(c: &TeamConfig, diags: &mut Vec<Diagnostic>) {
                 format!("must be positive, got {m}"),
             );
         }
+    }
+    check_failsafe(&c.failsafe, c.flight.control_period, &mut err);
+}
+
+/// `[failsafe]`: positive, finite times; a quadrant loss cannot be flown on.
+fn check_failsafe(f: &FailsafeConfig, control_period: f64, err: &mut impl FnMut(&str, String)) {
+    let positive = [
+        ("failsafe.mocap_hold", f.mocap_hold),
+        ("failsafe.pose_hold", f.pose_hold),
+        ("failsafe.px4_timeout", f.px4_timeout),
+        ("failsafe.gcs_timeout", f.gcs_timeout),
+        ("failsafe.descent_rate", f.descent_rate),
+        ("failsafe.land_height", f.land_height),
+    ];
+    for (path, v) in positive {
+        if !(v > 0.0 && v.is_finite()) {
+            err(path, format!("must be positive and finite, got {v}"));
+        }
+    }
+    if !(f.max_input_age >= control_period && f.max_input_age.is_finite()) {
+        err(
+            "failsafe.max_input_age",
+            format!(
+                "must be at least one control period ({control_period} s), got {}",
+                f.max_input_age
+            ),
+        );
+    }
+    if !(f.max_tilt_deg > 0.0 && f.max_tilt_deg <= 90.0) {
+        err(
+            "failsafe.max_tilt_deg",
+            format!("must be in (0, 90] deg, got {}", f.max_tilt_deg),
+        );
+    }
+    if !f.ground_z.is_finite() {
+        err(
+            "failsafe.ground_z",
+            format!("must be finite, got {}", f.ground_z),
+        );
+    }
+    if f.quadrant_action == FailsafeAction::Continue {
+        err(
+            "failsafe.quadrant_action",
+            "must be `cut` or `descend`: a team without a quadrant has lost a moment axis"
+                .to_string(),
+        );
     }
 }
 

@@ -183,3 +183,24 @@ fn zero_feedthrough_coefficient_is_refused() {
     ));
     assert!(error_at(&e, "design.c_z").contains("singular"));
 }
+
+#[test]
+fn failsafe_section_defaults_and_rules() {
+    let team = Team::from_toml(SQUARE, "square.toml").unwrap().team;
+    assert_eq!(team.config.failsafe, team::FailsafeConfig::default());
+    let text = format!(
+        "{SQUARE}\n[failsafe]\nmocap_hold = 0.3\nmocap_action = \"cut\"\ngcs_timeout = 0.0\nquadrant_action = \"continue\"\nmax_input_age = 0.001\n"
+    );
+    let e = errors(&text);
+    assert!(error_at(&e, "failsafe.gcs_timeout").contains("positive"));
+    assert!(error_at(&e, "failsafe.quadrant_action").contains("moment axis"));
+    assert!(error_at(&e, "failsafe.max_input_age").contains("control period"));
+    assert_eq!(e.errors().count(), 3, "{e}");
+    // A misspelt action is a serde error naming the section and the line.
+    let text = format!("{SQUARE}\n[failsafe]\ngcs_action = \"land\"\n");
+    let e = errors(&text);
+    let d = e.errors().next().unwrap();
+    let msg = d.render(std::path::Path::new("broken.toml"));
+    assert!(msg.contains("failsafe") && msg.contains("land"), "{msg}");
+    assert!(d.line.is_some(), "{msg}");
+}

@@ -65,6 +65,9 @@ pub struct Vehicle {
     /// Steps flown (after arming).
     pub steps: watch::Receiver<u64>,
     pub heartbeat: Arc<std::sync::atomic::AtomicBool>,
+    /// While set, the mocap bridge sends an ODOMETRY with a NaN position before each good
+    /// one (a bridge emitting corrupt frames between good ones).
+    pub corrupt_mocap: Arc<std::sync::atomic::AtomicBool>,
     tasks: Vec<tokio::task::JoinHandle<()>>,
 }
 
@@ -140,8 +143,13 @@ fn state(t_us: u64) -> (PoseSample, AttitudeSample, ImuSample) {
     )
 }
 
-async fn publish(px4: &Link, mocap: &Link, t_us: u64) {
+async fn publish(px4: &Link, mocap: &Link, t_us: u64, corrupt: &std::sync::atomic::AtomicBool) {
     let (pose, att, imu) = state(t_us);
+    if corrupt.load(std::sync::atomic::Ordering::Relaxed) {
+        let mut bad = pose;
+        bad.position.x = f64::NAN;
+        let _ = mocap.send(&encode::odometry(&bad)).await;
+    }
     let _ = mocap.send(&encode::odometry(&pose)).await;
     let _ = px4.send(&encode::attitude_quaternion(&att)).await;
     // HIGHRES_IMU last: the step's marker.
@@ -173,8 +181,13 @@ pub async fn vehicle_with(
             .await
             .unwrap(),
     );
+    // Lockstep: the mocap pose shares the PX4 address, as in the shim, so it reaches the
+    // daemon in order with the step's HIGHRES_IMU marker (through a separate link the
+    // daemon's receive tasks may take it after the tick, and the pose would look one
+    // sim-time gap older). Realtime: its own link, as a mocap bridge on a second port.
+    let mocap_to = if realtime { mocap_port } else { px4_port };
     let mocap = Arc::new(
-        Link::connect(&format!("udpout:127.0.0.1:{mocap_port}"), 200, 197)
+        Link::connect(&format!("udpout:127.0.0.1:{mocap_to}"), 200, 197)
             .await
             .unwrap(),
     );
@@ -182,6 +195,7 @@ pub async fn vehicle_with(
     let (stamp_tx, stamp_rx) = watch::channel((0u64, u64::MAX));
     let (steps_tx, steps_rx) = watch::channel(0u64);
     let heartbeat = Arc::new(std::sync::atomic::AtomicBool::new(true));
+    let corrupt_mocap = Arc::new(std::sync::atomic::AtomicBool::new(false));
     let mut tasks = Vec::new();
 
     // Heartbeat, 10 Hz (PX4 sends 1 Hz; faster keeps the tests short).
@@ -208,12 +222,15 @@ pub async fn vehicle_with(
     // single-threaded shim would: no frozen republication follows an ARM ACK.
     let order = Arc::new(tokio::sync::Mutex::new(()));
 
-    // Receive: commands (ACK as PX4 would), motor messages, STATUSTEXT.
-    {
+    // Receive: commands (ACK as PX4 would), motor messages, STATUSTEXT. A udpin peer
+    // answers whichever socket sent to it last, so both sockets listen (as in the shim).
+    let stamp_tx = Arc::new(stamp_tx);
+    for rx_link in [px4.clone(), mocap.clone()] {
         let (px4, seen, order) = (px4.clone(), seen.clone(), order.clone());
+        let stamp_tx = stamp_tx.clone();
         tasks.push(tokio::spawn(async move {
             loop {
-                let Ok((h, msg)) = px4.recv().await else {
+                let Ok((h, msg)) = rx_link.recv().await else {
                     continue;
                 };
                 let from = Endpoint::new(h.system_id, h.component_id);
@@ -311,6 +328,7 @@ pub async fn vehicle_with(
     // Lockstep publisher.
     {
         let (px4, mocap, seen) = (px4.clone(), mocap.clone(), seen.clone());
+        let corrupt = corrupt_mocap.clone();
         let mut stamps = stamp_rx;
         let order = order.clone();
         tasks.push(tokio::spawn(async move {
@@ -322,7 +340,7 @@ pub async fn vehicle_with(
                 loop {
                     ticker.tick().await;
                     let now_us = t0.elapsed().as_micros() as u64;
-                    publish(&px4, &mocap, now_us).await;
+                    publish(&px4, &mocap, now_us, &corrupt).await;
                     let s = seen.lock().unwrap();
                     if s.armed {
                         let flown =
@@ -336,7 +354,7 @@ pub async fn vehicle_with(
                     let _order = order.lock().await;
                     let armed = seen.lock().unwrap().armed;
                     if !armed {
-                        publish(&px4, &mocap, t).await;
+                        publish(&px4, &mocap, t, &corrupt).await;
                         drop(_order);
                         tokio::time::sleep(Duration::from_millis(20)).await;
                         continue;
@@ -349,7 +367,7 @@ pub async fn vehicle_with(
                     t += STEP_US;
                 }
                 let seq = stamps.borrow().0;
-                publish(&px4, &mocap, t).await;
+                publish(&px4, &mocap, t, &corrupt).await;
                 let answered = tokio::time::timeout(
                     Duration::from_secs(2),
                     stamps.wait_for(|&(n, s)| n > seq && s == t),
@@ -371,6 +389,7 @@ pub async fn vehicle_with(
         seen,
         steps: steps_rx,
         heartbeat,
+        corrupt_mocap,
         tasks,
     }
 }
@@ -414,6 +433,16 @@ impl Gcs {
         // Say hello so the daemon's udpin link knows where we are.
         link.send(&encode::heartbeat_onboard()).await.unwrap();
         Self { link, rx, task }
+    }
+
+    /// One ground-station HEARTBEAT (MAV_TYPE_GCS), as QGroundControl sends at 1 Hz.
+    pub async fn heartbeat(&self) {
+        self.link.send(&encode::heartbeat_gcs()).await.unwrap();
+    }
+
+    /// Send any message on the ground station's link.
+    pub async fn send(&self, msg: &MavMessage) {
+        self.link.send(msg).await.unwrap();
     }
 
     /// Until the daemon answers: a harmless command (SET_MESSAGE_INTERVAL, which the daemon

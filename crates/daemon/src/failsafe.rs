@@ -1,0 +1,555 @@
+//! The failsafe rules (docs/safety.md): which input went missing, how long the daemon
+//! holds on, and what it does then. Pure: the core feeds it one observation per flying
+//! tick, with the tick's time in microseconds (simulated time in lockstep), and the
+//! rules it detects elsewhere (heartbeat silences, a lost quadrant) as triggers.
+//!
+//! | rule              | detected when                                   | hold                      | then            |
+//! |-------------------|-------------------------------------------------|---------------------------|-----------------|
+//! | `mocap_stale`     | no mocap pose younger than `max_input_age`       | PX4's estimate, `mocap_hold` | `mocap_action` |
+//! | `pose_lost`       | no current pose at all (mocap nor PX4 estimate)  | last good error, `pose_hold` | cut            |
+//! | `gcs_link`        | ground-station heartbeat silent `gcs_timeout`    | (the timeout)             | `gcs_action`    |
+//! | `quadrant_failed` | every robot of a quadrant failed                 | none                      | `quadrant_action` |
+//! | `px4_heartbeat`   | PX4 heartbeat silent `px4_timeout`               | (the timeout)             | cut             |
+//! | `attitude`        | roll or pitch beyond `max_tilt_deg`              | none                      | cut             |
+//!
+//! A controlled descent, once started, lasts until the payload is down (then cut), the
+//! descent has taken 10 s longer than its height needs (then cut), or a cut rule fires.
+
+use control::Reference;
+use team::{FailsafeAction, FailsafeConfig};
+
+/// Extra time a descent may take beyond height / rate before the motors are cut [s].
+pub const DESCENT_GRACE_S: f64 = 10.0;
+/// The descent reference stops this far below the ground, pressing the team onto it [m].
+pub const DESCENT_OVERSHOOT_M: f64 = 0.1;
+/// Landed: within `land_height` of the ground and slower than this vertically [m/s] ...
+pub const LANDED_SPEED: f64 = 0.1;
+/// ... for this long [s].
+pub const LANDED_TIME_S: f64 = 0.3;
+
+/// A failsafe rule.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Rule {
+    MocapStale,
+    PoseLost,
+    GcsLink,
+    QuadrantFailed,
+    Px4Heartbeat,
+    Attitude,
+}
+
+impl Rule {
+    pub fn name(self) -> &'static str {
+        match self {
+            Rule::MocapStale => "mocap_stale",
+            Rule::PoseLost => "pose_lost",
+            Rule::GcsLink => "gcs_link",
+            Rule::QuadrantFailed => "quadrant_failed",
+            Rule::Px4Heartbeat => "px4_heartbeat",
+            Rule::Attitude => "attitude",
+        }
+    }
+}
+
+/// What the failsafe did, for the log, the STATUSTEXT and the flight report.
+#[derive(Debug, Clone, PartialEq, serde::Serialize)]
+pub struct FailsafeEvent {
+    /// Daemon time of the event [s] (simulated time in lockstep).
+    pub time_s: f64,
+    pub rule: Rule,
+    /// `hold`, `recovered`, `descend`, `cut`, `continue` or `landed`.
+    pub action: &'static str,
+    pub text: String,
+}
+
+impl FailsafeEvent {
+    /// Actions that end or change the flight are critical; holds and recoveries warnings.
+    pub fn critical(&self) -> bool {
+        matches!(self.action, "descend" | "cut")
+    }
+}
+
+/// One flying tick's pose, as far as the failsafe needs it.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct PoseObservation {
+    /// The pose came from the mocap (not from PX4's estimate).
+    pub from_mocap: bool,
+    /// Height of the body reference point [m] (paper frame, z up).
+    pub z: f64,
+    /// Vertical velocity [m/s].
+    pub vz: f64,
+    /// The larger of |roll| and |pitch| [rad].
+    pub tilt: f64,
+}
+
+/// How to fly this tick.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum Verdict {
+    /// Fly on this tick's measurement against this reference.
+    Fly(Reference),
+    /// No current pose: fly on the last good error.
+    HoldLastError,
+    /// Stop the motors now.
+    Cut(Rule),
+}
+
+/// The state shown to operators (heartbeat MAV_STATE and `scratchteam status`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum State {
+    Normal,
+    /// A rule is holding (on PX4's estimate or the last error).
+    Holding,
+    Descending,
+}
+
+impl State {
+    pub fn name(self) -> &'static str {
+        match self {
+            State::Normal => "normal",
+            State::Holding => "holding",
+            State::Descending => "descending",
+        }
+    }
+}
+
+#[derive(Debug, Clone, Copy)]
+struct Descent {
+    rule: Rule,
+    started_us: u64,
+    from: Reference,
+    low_since_us: Option<u64>,
+}
+
+/// The failsafe state machine of one flight (reset at each arming).
+#[derive(Debug, Clone)]
+pub struct Failsafe {
+    cfg: FailsafeConfig,
+    mocap_stale_since: Option<u64>,
+    /// `mocap_action` already taken in this mocap outage.
+    mocap_acted: bool,
+    pose_lost_since: Option<u64>,
+    descent: Option<Descent>,
+    pending: Vec<Rule>,
+    /// Rules reported as `continue` (once per flight).
+    continued: Vec<Rule>,
+    events: Vec<FailsafeEvent>,
+    /// Index of the first event not yet taken by [`Failsafe::take_new`].
+    reported: usize,
+}
+
+fn secs(us: u64) -> f64 {
+    us as f64 * 1e-6
+}
+
+fn us(s: f64) -> u64 {
+    (s * 1e6).round() as u64
+}
+
+impl Failsafe {
+    pub fn new(cfg: FailsafeConfig) -> Self {
+        Self {
+            cfg,
+            mocap_stale_since: None,
+            mocap_acted: false,
+            pose_lost_since: None,
+            descent: None,
+            pending: Vec::new(),
+            continued: Vec::new(),
+            events: Vec::new(),
+            reported: 0,
+        }
+    }
+
+    pub fn config(&self) -> &FailsafeConfig {
+        &self.cfg
+    }
+
+    /// A new flight: forget the last one's holds and descent (not its events).
+    pub fn arm(&mut self) {
+        self.mocap_stale_since = None;
+        self.mocap_acted = false;
+        self.pose_lost_since = None;
+        self.descent = None;
+        self.pending.clear();
+        self.continued.clear();
+    }
+
+    pub fn state(&self) -> State {
+        if self.descent.is_some() {
+            State::Descending
+        } else if self.mocap_stale_since.is_some() || self.pose_lost_since.is_some() {
+            State::Holding
+        } else {
+            State::Normal
+        }
+    }
+
+    /// A rule detected outside the tick (heartbeat silence, a lost quadrant): acted on
+    /// at the next tick.
+    pub fn trigger(&mut self, rule: Rule) {
+        if !self.pending.contains(&rule) {
+            self.pending.push(rule);
+        }
+    }
+
+    /// Record a cut the core made itself (PX4 heartbeat loss, PX4 disarmed).
+    pub fn record_cut(&mut self, now_us: u64, rule: Rule, text: String) {
+        self.push(now_us, rule, "cut", text);
+    }
+
+    /// Events since the last call (for the log and STATUSTEXT).
+    pub fn take_new(&mut self) -> &[FailsafeEvent] {
+        let new = &self.events[self.reported..];
+        self.reported = self.events.len();
+        new
+    }
+
+    /// Every event of the run, in order.
+    pub fn events(&self) -> &[FailsafeEvent] {
+        &self.events
+    }
+
+    fn push(&mut self, now_us: u64, rule: Rule, action: &'static str, text: String) {
+        self.events.push(FailsafeEvent {
+            time_s: secs(now_us),
+            rule,
+            action,
+            text,
+        });
+    }
+
+    /// One flying tick at `now_us` with this tick's pose (`None`: no current pose) and
+    /// the operator's reference.
+    pub fn tick(
+        &mut self,
+        now_us: u64,
+        pose: Option<PoseObservation>,
+        reference: Reference,
+    ) -> Verdict {
+        let c = self.cfg.clone();
+        // Mocap outage: counts from the first tick without a current mocap pose.
+        if pose.is_some_and(|p| p.from_mocap) {
+            if let Some(since) = self.mocap_stale_since.take() {
+                let text = format!(
+                    "mocap back after {:.2} s",
+                    secs(now_us.saturating_sub(since))
+                );
+                self.push(now_us, Rule::MocapStale, "recovered", text);
+            }
+            self.mocap_acted = false;
+        } else if self.mocap_stale_since.is_none() {
+            self.mocap_stale_since = Some(now_us);
+            let text = format!(
+                "mocap stale (> {:.2} s): flying on PX4's estimate for up to {:.2} s, then {}",
+                c.max_input_age,
+                c.mocap_hold,
+                c.mocap_action.name()
+            );
+            self.push(now_us, Rule::MocapStale, "hold", text);
+        }
+
+        let Some(p) = pose else {
+            let since = match self.pose_lost_since {
+                Some(s) => s,
+                None => {
+                    self.pose_lost_since = Some(now_us);
+                    let text = format!(
+                        "no current pose (mocap nor PX4 estimate): holding the last error for {:.2} s, then cut",
+                        c.pose_hold
+                    );
+                    self.push(now_us, Rule::PoseLost, "hold", text);
+                    now_us
+                }
+            };
+            if now_us.saturating_sub(since) >= us(c.pose_hold) {
+                let text = format!(
+                    "no current pose for {:.2} s: motors off",
+                    secs(now_us.saturating_sub(since))
+                );
+                self.push(now_us, Rule::PoseLost, "cut", text);
+                return Verdict::Cut(Rule::PoseLost);
+            }
+            return Verdict::HoldLastError;
+        };
+        if let Some(since) = self.pose_lost_since.take() {
+            let text = format!(
+                "pose back after {:.2} s",
+                secs(now_us.saturating_sub(since))
+            );
+            self.push(now_us, Rule::PoseLost, "recovered", text);
+        }
+        if p.tilt.to_degrees() > c.max_tilt_deg {
+            let text = format!(
+                "tilt {:.0} deg beyond {:.0} deg: motors off",
+                p.tilt.to_degrees(),
+                c.max_tilt_deg
+            );
+            self.push(now_us, Rule::Attitude, "cut", text);
+            return Verdict::Cut(Rule::Attitude);
+        }
+
+        if let Some(since) = self.mocap_stale_since {
+            if !self.mocap_acted && now_us.saturating_sub(since) >= us(c.mocap_hold) {
+                self.mocap_acted = true;
+                self.trigger(Rule::MocapStale);
+            }
+        }
+        for rule in std::mem::take(&mut self.pending) {
+            let action = match rule {
+                Rule::MocapStale => c.mocap_action,
+                Rule::GcsLink => c.gcs_action,
+                Rule::QuadrantFailed => c.quadrant_action,
+                Rule::PoseLost | Rule::Px4Heartbeat | Rule::Attitude => FailsafeAction::Cut,
+            };
+            if let Some(v) = self.act(now_us, rule, action, reference) {
+                return v;
+            }
+        }
+        self.fly_descent(now_us, p, reference)
+    }
+
+    fn act(
+        &mut self,
+        now_us: u64,
+        rule: Rule,
+        action: FailsafeAction,
+        reference: Reference,
+    ) -> Option<Verdict> {
+        match action {
+            FailsafeAction::Cut => {
+                self.push(now_us, rule, "cut", "motors off".to_string());
+                Some(Verdict::Cut(rule))
+            }
+            FailsafeAction::Continue => {
+                if !self.continued.contains(&rule) {
+                    self.continued.push(rule);
+                    let text = "continuing (configured)".to_string();
+                    self.push(now_us, rule, "continue", text);
+                }
+                None
+            }
+            FailsafeAction::Descend => {
+                if self.descent.is_none() {
+                    self.descent = Some(Descent {
+                        rule,
+                        started_us: now_us,
+                        from: reference,
+                        low_since_us: None,
+                    });
+                    let text = format!(
+                        "controlled descent at {:.2} m/s from z {:.2} m",
+                        self.cfg.descent_rate, reference.position.z
+                    );
+                    self.push(now_us, rule, "descend", text);
+                }
+                None
+            }
+        }
+    }
+
+    /// The descent reference, the land detector and the descent timeout; the operator's
+    /// reference when not descending.
+    fn fly_descent(&mut self, now_us: u64, p: PoseObservation, reference: Reference) -> Verdict {
+        let Some(d) = &mut self.descent else {
+            return Verdict::Fly(reference);
+        };
+        let c = &self.cfg;
+        let t = secs(now_us.saturating_sub(d.started_us));
+        let floor = c.ground_z - DESCENT_OVERSHOOT_M;
+        let mut r = d.from;
+        r.position.z = (d.from.position.z - c.descent_rate * t).max(floor);
+        let low = p.z <= c.ground_z + c.land_height && p.vz.abs() <= LANDED_SPEED;
+        if !low {
+            d.low_since_us = None;
+        }
+        let low_since = if low {
+            *d.low_since_us.get_or_insert(now_us)
+        } else {
+            now_us
+        };
+        let rule = d.rule;
+        let allowed = (d.from.position.z - c.ground_z).max(0.0) / c.descent_rate + DESCENT_GRACE_S;
+        if low && now_us.saturating_sub(low_since) >= us(LANDED_TIME_S) {
+            let text = format!("landed at z {:.2} m after {t:.1} s: motors off", p.z);
+            self.push(now_us, rule, "landed", text);
+            return Verdict::Cut(rule);
+        }
+        if t > allowed {
+            let text = format!(
+                "descent not down after {t:.1} s (z {:.2} m): motors off",
+                p.z
+            );
+            self.push(now_us, rule, "cut", text);
+            return Verdict::Cut(rule);
+        }
+        Verdict::Fly(r)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use nalgebra::Vector3;
+
+    const TICK: u64 = 5_000;
+
+    fn reference(z: f64) -> Reference {
+        Reference {
+            position: Vector3::new(1.0, 2.0, z),
+            yaw: 0.3,
+        }
+    }
+
+    fn at(z: f64, from_mocap: bool) -> Option<PoseObservation> {
+        Some(PoseObservation {
+            from_mocap,
+            z,
+            vz: 0.0,
+            tilt: 0.1,
+        })
+    }
+
+    #[test]
+    fn tilt_beyond_the_limit_cuts_at_once() {
+        let mut f = Failsafe::new(cfg());
+        let r = reference(2.0);
+        let tilted = |deg: f64| {
+            Some(PoseObservation {
+                tilt: deg.to_radians(),
+                ..at(2.0, true).unwrap()
+            })
+        };
+        assert_eq!(f.tick(0, tilted(59.0), r), Verdict::Fly(r));
+        assert_eq!(f.tick(TICK, tilted(61.0), r), Verdict::Cut(Rule::Attitude));
+        assert!(f.events()[0].text.starts_with("tilt 61 deg beyond 60 deg"));
+    }
+
+    fn cfg() -> FailsafeConfig {
+        FailsafeConfig::default()
+    }
+
+    #[test]
+    fn mocap_outage_shorter_than_the_hold_recovers() {
+        let mut f = Failsafe::new(cfg());
+        let r = reference(2.0);
+        assert_eq!(f.tick(0, at(2.0, true), r), Verdict::Fly(r));
+        for k in 1..=80 {
+            // 0.4 s on PX4's estimate
+            assert_eq!(f.tick(k * TICK, at(2.0, false), r), Verdict::Fly(r));
+        }
+        assert_eq!(f.state(), State::Holding);
+        assert_eq!(f.tick(81 * TICK, at(2.0, true), r), Verdict::Fly(r));
+        assert_eq!(f.state(), State::Normal);
+        let actions: Vec<_> = f.events().iter().map(|e| e.action).collect();
+        assert_eq!(actions, ["hold", "recovered"]);
+    }
+
+    #[test]
+    fn mocap_outage_descends_after_the_hold_then_lands() {
+        let mut f = Failsafe::new(cfg());
+        let r = reference(2.0);
+        f.tick(0, at(2.0, true), r);
+        let mut k = 1;
+        // Stale from tick 1: the descent starts exactly mocap_hold later.
+        while f.state() != State::Descending {
+            f.tick(k * TICK, at(2.0, false), r);
+            k += 1;
+        }
+        let e = f.events().last().unwrap();
+        assert_eq!((e.rule, e.action), (Rule::MocapStale, "descend"));
+        assert!(
+            (e.time_s - (TICK as f64 * 1e-6 + 0.5)).abs() < 1e-9,
+            "{}",
+            e.time_s
+        );
+        // One second later the reference is 0.4 m lower; x, y, yaw unchanged.
+        let t0 = k * TICK;
+        let Verdict::Fly(d) = f.tick(t0 + 1_000_000, at(1.6, false), r) else {
+            panic!()
+        };
+        assert!((d.position.z - (2.0 - 0.4 * (1.0 + TICK as f64 * 1e-6))).abs() < 1e-9);
+        assert_eq!((d.position.x, d.position.y, d.yaw), (1.0, 2.0, 0.3));
+        // On the ground, still: cut after LANDED_TIME_S.
+        let mut now = t0 + 6_000_000;
+        let Verdict::Fly(d) = f.tick(now, at(0.01, false), r) else {
+            panic!()
+        };
+        assert_eq!(d.position.z, -DESCENT_OVERSHOOT_M);
+        let mut verdict = Verdict::Fly(d);
+        while matches!(verdict, Verdict::Fly(_)) {
+            now += TICK;
+            verdict = f.tick(now, at(0.01, false), r);
+        }
+        assert_eq!(verdict, Verdict::Cut(Rule::MocapStale));
+        let e = f.events().last().unwrap();
+        assert_eq!(e.action, "landed");
+    }
+
+    #[test]
+    fn pose_loss_holds_then_cuts_and_recovers_if_short() {
+        let mut f = Failsafe::new(cfg());
+        let r = reference(2.0);
+        f.tick(0, at(2.0, true), r);
+        for k in 1..100 {
+            assert_eq!(
+                f.tick(k * TICK, None, r),
+                Verdict::HoldLastError,
+                "tick {k}"
+            );
+        }
+        assert_eq!(f.tick(101 * TICK, None, r), Verdict::Cut(Rule::PoseLost));
+        let mut g = Failsafe::new(cfg());
+        g.tick(0, at(2.0, true), r);
+        g.tick(TICK, None, r);
+        assert_eq!(g.tick(2 * TICK, at(2.0, true), r), Verdict::Fly(r));
+        let actions: Vec<_> = g.events().iter().map(|e| (e.rule, e.action)).collect();
+        assert!(
+            actions.contains(&(Rule::PoseLost, "recovered")),
+            "{actions:?}"
+        );
+        assert!(
+            actions.contains(&(Rule::MocapStale, "recovered")),
+            "{actions:?}"
+        );
+    }
+
+    #[test]
+    fn triggers_take_their_configured_action_at_the_next_tick() {
+        let mut f = Failsafe::new(FailsafeConfig {
+            gcs_action: FailsafeAction::Continue,
+            ..cfg()
+        });
+        let r = reference(2.0);
+        f.trigger(Rule::GcsLink);
+        assert_eq!(f.tick(0, at(2.0, true), r), Verdict::Fly(r));
+        f.trigger(Rule::GcsLink);
+        f.tick(TICK, at(2.0, true), r);
+        assert_eq!(f.events().len(), 1, "continue is reported once");
+        f.trigger(Rule::QuadrantFailed);
+        assert_eq!(
+            f.tick(2 * TICK, at(2.0, true), r),
+            Verdict::Cut(Rule::QuadrantFailed)
+        );
+    }
+
+    #[test]
+    fn a_descent_that_never_lands_is_cut() {
+        let mut f = Failsafe::new(FailsafeConfig {
+            quadrant_action: FailsafeAction::Descend,
+            ..cfg()
+        });
+        let r = reference(2.0);
+        f.trigger(Rule::QuadrantFailed);
+        f.tick(0, at(2.0, true), r);
+        let limit = 2.0 / 0.4 + DESCENT_GRACE_S;
+        assert!(matches!(
+            f.tick(us(limit - 0.01), at(1.0, true), r),
+            Verdict::Fly(_)
+        ));
+        assert_eq!(
+            f.tick(us(limit + 0.01), at(1.0, true), r),
+            Verdict::Cut(Rule::QuadrantFailed)
+        );
+    }
+}

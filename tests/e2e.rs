@@ -1,7 +1,8 @@
 //! End to end over MAVLink: `scratchteam demo` starts the SITL shim and the daemon(s) as
 //! real processes on 127.0.0.1, flies the paper's scenarios in lockstep as a ground station
 //! (arm, u0 latch, reference, failure injection over MAVLink) and must reproduce what the
-//! in-process runs show.
+//! in-process runs show; with link faults from the shim, the daemon's failsafes must act
+//! at their stated times.
 
 use std::path::{Path, PathBuf};
 use std::process::Command;
@@ -141,4 +142,127 @@ fn signed_demo_flies_the_l_shape_to_survival() {
     assert!(!log.contains("7f3a9c0e"), "the key never reaches the log");
     std::fs::remove_dir_all(out).ok();
     std::fs::remove_dir_all(keys).ok();
+}
+
+// Failsafes (docs/safety.md): the L-shape hovering at 2 m over a floor, with a mocap
+// drop-out from the shim (sitl/faults/), must fly through a gap shorter than the daemon's
+// hold and end a longer one in a controlled descent and landing, within the stated time.
+
+fn read(path: &Path) -> serde_json::Value {
+    let text = std::fs::read_to_string(path).unwrap_or_else(|e| panic!("{}: {e}", path.display()));
+    serde_json::from_str(&text).unwrap()
+}
+
+/// Fly the mocap-gap scenario with `faults`; the shim's summary, the daemon's report and
+/// the last row of the time series (t, x, y, z).
+fn fly_gap(faults: &str, out: &Path) -> (serde_json::Value, serde_json::Value, Vec<f64>) {
+    let d = demo_with("l_shape_mocap_gap.toml", 1, out, &["--faults", faults]);
+    let csv = std::fs::read_to_string(out.join("sitl/timeseries.csv")).unwrap();
+    let last: Vec<f64> = csv
+        .lines()
+        .last()
+        .unwrap()
+        .split(',')
+        .take(4)
+        .map(|v| v.parse().unwrap())
+        .collect();
+    (d.summary, read(&out.join("daemon0.json")), last)
+}
+
+fn events(report: &serde_json::Value) -> Vec<(String, String, f64)> {
+    report["failsafe_events"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|e| {
+            (
+                e["rule"].as_str().unwrap().to_owned(),
+                e["action"].as_str().unwrap().to_owned(),
+                e["time_s"].as_f64().unwrap(),
+            )
+        })
+        .collect()
+}
+
+#[test]
+fn a_one_second_mocap_gap_ends_in_a_controlled_descent_and_landing() {
+    let out = out_dir("mocap_gap_1s");
+    let (summary, report, last) = fly_gap("sitl/faults/mocap_gap_1s.toml", &out);
+    let ev = events(&report);
+    eprintln!("{ev:?}");
+    // The gap starts at 20 s; the pose is stale once older than max_input_age (0.1 s) ...
+    let hold = ev
+        .iter()
+        .find(|e| e.0 == "mocap_stale" && e.1 == "hold")
+        .unwrap_or_else(|| panic!("no hold: {ev:?}"));
+    assert!((hold.2 - 20.1).abs() <= 0.011, "hold at {}", hold.2);
+    // ... and mocap_hold (0.5 s) later the descent starts: 20.6 s, to a control period.
+    let descend = ev
+        .iter()
+        .find(|e| e.1 == "descend")
+        .unwrap_or_else(|| panic!("no descent: {ev:?}"));
+    assert_eq!(descend.0, "mocap_stale");
+    assert!(
+        (descend.2 - 20.6).abs() <= 0.011,
+        "descent at {}",
+        descend.2
+    );
+    // Down from 2 m at 0.4 m/s: the reference reaches the floor at 25.6 s; the team
+    // follows with its lag (a rise time of about 3 s) and must stay still 0.3 s.
+    let landed = ev
+        .iter()
+        .find(|e| e.1 == "landed")
+        .unwrap_or_else(|| panic!("no landing: {ev:?}"));
+    assert!((25.6..29.0).contains(&landed.2), "landed at {} s", landed.2);
+    assert_eq!(summary["survived"], true, "{summary}");
+    assert!(last[3].abs() < 0.02, "z at the end {}", last[3]);
+    assert!(
+        last[1].hypot(last[2]) < 0.5,
+        "landed {:.2} m from the hover point",
+        last[1].hypot(last[2])
+    );
+    let sitl = read(&out.join("sitl/sitl_report.json"));
+    let disarmed = sitl["disarmed_at_s"].as_f64().unwrap();
+    assert!((landed.2..landed.2 + 0.1).contains(&disarmed), "{sitl}");
+    std::fs::remove_dir_all(out).ok();
+}
+
+#[test]
+fn a_mocap_gap_shorter_than_the_hold_is_flown_through() {
+    let out = out_dir("mocap_gap_0.3s");
+    let (summary, report, last) = fly_gap("sitl/faults/mocap_gap_0.3s.toml", &out);
+    let ev = events(&report);
+    eprintln!("{ev:?}");
+    let actions: Vec<(&str, &str)> = ev.iter().map(|e| (e.0.as_str(), e.1.as_str())).collect();
+    assert_eq!(
+        actions,
+        [("mocap_stale", "hold"), ("mocap_stale", "recovered")]
+    );
+    assert_eq!(summary["survived"], true, "{summary}");
+    assert!((last[3] - 2.0).abs() < 0.05, "z at the end {}", last[3]);
+    assert!(report["fallback_ticks"].as_u64().unwrap() >= 40, "{report}");
+    std::fs::remove_dir_all(out).ok();
+}
+
+#[test]
+fn every_pose_gone_for_a_second_is_held_then_cut() {
+    let out = out_dir("pose_gap_1s");
+    let (summary, report, _) = fly_gap("sitl/faults/pose_gap_1s.toml", &out);
+    let ev = events(&report);
+    eprintln!("{ev:?}");
+    // Mocap and PX4's estimate stale from 20.1 s; the last error is held for pose_hold
+    // (0.5 s); then the motors stop: nothing to descend on.
+    let cut = ev
+        .iter()
+        .find(|e| e.1 == "cut")
+        .unwrap_or_else(|| panic!("no cut: {ev:?}"));
+    assert_eq!(cut.0, "pose_lost");
+    assert!((cut.2 - 20.6).abs() <= 0.011, "cut at {}", cut.2);
+    assert!(!ev.iter().any(|e| e.1 == "descend"), "{ev:?}");
+    let sitl = read(&out.join("sitl/sitl_report.json"));
+    let disarmed = sitl["disarmed_at_s"].as_f64().unwrap();
+    assert!((cut.2..cut.2 + 0.1).contains(&disarmed), "{sitl}");
+    // From 2 m with the motors off the payload hits the floor hard (the plant says so).
+    assert_eq!(summary["survived"], false, "{summary}");
+    std::fs::remove_dir_all(out).ok();
 }

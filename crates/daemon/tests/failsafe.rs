@@ -1,6 +1,6 @@
 //! The failsafe rules against the fake PX4 in lockstep over real UDP (docs/safety.md):
 //! ground-station link loss, non-finite input and garbage on a link. The rules that need a
-//! moving plant (mocap gap, landing) are flown against the SITL shim in tests/failsafe_e2e.rs.
+//! moving plant (mocap gap, landing) are flown against the SITL shim in tests/e2e.rs.
 
 mod common;
 
@@ -10,20 +10,6 @@ use common::*;
 use daemon::failsafe::Rule;
 use link::{Command, CommandResult, MotorOutput};
 use team::{FailsafeAction, FailsafeConfig};
-use tokio::sync::oneshot;
-
-fn start(
-    opts: daemon::FlyOptions,
-) -> (
-    oneshot::Sender<()>,
-    tokio::task::JoinHandle<anyhow::Result<daemon::FlightReport>>,
-) {
-    let (stop_tx, stop_rx) = oneshot::channel::<()>();
-    let task = tokio::spawn(daemon::fly(opts, async move {
-        let _ = stop_rx.await;
-    }));
-    (stop_tx, task)
-}
 
 fn total_command(m: &Motor) -> f64 {
     m.controls[..10].iter().map(|&c| f64::from(c)).sum()

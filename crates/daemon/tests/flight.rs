@@ -7,22 +7,8 @@ use std::time::Duration;
 
 use common::*;
 use link::{Command, CommandResult, MotorOutput};
-use tokio::sync::oneshot;
 
 const TOL: f64 = 1e-4;
-
-fn start(
-    opts: daemon::FlyOptions,
-) -> (
-    oneshot::Sender<()>,
-    tokio::task::JoinHandle<anyhow::Result<daemon::FlightReport>>,
-) {
-    let (stop_tx, stop_rx) = oneshot::channel::<()>();
-    let task = tokio::spawn(daemon::fly(opts, async move {
-        let _ = stop_rx.await;
-    }));
-    (stop_tx, task)
-}
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn all_robots_handshake_hover_failure_latch_shutdown() {

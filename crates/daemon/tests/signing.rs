@@ -10,20 +10,6 @@ use std::time::Duration;
 use common::*;
 use link::encode;
 use link::{Command, CommandResult, Endpoint, Link, MotorOutput, SigningConfig};
-use tokio::sync::oneshot;
-
-fn start(
-    opts: daemon::FlyOptions,
-) -> (
-    oneshot::Sender<()>,
-    tokio::task::JoinHandle<anyhow::Result<daemon::FlightReport>>,
-) {
-    let (stop_tx, stop_rx) = oneshot::channel::<()>();
-    let task = tokio::spawn(daemon::fly(opts, async move {
-        let _ = stop_rx.await;
-    }));
-    (stop_tx, task)
-}
 
 const NO_ACK: Duration = Duration::from_millis(500);
 /// Robot 3 is on channel 2 in config/l_shape.toml.

@@ -482,6 +482,20 @@ impl Gcs {
     }
 }
 
+/// Run the daemon with `opts` until the returned sender fires (or is dropped).
+pub fn start(
+    opts: FlyOptions,
+) -> (
+    tokio::sync::oneshot::Sender<()>,
+    tokio::task::JoinHandle<anyhow::Result<daemon::FlightReport>>,
+) {
+    let (stop_tx, stop_rx) = tokio::sync::oneshot::channel::<()>();
+    let task = tokio::spawn(daemon::fly(opts, async move {
+        let _ = stop_rx.await;
+    }));
+    (stop_tx, task)
+}
+
 /// The test signing key.
 pub fn test_key() -> [u8; 32] {
     std::array::from_fn(|i| (i as u8).wrapping_mul(37).wrapping_add(11))

@@ -62,3 +62,34 @@ fn check_reports_every_error_of_a_broken_file() {
     assert!(stderr.contains("2 errors"), "{stderr}");
     std::fs::remove_dir_all(&dir).ok();
 }
+
+#[test]
+fn check_shows_the_failsafe_rules_and_refuses_a_bad_one() {
+    let dir = std::env::temp_dir().join(format!("scratchteam-check-fs-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let base = std::fs::read_to_string(concat!(env!("CARGO_MANIFEST_DIR"), "/config/l_shape.toml"))
+        .unwrap();
+    let path = dir.join("failsafe.toml");
+    std::fs::write(
+        &path,
+        format!("{base}\n[failsafe]\nmocap_hold = 0.3\ngcs_action = \"cut\"\n"),
+    )
+    .unwrap();
+    let out = scratchteam().arg("check").arg(&path).output().unwrap();
+    let stdout = String::from_utf8_lossy(&out.stdout);
+    assert!(out.status.success(), "{stdout}");
+    assert!(
+        stdout.contains("failsafe: mocap stale 0.10 s + 0.30 s -> descend")
+            && stdout.contains("ground station 5.0 s -> cut"),
+        "{stdout}"
+    );
+    std::fs::write(&path, format!("{base}\n[failsafe]\ndescent_rate = -1.0\n")).unwrap();
+    let out = scratchteam().arg("check").arg(&path).output().unwrap();
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert!(!out.status.success());
+    assert!(
+        stderr.contains("failsafe.descent_rate") && stderr.contains("failsafe.toml"),
+        "{stderr}"
+    );
+    std::fs::remove_dir_all(dir).ok();
+}

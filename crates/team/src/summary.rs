@@ -63,5 +63,22 @@ pub fn summary(team: &Team) -> String {
         d.tau,
         team.initial_u0()
     );
+    let f = &team.config.failsafe;
+    let _ = writeln!(
+        s,
+        "  failsafe: mocap stale {:.2} s + {:.2} s -> {}; no pose {:.2} s + {:.2} s -> cut; ground station {:.1} s -> {}; lost quadrant -> {}; tilt > {:.0} deg -> cut; PX4 {:.1} s -> cut; descent {:.2} m/s to z {:.2} m",
+        f.max_input_age,
+        f.mocap_hold,
+        f.mocap_action.name(),
+        f.max_input_age,
+        f.pose_hold,
+        f.gcs_timeout,
+        f.gcs_action.name(),
+        f.quadrant_action.name(),
+        f.max_tilt_deg,
+        f.px4_timeout,
+        f.descent_rate,
+        f.ground_z
+    );
     s
 }

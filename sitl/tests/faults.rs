@@ -1,68 +1,21 @@
 //! Link faults (docs/sitl.md, "Link faults") in the shim over real UDP on 127.0.0.1, with a
 //! minimal fake daemon that answers every HIGHRES_IMU with a command derived from its stamp.
 
+mod common;
+
 use std::collections::BTreeSet;
-use std::path::{Path, PathBuf};
+use std::path::PathBuf;
 use std::sync::{Arc, Mutex};
 use std::time::{Duration, Instant};
 
-use link::{Command, CommandResult, Endpoint, Inbound, Link, MotorOutput};
+use common::*;
+use link::{Command, CommandResult, Inbound, Link, MotorOutput};
 use sitl::faults::{Dropout, FaultConfig, StreamFaults};
 use sitl::{Mode, SitlOptions, SitlRun};
 use team::Team;
 use team::thrust::ThrustCurve;
 
-const PX4: Endpoint = Endpoint::new(1, 1);
 const STEP_US: u64 = 5000;
-
-fn workspace() -> PathBuf {
-    Path::new(env!("CARGO_MANIFEST_DIR")).join("..")
-}
-
-fn free_port() -> u16 {
-    std::net::UdpSocket::bind("127.0.0.1:0")
-        .unwrap()
-        .local_addr()
-        .unwrap()
-        .port()
-}
-
-fn temp_dir(name: &str) -> PathBuf {
-    let nanos = std::time::SystemTime::now()
-        .duration_since(std::time::UNIX_EPOCH)
-        .unwrap()
-        .as_nanos();
-    let dir =
-        std::env::temp_dir().join(format!("sitl-faults-{name}-{}-{nanos}", std::process::id()));
-    std::fs::create_dir_all(&dir).unwrap();
-    dir
-}
-
-/// rectangle_step_z (hover until its 20 s step) shortened to `duration`.
-fn short_scenario(dir: &Path, duration: f64) -> PathBuf {
-    let text =
-        std::fs::read_to_string(workspace().join("sitl/scenarios/rectangle_step_z.toml")).unwrap();
-    let team = workspace()
-        .join("config/rectangle.toml")
-        .canonicalize()
-        .unwrap();
-    let text = text
-        .replace("duration = 40.0", &format!("duration = {duration}"))
-        .replace(
-            "team = \"../../config/rectangle.toml\"",
-            &format!("team = {:?}", team.display().to_string()),
-        );
-    assert!(text.contains(&format!("duration = {duration}")));
-    let path = dir.join("short.toml");
-    std::fs::write(&path, text).unwrap();
-    path
-}
-
-fn rectangle() -> Team {
-    Team::load(workspace().join("config/rectangle.toml"))
-        .unwrap()
-        .team
-}
 
 /// The fake daemon's command per channel for an IMU stamp: hover at 3.5 kg, modulated by
 /// the step number so that which answer the plant flies is visible in its thrusts.

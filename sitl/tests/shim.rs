@@ -1,64 +1,17 @@
 //! The shim over real UDP on 127.0.0.1, flown by fake daemons written with `link`.
 
+mod common;
+
 use std::path::{Path, PathBuf};
 use std::sync::{Arc, Mutex};
 use std::time::{Duration, Instant};
 
+use common::*;
 use link::mav::{self, MavMessage};
 use link::{Command, CommandResult, Endpoint, Inbound, Link, MessageInterval, MotorOutput};
 use sitl::{Mode, SitlOptions};
 use team::Team;
 use team::thrust::ThrustCurve;
-
-const PX4: Endpoint = Endpoint::new(1, 1);
-
-fn workspace() -> PathBuf {
-    Path::new(env!("CARGO_MANIFEST_DIR")).join("..")
-}
-
-fn free_port() -> u16 {
-    std::net::UdpSocket::bind("127.0.0.1:0")
-        .unwrap()
-        .local_addr()
-        .unwrap()
-        .port()
-}
-
-fn temp_dir(name: &str) -> PathBuf {
-    let nanos = std::time::SystemTime::now()
-        .duration_since(std::time::UNIX_EPOCH)
-        .unwrap()
-        .as_nanos();
-    let dir = std::env::temp_dir().join(format!("sitl-{name}-{}-{nanos}", std::process::id()));
-    std::fs::create_dir_all(&dir).unwrap();
-    dir
-}
-
-/// rectangle_step_z shortened to `duration`, with the team path made absolute.
-fn short_scenario(dir: &Path, duration: f64) -> PathBuf {
-    let src = workspace().join("sitl/scenarios/rectangle_step_z.toml");
-    let text = std::fs::read_to_string(&src).unwrap();
-    let team = workspace()
-        .join("config/rectangle.toml")
-        .canonicalize()
-        .unwrap();
-    let text = text
-        .replace("duration = 40.0", &format!("duration = {duration}"))
-        .replace(
-            "team = \"../../config/rectangle.toml\"",
-            &format!("team = {:?}", team.display().to_string()),
-        );
-    assert!(text.contains(&format!("duration = {duration}")));
-    let path = dir.join("short.toml");
-    std::fs::write(&path, text).unwrap();
-    path
-}
-
-fn rectangle() -> Team {
-    Team::load(workspace().join("config/rectangle.toml"))
-        .unwrap()
-        .team
-}
 
 /// Hover command per channel at 3.5 kg (the scenario's mass).
 fn hover(team: &Team) -> Vec<(u32, f64)> {

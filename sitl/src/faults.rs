@@ -8,14 +8,15 @@
 //! seeded with the file's `seed` and the stream's index, so a run is repeatable and the
 //! draws of one stream do not depend on what is configured for another.
 
-use std::fmt;
 use std::path::{Path, PathBuf};
 
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use serde::{Deserialize, Serialize};
-use team::diagnostics::{Diagnostic, FieldPath, SourceMap};
-use toml::de::{DeTable, DeValue};
+use team::diagnostics::{ConfigError, Diagnostic, FieldPath, SourceMap, field_at};
+
+/// What a faults file is called in error messages.
+const KIND: &str = "faults file";
 
 /// The streams faults can be put on.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
@@ -181,20 +182,14 @@ impl StreamFaults {
 
 impl FaultConfig {
     /// Reads, parses and validates a faults file.
-    pub fn load(path: impl AsRef<Path>) -> Result<Self, FaultsError> {
+    pub fn load(path: impl AsRef<Path>) -> Result<Self, ConfigError> {
         let path = path.as_ref();
-        let text = std::fs::read_to_string(path).map_err(|e| FaultsError {
-            file: path.to_path_buf(),
-            diagnostics: vec![Diagnostic::error(
-                FieldPath::root(),
-                format!("cannot read the file: {e}"),
-            )],
-        })?;
+        let text = ConfigError::read(path, KIND)?;
         Self::from_toml(&text, path)
     }
 
     /// Parses and validates faults-file text; `file` names it in messages.
-    pub fn from_toml(text: &str, file: impl AsRef<Path>) -> Result<Self, FaultsError> {
+    pub fn from_toml(text: &str, file: impl AsRef<Path>) -> Result<Self, ConfigError> {
         let file = file.as_ref().to_path_buf();
         let map = SourceMap::new(text);
         let config: Self = toml::from_str(text).map_err(|e| {
@@ -204,8 +199,9 @@ impl FaultConfig {
                 e.message().trim().to_string(),
             );
             d.line = offset.map(|o| map.line_of(o));
-            FaultsError {
+            ConfigError {
                 file: file.clone(),
+                kind: KIND,
                 diagnostics: vec![d],
             }
         })?;
@@ -214,17 +210,22 @@ impl FaultConfig {
             return Ok(config);
         }
         map.locate(&mut diagnostics);
-        Err(FaultsError { file, diagnostics })
+        Err(ConfigError {
+            file,
+            kind: KIND,
+            diagnostics,
+        })
     }
 
     /// Checks the ranges of a config built in code (`SitlOptions::faults`).
-    pub fn validate(&self) -> Result<(), FaultsError> {
+    pub fn validate(&self) -> Result<(), ConfigError> {
         let diagnostics = self.diagnostics();
         if diagnostics.is_empty() {
             Ok(())
         } else {
-            Err(FaultsError {
+            Err(ConfigError {
                 file: PathBuf::from("(faults)"),
+                kind: KIND,
                 diagnostics,
             })
         }
@@ -256,98 +257,6 @@ impl FaultConfig {
         self.stream(s).is_none_or(StreamFaults::is_clean)
     }
 }
-
-/// The field path of the value or key at byte `offset` of a TOML text (for a serde error's
-/// span): the innermost key or value containing it, else the table whose header comes
-/// last before it (toml spans a `[table]` by its header only).
-fn field_at(text: &str, offset: usize) -> FieldPath {
-    fn walk(
-        table: &DeTable<'_>,
-        path: &FieldPath,
-        offset: usize,
-        hit: &mut Option<FieldPath>,
-        header: &mut (usize, FieldPath),
-    ) {
-        for (key, value) in table.iter() {
-            let here = path.key(key.get_ref());
-            visit(value, key.span(), here, offset, hit, header);
-        }
-    }
-    fn visit(
-        value: &toml::Spanned<DeValue<'_>>,
-        key: std::ops::Range<usize>,
-        here: FieldPath,
-        offset: usize,
-        hit: &mut Option<FieldPath>,
-        header: &mut (usize, FieldPath),
-    ) {
-        let span = value.span();
-        let inside = key.contains(&offset) || span.contains(&offset);
-        let deeper =
-            |hit: &Option<FieldPath>| hit.as_ref().is_none_or(|h| h.0.len() < here.0.len());
-        match value.get_ref() {
-            DeValue::Table(t) => {
-                if span.contains(&offset) && deeper(hit) {
-                    *hit = Some(here.clone());
-                } else if span.start <= offset && span.start >= header.0 {
-                    *header = (span.start, here.clone());
-                }
-                walk(t, &here, offset, hit, header);
-            }
-            DeValue::Array(a) => {
-                for (i, item) in a.iter().enumerate() {
-                    visit(item, 0..0, here.index(i), offset, hit, header);
-                }
-                if inside && hit.is_none() {
-                    *hit = Some(here);
-                }
-            }
-            _ => {
-                if inside && deeper(hit) {
-                    *hit = Some(here);
-                }
-            }
-        }
-    }
-    let Ok(root) = DeTable::parse(text) else {
-        return FieldPath::root();
-    };
-    let mut hit = None;
-    let mut header = (0, FieldPath::root());
-    walk(
-        root.get_ref(),
-        &FieldPath::root(),
-        offset,
-        &mut hit,
-        &mut header,
-    );
-    hit.unwrap_or(header.1)
-}
-
-/// A faults file (or config) that cannot be used: every error, with field and line.
-#[derive(Debug, Clone, PartialEq)]
-pub struct FaultsError {
-    pub file: PathBuf,
-    pub diagnostics: Vec<Diagnostic>,
-}
-
-impl fmt::Display for FaultsError {
-    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
-        let n = self.diagnostics.len();
-        write!(
-            f,
-            "{}: {n} error{} in faults file",
-            self.file.display(),
-            if n == 1 { "" } else { "s" }
-        )?;
-        for d in &self.diagnostics {
-            write!(f, "\n  {}", d.render(&self.file))?;
-        }
-        Ok(())
-    }
-}
-
-impl std::error::Error for FaultsError {}
 
 /// What the faults did to one stream (sitl_report.json `faults.STREAM`), from the first
 /// step on. `offered + duplicated = sent + dropped_random + dropped_dropout + pending`.

@@ -128,10 +128,24 @@ impl Diagnostic {
 #[derive(Debug, Clone, PartialEq)]
 pub struct ConfigError {
     pub file: PathBuf,
+    /// What the file is, for the message: "team config", "faults file".
+    pub kind: &'static str,
     pub diagnostics: Vec<Diagnostic>,
 }
 
 impl ConfigError {
+    /// The text of the config file at `path`; an unreadable file is an error naming it.
+    pub fn read(path: &Path, kind: &'static str) -> Result<String, ConfigError> {
+        std::fs::read_to_string(path).map_err(|e| ConfigError {
+            file: path.to_path_buf(),
+            kind,
+            diagnostics: vec![Diagnostic::error(
+                FieldPath::root(),
+                format!("cannot read the file: {e}"),
+            )],
+        })
+    }
+
     pub fn errors(&self) -> impl Iterator<Item = &Diagnostic> {
         self.diagnostics
             .iter()
@@ -144,9 +158,10 @@ impl fmt::Display for ConfigError {
         let n = self.errors().count();
         writeln!(
             f,
-            "{}: {n} error{} in team config",
+            "{}: {n} error{} in {}",
             self.file.display(),
-            if n == 1 { "" } else { "s" }
+            if n == 1 { "" } else { "s" },
+            self.kind
         )?;
         for d in &self.diagnostics {
             writeln!(f, "  {}", d.render(&self.file))?;
@@ -156,6 +171,73 @@ impl fmt::Display for ConfigError {
 }
 
 impl std::error::Error for ConfigError {}
+
+/// The field path of the value or key at byte `offset` of a TOML text (for a serde error's
+/// span): the innermost key or value containing it, else the table whose header comes
+/// last before it (toml spans a `[table]` by its header only).
+pub fn field_at(text: &str, offset: usize) -> FieldPath {
+    fn walk(
+        table: &DeTable<'_>,
+        path: &FieldPath,
+        offset: usize,
+        hit: &mut Option<FieldPath>,
+        header: &mut (usize, FieldPath),
+    ) {
+        for (key, value) in table.iter() {
+            let here = path.key(key.get_ref());
+            visit(value, key.span(), here, offset, hit, header);
+        }
+    }
+    fn visit(
+        value: &toml::Spanned<DeValue<'_>>,
+        key: std::ops::Range<usize>,
+        here: FieldPath,
+        offset: usize,
+        hit: &mut Option<FieldPath>,
+        header: &mut (usize, FieldPath),
+    ) {
+        let span = value.span();
+        let inside = key.contains(&offset) || span.contains(&offset);
+        let deeper =
+            |hit: &Option<FieldPath>| hit.as_ref().is_none_or(|h| h.0.len() < here.0.len());
+        match value.get_ref() {
+            DeValue::Table(t) => {
+                if span.contains(&offset) && deeper(hit) {
+                    *hit = Some(here.clone());
+                } else if span.start <= offset && span.start >= header.0 {
+                    *header = (span.start, here.clone());
+                }
+                walk(t, &here, offset, hit, header);
+            }
+            DeValue::Array(a) => {
+                for (i, item) in a.iter().enumerate() {
+                    visit(item, 0..0, here.index(i), offset, hit, header);
+                }
+                if inside && hit.is_none() {
+                    *hit = Some(here);
+                }
+            }
+            _ => {
+                if inside && deeper(hit) {
+                    *hit = Some(here);
+                }
+            }
+        }
+    }
+    let Ok(root) = DeTable::parse(text) else {
+        return FieldPath::root();
+    };
+    let mut hit = None;
+    let mut header = (0, FieldPath::root());
+    walk(
+        root.get_ref(),
+        &FieldPath::root(),
+        offset,
+        &mut hit,
+        &mut header,
+    );
+    hit.unwrap_or(header.1)
+}
 
 /// Maps field paths to source lines using toml's spanned parse tree.
 pub struct SourceMap<'a> {

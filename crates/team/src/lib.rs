@@ -20,6 +20,9 @@ use nalgebra::{Vector2, Vector3};
 pub use config::{FailsafeAction, FailsafeConfig, TeamConfig};
 pub use diagnostics::{ConfigError, Diagnostic, FieldPath, Severity};
 
+/// What a team file is called in error messages.
+const KIND: &str = "team config";
+
 /// A robot of the team with its type resolved.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Robot {
@@ -67,13 +70,7 @@ impl Team {
     /// Reads, parses and validates a team file. All errors are reported at once.
     pub fn load(path: impl AsRef<Path>) -> Result<Loaded, ConfigError> {
         let path = path.as_ref();
-        let text = std::fs::read_to_string(path).map_err(|e| ConfigError {
-            file: path.to_path_buf(),
-            diagnostics: vec![Diagnostic::error(
-                FieldPath::root(),
-                format!("cannot read the file: {e}"),
-            )],
-        })?;
+        let text = ConfigError::read(path, KIND)?;
         Self::from_toml(&text, path)
     }
 
@@ -86,7 +83,11 @@ impl Team {
                 file,
                 warnings,
             }),
-            Err(diagnostics) => Err(ConfigError { file, diagnostics }),
+            Err(diagnostics) => Err(ConfigError {
+                file,
+                kind: KIND,
+                diagnostics,
+            }),
         }
     }
 

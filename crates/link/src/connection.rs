@@ -296,24 +296,68 @@ pub fn frame_bytes(
 /// socket: for replaying recorded bytes, tests and the fuzz target (fuzz/).
 pub fn parse_frames<'a>(bytes: &'a [u8], signing: Option<&SigningConfig>) -> FrameParser<'a> {
     FrameParser {
-        reader: MavlinkReader::new(bytes),
+        raw: RawFrames::new(bytes),
         signing: signing.map(|c| Signing(c.clone())),
         skipped: 0,
     }
 }
 
+/// The CRC-valid MAVLink 2 frames in a byte buffer, in order (rust-mavlink's frame
+/// decoder); stretches that hold none (bad CRC, MAVLink 1, garbage) are counted. A partial
+/// frame at the end is dropped.
+pub(crate) struct RawFrames<'a> {
+    reader: MavlinkReader<&'a [u8]>,
+    skipped: u64,
+}
+
+impl<'a> RawFrames<'a> {
+    pub fn new(bytes: &'a [u8]) -> Self {
+        Self {
+            reader: MavlinkReader::new(bytes),
+            skipped: 0,
+        }
+    }
+
+    /// Stretches of bytes skipped so far.
+    pub fn skipped(&self) -> u64 {
+        self.skipped
+    }
+}
+
+impl Iterator for RawFrames<'_> {
+    type Item = MAVLinkMessageRaw;
+
+    fn next(&mut self) -> Option<MAVLinkMessageRaw> {
+        loop {
+            match self
+                .reader
+                .read_raw_message::<MavMessage>(MavlinkVersion::V2)
+            {
+                Ok(raw) => return Some(raw),
+                // The end of the bytes.
+                Err(mavlink::error::MessageReadError::Io(_)) => return None,
+                Err(e) => {
+                    log::debug!("skipping unreadable MAVLink frame: {e}");
+                    self.skipped += 1;
+                }
+            }
+        }
+    }
+}
+
 /// Iterator of [`parse_frames`]: every frame [`Link::recv_frame`] would return, in order.
 pub struct FrameParser<'a> {
-    reader: MavlinkReader<&'a [u8]>,
+    raw: RawFrames<'a>,
     signing: Option<Signing>,
+    /// CRC-valid frames that did not parse.
     skipped: u64,
 }
 
 impl FrameParser<'_> {
-    /// CRC-valid frames skipped so far (MAVLink 1, undecodable payload), as
+    /// Frames skipped so far (unreadable, MAVLink 1, undecodable payload), as
     /// [`Link::skipped`] counts them (without the signature checks of [`Link::recv`]).
     pub fn skipped(&self) -> u64 {
-        self.skipped
+        self.skipped + self.raw.skipped()
     }
 }
 
@@ -322,19 +366,7 @@ impl Iterator for FrameParser<'_> {
 
     fn next(&mut self) -> Option<Received> {
         loop {
-            let raw = match self
-                .reader
-                .read_raw_message::<MavMessage>(MavlinkVersion::V2)
-            {
-                Ok(raw) => raw,
-                // The end of the bytes (a partial frame at the end is dropped).
-                Err(mavlink::error::MessageReadError::Io(_)) => return None,
-                Err(e) => {
-                    log::debug!("skipping unreadable MAVLink frame: {e}");
-                    self.skipped += 1;
-                    continue;
-                }
-            };
+            let raw = self.raw.next()?;
             match receive_raw(&raw, self.signing.as_ref()) {
                 Some(r) => return Some(r),
                 None => self.skipped += 1,

@@ -14,9 +14,10 @@ use std::io;
 use std::net::SocketAddr;
 use std::sync::Mutex;
 
-use mavlink::dialects::common::MavMessage;
-use mavlink::{MAVLinkMessageRaw, MavlinkReader, MavlinkVersion};
+use mavlink::MAVLinkMessageRaw;
 use tokio::net::UdpSocket;
+
+use crate::connection::RawFrames;
 
 /// A MAVLink datagram is at most one 280-byte frame per MTU in practice; take any size.
 const MAX_DATAGRAM: usize = 65_536;
@@ -38,33 +39,19 @@ pub(crate) fn parse_address(address: &str) -> Option<(UdpMode, &str)> {
     }
 }
 
-/// One datagram's frames and its sender.
-struct Datagram {
+/// The frames of the last datagram not handed out yet, its sender, and the receive buffer
+/// (kept, so that a datagram costs no allocation).
+struct Pending {
+    buf: Vec<u8>,
     frames: VecDeque<MAVLinkMessageRaw>,
-    from: SocketAddr,
+    from: Option<SocketAddr>,
 }
 
 pub(crate) struct UdpTransport {
     socket: UdpSocket,
     mode: UdpMode,
     peer: Mutex<Option<SocketAddr>>,
-    /// Frames of the last datagram not handed out yet (and the datagram's sender).
-    pending: tokio::sync::Mutex<Option<Datagram>>,
-}
-
-/// Every CRC-valid MAVLink 2 frame of one datagram, in order, and how many stretches of
-/// bytes were skipped (bad CRC, MAVLink 1, garbage). A partial frame at the end is dropped.
-pub(crate) fn datagram_frames(bytes: &[u8]) -> (VecDeque<MAVLinkMessageRaw>, u64) {
-    let mut reader = MavlinkReader::new(bytes);
-    let mut frames = VecDeque::new();
-    let mut skipped = 0;
-    loop {
-        match reader.read_raw_message::<MavMessage>(MavlinkVersion::V2) {
-            Ok(raw) => frames.push_back(raw),
-            Err(mavlink::error::MessageReadError::Io(_)) => return (frames, skipped),
-            Err(_) => skipped += 1,
-        }
-    }
+    pending: tokio::sync::Mutex<Pending>,
 }
 
 impl UdpTransport {
@@ -90,7 +77,11 @@ impl UdpTransport {
             socket,
             mode,
             peer: Mutex::new(peer),
-            pending: tokio::sync::Mutex::new(None),
+            pending: tokio::sync::Mutex::new(Pending {
+                buf: vec![0; MAX_DATAGRAM],
+                frames: VecDeque::new(),
+                from: None,
+            }),
         })
     }
 
@@ -112,20 +103,20 @@ impl UdpTransport {
         skipped: &std::sync::atomic::AtomicU64,
     ) -> io::Result<(MAVLinkMessageRaw, SocketAddr)> {
         let mut pending = self.pending.lock().await;
+        let p = &mut *pending;
         loop {
-            if let Some(d) = pending.as_mut() {
-                if let Some(raw) = d.frames.pop_front() {
-                    return Ok((raw, d.from));
-                }
+            if let (Some(raw), Some(from)) = (p.frames.pop_front(), p.from) {
+                return Ok((raw, from));
             }
-            let mut buf = vec![0u8; MAX_DATAGRAM];
-            let (n, from) = self.socket.recv_from(&mut buf).await?;
-            let (frames, bad) = datagram_frames(&buf[..n]);
+            let (n, from) = self.socket.recv_from(&mut p.buf).await?;
+            let mut frames = RawFrames::new(&p.buf[..n]);
+            p.frames.extend(frames.by_ref());
+            let bad = frames.skipped();
             skipped.fetch_add(
-                bad + u64::from(frames.is_empty() && bad == 0),
+                bad + u64::from(p.frames.is_empty() && bad == 0),
                 std::sync::atomic::Ordering::Relaxed,
             );
-            *pending = Some(Datagram { frames, from });
+            p.from = Some(from);
         }
     }
 
@@ -157,16 +148,15 @@ mod tests {
     fn frames_of_a_datagram_do_not_reach_into_the_next() {
         let mut two = frame(1);
         two.extend(frame(2));
-        let (f, bad) = datagram_frames(&two);
-        assert_eq!((f.len(), bad), (2, 0));
+        let mut frames = RawFrames::new(&two);
+        assert_eq!(frames.by_ref().count(), 2);
+        assert_eq!(frames.skipped(), 0);
         // A header announcing a long payload, cut short: nothing, and the next datagram's
         // frame is whole (it is parsed on its own).
         let mut cut = frame(3);
         cut.truncate(6);
-        let (f, _) = datagram_frames(&cut);
-        assert!(f.is_empty());
-        let (f, _) = datagram_frames(&frame(4));
-        assert_eq!(f.len(), 1);
+        assert_eq!(RawFrames::new(&cut).count(), 0);
+        assert_eq!(RawFrames::new(&frame(4)).count(), 1);
     }
 
     #[tokio::test]

@@ -8,7 +8,7 @@ use std::time::{Duration, Instant};
 
 use common::*;
 use daemon::failsafe::Rule;
-use link::{Command, CommandResult, MotorOutput};
+use link::MotorOutput;
 use team::{FailsafeAction, FailsafeConfig};
 
 fn total_command(m: &Motor) -> f64 {
@@ -25,17 +25,14 @@ async fn ground_station_silence_starts_a_bounded_controlled_descent() {
         gcs_action: FailsafeAction::Descend,
         ..FailsafeConfig::default()
     });
-    let (stop, daemon) = start(opts);
+    let daemon = start(opts);
     let mut vehicle = vehicle(ports[0], ports[2], output, 0).await;
     let mut gcs = Gcs::connect(ports[1]).await;
     gcs.heartbeat().await;
     vehicle
         .wait_for("pre-flight motor stream", |s| !s.motors.is_empty())
         .await;
-    let ack = gcs
-        .command(Command::Arm(true), Duration::from_secs(10))
-        .await;
-    assert_eq!(ack, Some(CommandResult::Accepted));
+    gcs.arm().await;
     // Heartbeats at 10 Hz while 200 steps are flown, then silence.
     let mut last_heartbeat = Instant::now();
     while *vehicle.steps.borrow() < 200 {
@@ -77,12 +74,7 @@ async fn ground_station_silence_starts_a_bounded_controlled_descent() {
                     .is_some_and(|m| m.controls[..10].iter().all(|&c| c == 0.0))
         })
         .await;
-    stop.send(()).unwrap();
-    let report = tokio::time::timeout(WAIT, daemon)
-        .await
-        .unwrap()
-        .unwrap()
-        .unwrap();
+    let report = daemon.stop().await;
     assert_eq!(report.gcs_losses, 1);
     let actions: Vec<_> = report
         .failsafe_events
@@ -104,16 +96,13 @@ async fn ground_station_silence_starts_a_bounded_controlled_descent() {
 async fn non_finite_input_and_garbage_are_dropped_and_the_flight_goes_on() {
     let ports = free_ports();
     let output = MotorOutput::HilActuatorControls;
-    let (stop, daemon) = start(options(ports, output, None));
+    let daemon = start(options(ports, output, None));
     let mut vehicle = vehicle(ports[0], ports[2], output, 0).await;
     let mut gcs = Gcs::connect(ports[1]).await;
     vehicle
         .wait_for("pre-flight motor stream", |s| !s.motors.is_empty())
         .await;
-    let ack = gcs
-        .command(Command::Arm(true), Duration::from_secs(10))
-        .await;
-    assert_eq!(ack, Some(CommandResult::Accepted));
+    gcs.arm().await;
     vehicle.wait_steps(50).await;
 
     // The mocap bridge sends a NaN pose before every good one.
@@ -175,12 +164,7 @@ async fn non_finite_input_and_garbage_are_dropped_and_the_flight_goes_on() {
         assert!((got - want).abs() < 1e-4, "robot {id}: {got} vs {want}");
     }
     assert_eq!(vehicle.seen().missed, 0);
-    stop.send(()).unwrap();
-    let report = tokio::time::timeout(WAIT, daemon)
-        .await
-        .unwrap()
-        .unwrap()
-        .unwrap();
+    let report = daemon.stop().await;
     eprintln!(
         "decode errors {}, skipped frames {}",
         report.decode_errors, report.link_skipped_frames

@@ -17,7 +17,7 @@ async fn all_robots_handshake_hover_failure_latch_shutdown() {
     let summary = std::env::temp_dir().join(format!("daemon-flight-{}.json", std::process::id()));
     let mut opts = options(ports, output, None);
     opts.summary = Some(summary.clone());
-    let (stop, daemon) = start(opts);
+    let daemon = start(opts);
     let mut vehicle = vehicle(ports[0], ports[2], output, 0).await;
     let mut gcs = Gcs::connect(ports[1]).await;
 
@@ -48,10 +48,7 @@ async fn all_robots_handshake_hover_failure_latch_shutdown() {
     assert_eq!(*vehicle.steps.borrow(), 0);
 
     // ARM from the ground station: offboard, then arm, then flying.
-    let ack = gcs
-        .command(Command::Arm(true), Duration::from_secs(10))
-        .await;
-    assert_eq!(ack, Some(CommandResult::Accepted));
+    gcs.arm().await;
     {
         let s = vehicle.seen();
         assert!(s.offboard && s.armed);
@@ -134,12 +131,7 @@ async fn all_robots_handshake_hover_failure_latch_shutdown() {
     }
 
     // Shutdown: the last motor message is all zeros, disarmed; PX4 gets a disarm.
-    stop.send(()).unwrap();
-    let report = tokio::time::timeout(WAIT, daemon)
-        .await
-        .expect("daemon stops")
-        .unwrap()
-        .unwrap();
+    let report = daemon.stop().await;
     vehicle
         .wait_for("disarm after shutdown", |s| s.disarm >= 1)
         .await;
@@ -187,17 +179,14 @@ async fn all_robots_handshake_hover_failure_latch_shutdown() {
 async fn subset_sends_only_its_own_group_and_ignores_other_robots() {
     let ports = free_ports();
     let output = MotorOutput::ActuatorControlTarget { group: 0 };
-    let (stop, daemon) = start(options(ports, output, Some(vec![9, 10])));
+    let daemon = start(options(ports, output, Some(vec![9, 10])));
     // Robots 9 and 10 are channels 8 and 9: group 1.
     let mut vehicle = vehicle(ports[0], ports[2], output, 1).await;
     let mut gcs = Gcs::connect(ports[1]).await;
     vehicle
         .wait_for("pre-flight motor stream", |s| !s.motors.is_empty())
         .await;
-    let ack = gcs
-        .command(Command::Arm(true), Duration::from_secs(10))
-        .await;
-    assert_eq!(ack, Some(CommandResult::Accepted));
+    gcs.arm().await;
     vehicle.wait_steps(20).await;
 
     let hover = hover_commands();
@@ -273,12 +262,7 @@ async fn subset_sends_only_its_own_group_and_ignores_other_robots() {
         })
         .await;
 
-    stop.send(()).unwrap();
-    let report = tokio::time::timeout(WAIT, daemon)
-        .await
-        .unwrap()
-        .unwrap()
-        .unwrap();
+    let report = daemon.stop().await;
     vehicle
         .wait_for("zeros after shutdown", |s| {
             s.motors
@@ -305,7 +289,7 @@ async fn arm_fails_without_px4_and_on_heartbeat_loss_motors_stop() {
         px4_timeout: 0.4,
         ..Default::default()
     });
-    let (stop, daemon) = start(opts);
+    let daemon = start(opts);
     let mut gcs = Gcs::connect(ports[1]).await;
     // No PX4 yet: FAILED.
     gcs.wait_daemon().await;
@@ -318,10 +302,7 @@ async fn arm_fails_without_px4_and_on_heartbeat_loss_motors_stop() {
     vehicle
         .wait_for("pre-flight motor stream", |s| s.motors.len() >= 3)
         .await;
-    let ack = gcs
-        .command(Command::Arm(true), Duration::from_secs(10))
-        .await;
-    assert_eq!(ack, Some(CommandResult::Accepted));
+    gcs.arm().await;
     vehicle.wait_steps(10).await;
     // PX4 goes silent (heartbeat only; it keeps stepping): the daemon stops the motors.
     vehicle
@@ -342,12 +323,7 @@ async fn arm_fails_without_px4_and_on_heartbeat_loss_motors_stop() {
                 .any(|t| t.contains("PX4 heartbeat lost"))
         })
         .await;
-    stop.send(()).unwrap();
-    let report = tokio::time::timeout(WAIT, daemon)
-        .await
-        .unwrap()
-        .unwrap()
-        .unwrap();
+    let report = daemon.stop().await;
     assert_eq!(report.px4_heartbeat_losses, 1);
     assert_eq!(report.handshakes_failed, 1);
 }
@@ -360,16 +336,13 @@ async fn monotonic_clock_flies_and_measures_lateness() {
     let output = MotorOutput::HilActuatorControls;
     let mut opts = options(ports, output, None);
     opts.clock = daemon::Clock::Monotonic;
-    let (stop, daemon) = start(opts);
+    let daemon = start(opts);
     let mut vehicle = vehicle_with(ports[0], ports[2], output, 0, true).await;
     let mut gcs = Gcs::connect(ports[1]).await;
     vehicle
         .wait_for("pre-flight motor stream", |s| s.motors.len() >= 10)
         .await;
-    let ack = gcs
-        .command(Command::Arm(true), Duration::from_secs(10))
-        .await;
-    assert_eq!(ack, Some(CommandResult::Accepted));
+    gcs.arm().await;
     vehicle.wait_steps(200).await; // about a second of flight
     let hover = hover_commands();
     let m = vehicle.last_motor(0).unwrap();
@@ -377,12 +350,7 @@ async fn monotonic_clock_flies_and_measures_lateness() {
         let got = f64::from(m.controls[ch as usize]);
         assert!((got - want).abs() < 1e-3, "robot {id}: {got} vs {want}");
     }
-    stop.send(()).unwrap();
-    let r = tokio::time::timeout(WAIT, daemon)
-        .await
-        .unwrap()
-        .unwrap()
-        .unwrap();
+    let r = daemon.stop().await;
     let late = r
         .tick_lateness_us
         .expect("monotonic clock measures lateness");

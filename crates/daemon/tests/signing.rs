@@ -58,7 +58,7 @@ async fn with_a_key_only_signed_fresh_commands_are_obeyed() {
     let output = MotorOutput::HilActuatorControls;
     let mut opts = options(ports, output, None);
     opts.signing_key = Some(write_key_file("obeyed"));
-    let (stop, daemon) = start(opts);
+    let daemon = start(opts);
     let mut vehicle = vehicle(ports[0], ports[2], output, 0).await;
     let mut gcs = Gcs::connect_with(ports[1], 255, Some(SigningConfig::new(test_key(), 1))).await;
     gcs.wait_daemon().await;
@@ -126,8 +126,7 @@ async fn with_a_key_only_signed_fresh_commands_are_obeyed() {
     // Let the (busy) mocap link's receive task get to it before the report is taken.
     tokio::time::sleep(Duration::from_millis(300)).await;
 
-    stop.send(()).unwrap();
-    let report = daemon.await.unwrap().unwrap();
+    let report = daemon.stop().await;
     assert_eq!(report.rejected_unsigned, 1, "{report:?}");
     assert!(report.rejected_bad_signature >= 1, "{report:?}");
     assert_eq!(report.rejected_replay, 2, "{report:?}");
@@ -141,7 +140,7 @@ async fn without_a_key_only_allowed_systems_are_obeyed() {
     let output = MotorOutput::HilActuatorControls;
     let opts = options(ports, output, None);
     assert_eq!(opts.allowed_systems, vec![255]);
-    let (stop, daemon) = start(opts);
+    let daemon = start(opts);
     let mut vehicle = vehicle(ports[0], ports[2], output, 0).await;
     let mut gcs = Gcs::connect(ports[1]).await;
     gcs.wait_daemon().await;
@@ -167,8 +166,7 @@ async fn without_a_key_only_allowed_systems_are_obeyed() {
     );
     assert_eq!(robot_command(&mut vehicle).await, 0.0);
 
-    stop.send(()).unwrap();
-    let report = daemon.await.unwrap().unwrap();
+    let report = daemon.stop().await;
     assert_eq!(report.rejected_system, 1, "{report:?}");
     assert_eq!(report.rejected_unsigned, 0);
 }
@@ -179,7 +177,7 @@ async fn allow_list_is_configurable() {
     let output = MotorOutput::HilActuatorControls;
     let mut opts = options(ports, output, None);
     opts.allowed_systems = vec![42];
-    let (stop, daemon) = start(opts);
+    let daemon = start(opts);
     let _vehicle = vehicle(ports[0], ports[2], output, 0).await;
     let mut other = Gcs::connect_with(ports[1], 42, None).await;
     other.wait_daemon().await;
@@ -191,8 +189,7 @@ async fn allow_list_is_configurable() {
             .await,
         Some(CommandResult::Accepted)
     );
-    stop.send(()).unwrap();
-    let report = daemon.await.unwrap().unwrap();
+    let report = daemon.stop().await;
     assert_eq!(report.rejected_system, 1, "{report:?}");
 }
 
@@ -204,8 +201,8 @@ async fn a_malformed_key_file_is_an_error_naming_it() {
     std::fs::write(&path, "00112233").unwrap();
     let mut opts = options(free_ports(), MotorOutput::HilActuatorControls, None);
     opts.signing_key = Some(path.clone());
-    let (_stop, daemon) = start(opts);
-    let err = daemon.await.unwrap().unwrap_err();
+    let daemon = start(opts);
+    let err = daemon.outcome().await.unwrap_err();
     let text = format!("{err:#}");
     assert!(text.contains("short.key"), "{text}");
     assert!(text.contains("64 hex"), "{text}");

@@ -462,6 +462,14 @@ impl Gcs {
         }
     }
 
+    /// ARM the daemon; it must answer ACCEPTED (the offboard handshake done) within 10 s.
+    pub async fn arm(&mut self) {
+        let ack = self
+            .command(Command::Arm(true), Duration::from_secs(10))
+            .await;
+        assert_eq!(ack, Some(CommandResult::Accepted), "ARM");
+    }
+
     /// Send a command to the daemon (1/191) and wait up to `wait` for its ACK.
     pub async fn command(&mut self, cmd: Command, wait: Duration) -> Option<CommandResult> {
         while self.rx.try_recv().is_ok() {}
@@ -482,18 +490,40 @@ impl Gcs {
     }
 }
 
-/// Run the daemon with `opts` until the returned sender fires (or is dropped).
-pub fn start(
-    opts: FlyOptions,
-) -> (
-    tokio::sync::oneshot::Sender<()>,
-    tokio::task::JoinHandle<anyhow::Result<daemon::FlightReport>>,
-) {
-    let (stop_tx, stop_rx) = tokio::sync::oneshot::channel::<()>();
+/// `daemon::fly` running in this test's runtime.
+pub struct Daemon {
+    stop: tokio::sync::oneshot::Sender<()>,
+    task: tokio::task::JoinHandle<anyhow::Result<daemon::FlightReport>>,
+}
+
+impl Daemon {
+    /// Ask the daemon to stop (as SIGINT would) and take its report.
+    pub async fn stop(self) -> daemon::FlightReport {
+        let _ = self.stop.send(());
+        tokio::time::timeout(WAIT, self.task)
+            .await
+            .expect("the daemon stops")
+            .expect("the daemon task did not panic")
+            .expect("the daemon's report")
+    }
+
+    /// What `fly` returns without being asked to stop (a refused start).
+    pub async fn outcome(self) -> anyhow::Result<daemon::FlightReport> {
+        let _keep_running = self.stop;
+        tokio::time::timeout(WAIT, self.task)
+            .await
+            .expect("the daemon ends by itself")
+            .expect("the daemon task did not panic")
+    }
+}
+
+/// Run the daemon with `opts`.
+pub fn start(opts: FlyOptions) -> Daemon {
+    let (stop, stop_rx) = tokio::sync::oneshot::channel::<()>();
     let task = tokio::spawn(daemon::fly(opts, async move {
         let _ = stop_rx.await;
     }));
-    (stop_tx, task)
+    Daemon { stop, task }
 }
 
 /// The test signing key.

@@ -121,9 +121,6 @@ pub(crate) struct Core {
     px4_armed_by_us: bool,
     stream_since: Option<Instant>,
     last_tick: Option<Tick>,
-    /// The failsafe's clock [us]: the largest tick time seen (a reordered HIGHRES_IMU in
-    /// lockstep carries an older stamp; the failsafe's time never runs backwards).
-    failsafe_now_us: u64,
     last_heartbeat: Option<Instant>,
     last_stats: Instant,
 }
@@ -167,7 +164,6 @@ impl Core {
             px4_armed_by_us: false,
             stream_since: None,
             last_tick: None,
-            failsafe_now_us: 0,
             last_heartbeat: None,
             last_stats: Instant::now(),
         }
@@ -363,8 +359,6 @@ impl Core {
             return; // lockstep: a repeated stamp is not a new step
         }
         self.last_tick = Some(t);
-        self.failsafe_now_us = self.failsafe_now_us.max(t.time_us);
-        let now_us = self.failsafe_now_us;
 
         let inputs = {
             let latest = self.c.shared.latest();
@@ -402,7 +396,7 @@ impl Core {
                         vz: i.measurement.velocity.z,
                         tilt: i.measurement.euler.x.abs().max(i.measurement.euler.y.abs()),
                     };
-                    self.c.failsafe.tick(now_us, Some(pose), operator)
+                    self.c.failsafe.tick(t.time_us, Some(pose), operator)
                 } else {
                     Verdict::Fly(operator)
                 };
@@ -434,7 +428,7 @@ impl Core {
                     // Arming needs a reference, so a flying core has one.
                     let verdict = self
                         .reference
-                        .map(|r| self.c.failsafe.tick(now_us, None, r));
+                        .map(|r| self.c.failsafe.tick(t.time_us, None, r));
                     match verdict {
                         Some(Verdict::HoldLastError) => error = self.last_error,
                         Some(Verdict::Cut(rule)) => self.failsafe_cut(rule).await,
@@ -944,12 +938,11 @@ impl Core {
                 p.lost = true;
                 lock(&self.c.metrics).px4_heartbeat_losses += 1;
                 if self.flying || self.handshake.is_some() {
-                    let t = self.failsafe_now_us;
                     let text = format!(
                         "PX4 heartbeat lost for {:.1} s: motors off",
                         timeout.as_secs_f64()
                     );
-                    self.c.failsafe.record_cut(t, Rule::Px4Heartbeat, text);
+                    self.c.failsafe.record_cut(Rule::Px4Heartbeat, text);
                     self.failsafe_cut(Rule::Px4Heartbeat).await;
                 } else {
                     tracing::warn!("PX4 heartbeat lost");

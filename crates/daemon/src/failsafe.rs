@@ -136,6 +136,9 @@ pub struct Failsafe {
     events: Vec<FailsafeEvent>,
     /// Index of the first event not yet taken by [`Failsafe::take_new`].
     reported: usize,
+    /// The largest tick time seen [us]: the failsafe's clock never runs backwards (a
+    /// reordered HIGHRES_IMU in lockstep carries an older stamp).
+    now_us: u64,
 }
 
 fn secs(us: u64) -> f64 {
@@ -158,6 +161,7 @@ impl Failsafe {
             continued: Vec::new(),
             events: Vec::new(),
             reported: 0,
+            now_us: 0,
         }
     }
 
@@ -193,9 +197,10 @@ impl Failsafe {
         }
     }
 
-    /// Record a cut the core made itself (PX4 heartbeat loss, PX4 disarmed).
-    pub fn record_cut(&mut self, now_us: u64, rule: Rule, text: String) {
-        self.push(now_us, rule, "cut", text);
+    /// Record a cut the core made itself outside a tick (PX4 heartbeat loss), at the time
+    /// of the last tick.
+    pub fn record_cut(&mut self, rule: Rule, text: String) {
+        self.push(self.now_us, rule, "cut", text);
     }
 
     /// Events since the last call (for the log and STATUSTEXT).
@@ -227,7 +232,9 @@ impl Failsafe {
         pose: Option<PoseObservation>,
         reference: Reference,
     ) -> Verdict {
-        let c = self.cfg.clone();
+        self.now_us = self.now_us.max(now_us);
+        let now_us = self.now_us;
+        let c = self.cfg;
         // Mocap outage: counts from the first tick without a current mocap pose.
         if pose.is_some_and(|p| p.from_mocap) {
             if let Some(since) = self.mocap_stale_since.take() {

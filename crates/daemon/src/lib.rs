@@ -77,10 +77,7 @@ pub async fn fly(
             .context("start-up checks panicked")??
     };
     let team = &setup.team;
-    let failsafe = opts
-        .failsafe
-        .clone()
-        .unwrap_or_else(|| team.config.failsafe.clone());
+    let failsafe = opts.failsafe.unwrap_or(team.config.failsafe);
     let period = Duration::from_secs_f64(team.config.flight.control_period);
     let hosted_ids = setup.hosted_ids();
     tracing::info!(

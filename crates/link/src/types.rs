@@ -17,9 +17,8 @@ pub const MAV_MODE_FLAG_SAFETY_ARMED: u8 = 128;
 pub const MAV_MODE_FLAG_CUSTOM_MODE_ENABLED: u8 = 1;
 /// `MAV_TYPE_GCS`: the type a ground station's HEARTBEAT carries.
 pub const MAV_TYPE_GCS: u8 = 6;
-/// `MAV_STATE_ACTIVE` / `MAV_STATE_CRITICAL`: the daemon's heartbeat state, normal or
-/// in a failsafe (docs/safety.md).
-pub const MAV_STATE_ACTIVE: u8 = 4;
+/// `MAV_STATE_CRITICAL`: the daemon's heartbeat state while a failsafe holds or descends
+/// (docs/safety.md).
 pub const MAV_STATE_CRITICAL: u8 = 5;
 
 /// PX4's `custom_mode` layout (`px4_custom_mode`): bits 0..15 reserved, main mode in bits

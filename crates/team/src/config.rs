@@ -58,7 +58,7 @@ impl FailsafeAction {
 /// The failsafe rules of `scratchteam fly`: ages, hold times and reactions. Times in
 /// seconds of the daemon's clock (simulated time in lockstep) except the two heartbeat
 /// timeouts, which are always wall time.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct FailsafeConfig {
     /// Mocap, PX4-estimate and IMU samples older than this are not used [s].

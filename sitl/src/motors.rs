@@ -76,16 +76,6 @@ impl MotorCommands {
         self.stamp.iter_mut().for_each(|s| *s = None);
     }
 
-    /// Whether every robot holds a command stamped `time_us`.
-    pub fn complete(&self, time_us: u64) -> bool {
-        self.stamp.iter().all(|s| *s == Some(time_us))
-    }
-
-    /// How many robots hold a command stamped `time_us`.
-    pub fn count_at(&self, time_us: u64) -> usize {
-        self.stamp.iter().filter(|s| **s == Some(time_us)).count()
-    }
-
     /// Whether every robot holds a command stamped `time_us` or later.
     pub fn complete_since(&self, time_us: u64) -> bool {
         self.stamp.iter().all(|s| s.is_some_and(|s| s >= time_us))
@@ -187,12 +177,11 @@ mod tests {
                 stale: 0
             }
         );
-        assert!(!m.complete(5000));
-        assert_eq!(m.count_at(5000), 4);
+        assert!(!m.complete_since(5000));
+        assert_eq!(m.count_since(5000), 4);
         let mut second = [f32::NAN; 16];
         second[4..8].copy_from_slice(&[0.25; 4]);
         m.apply(ME, &hil(5000, second));
-        assert!(m.complete(5000));
         assert!(m.complete_since(5000) && m.complete_since(4000) && !m.complete_since(5001));
         assert_eq!((m.count_since(5000), m.count_since(5001)), (8, 0));
         for j in 0..8 {
@@ -243,7 +232,7 @@ mod tests {
                 stale: 0
             }
         );
-        assert!(m.complete(42));
+        assert!(m.complete_since(42));
         // Group 1 carries channels 8..15, none of which is in the team.
         assert_eq!(m.apply(ME, &msg(0, 1)), MotorUpdate::Ignored { stale: 0 });
         assert_eq!(

@@ -6,6 +6,8 @@ use std::path::{Path, PathBuf};
 
 use toml::de::{DeTable, DeValue};
 
+use crate::limits;
+
 /// One step of a field path: a table key or an array index.
 #[derive(Debug, Clone, PartialEq, Eq)]
 pub enum Seg {
@@ -134,9 +136,10 @@ pub struct ConfigError {
 }
 
 impl ConfigError {
-    /// The text of the config file at `path`; an unreadable file is an error naming it.
+    /// The text of the config file at `path`, at most [`limits::MAX_FILE_BYTES`] long; an
+    /// unreadable or longer file is an error naming it.
     pub fn read(path: &Path, kind: &'static str) -> Result<String, ConfigError> {
-        std::fs::read_to_string(path).map_err(|e| ConfigError {
+        read_capped(path, limits::MAX_FILE_BYTES).map_err(|e| ConfigError {
             file: path.to_path_buf(),
             kind,
             diagnostics: vec![Diagnostic::error(
@@ -171,6 +174,23 @@ impl fmt::Display for ConfigError {
 }
 
 impl std::error::Error for ConfigError {}
+
+/// The UTF-8 text of the file at `path` if it holds at most `cap` bytes. Reads at most
+/// `cap + 1` bytes, so a device such as `/dev/zero` or a growing file cannot exhaust memory.
+pub fn read_capped(path: &Path, cap: u64) -> std::io::Result<String> {
+    use std::io::Read;
+    let mut text = String::new();
+    std::fs::File::open(path)?
+        .take(cap + 1)
+        .read_to_string(&mut text)?;
+    if text.len() as u64 > cap {
+        return Err(std::io::Error::new(
+            std::io::ErrorKind::InvalidData,
+            format!("it is longer than {} bytes, the cap for a config file", cap),
+        ));
+    }
+    Ok(text)
+}
 
 /// The field path of the value or key at byte `offset` of a TOML text (for a serde error's
 /// span): the innermost key or value containing it, else the table whose header comes

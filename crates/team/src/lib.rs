@@ -7,6 +7,7 @@
 pub mod config;
 pub mod diagnostics;
 pub mod fingerprint;
+pub mod limits;
 pub mod margins;
 pub mod model;
 pub mod summary;

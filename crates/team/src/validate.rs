@@ -9,6 +9,7 @@ use crate::config::{
     RobotConfig, RobotTypeConfig, TeamConfig,
 };
 use crate::diagnostics::{Diagnostic, FieldPath, Severity, SourceMap};
+use crate::limits::{self, Bounds, number};
 use crate::{Team, margins, model};
 
 /// Parses, validates and resolves; on failure returns every diagnostic (errors and warnings).
@@ -166,94 +167,144 @@ fn backticked(message: &str) -> Option<&str> {
     Some(&message[start..start + len])
 }
 
-/// Field-level rules that need no model.
+/// Field-level rules that need no model: every number within its plausible range
+/// ([`crate::limits`]), and the rules between fields.
 fn check_fields(c: &TeamConfig, diags: &mut Vec<Diagnostic>) {
-    let mut err =
-        |path: &str, msg: String| diags.push(Diagnostic::error(FieldPath::parse(path), msg));
+    let mut f = Findings(diags);
+    check_payload(&c.payload, &mut f);
+    check_robot_types(&c.robot_types, &mut f);
+    check_robots(c, &mut f);
+    check_quadrants(c, &mut f);
+    check_design(&c.design, &mut f);
+    if let Some(p) = &c.pid {
+        check_pid(p, &mut f);
+    }
+    let period_ok = check_flight(&c.flight, &mut f);
+    check_failsafe(
+        &c.failsafe,
+        period_ok.then_some(c.flight.control_period),
+        &mut f,
+    );
+}
 
-    // payload
-    if !(c.payload.mass > 0.0 && c.payload.mass.is_finite()) {
-        err(
-            "payload.mass",
-            format!("must be a positive mass in kg, got {}", c.payload.mass),
-        );
-    }
-    if c.payload
-        .inertia
-        .iter()
-        .any(|&j| !(j > 0.0 && j.is_finite()))
-    {
-        err(
-            "payload.inertia",
-            format!(
-                "every diagonal entry must be positive, got {:?}",
-                c.payload.inertia
-            ),
-        );
-    }
-    if c.payload.com.iter().any(|v| !v.is_finite()) {
-        err("payload.com", "must be finite".into());
+/// The errors found so far, and the range checks that add to them.
+struct Findings<'a>(&'a mut Vec<Diagnostic>);
+
+impl Findings<'_> {
+    fn err(&mut self, path: &str, message: String) {
+        self.0
+            .push(Diagnostic::error(FieldPath::parse(path), message));
     }
 
-    // robot types
-    for (k, t) in c.robot_types.iter().enumerate() {
-        let p = |f: &str| format!("robot_type[{k}].{f}");
-        if c.robot_types[..k].iter().any(|o| o.name == t.name) {
-            err(
+    /// `v` must lie in `b`; true when it does.
+    fn within(&mut self, path: &str, v: f64, b: Bounds) -> bool {
+        match b.violation(v) {
+            None => true,
+            Some(message) => {
+                self.err(path, message);
+                false
+            }
+        }
+    }
+
+    /// Every entry of `values` in `b`, each reported at `path[k]`; true when all are.
+    fn all_within(&mut self, path: &str, values: &[f64], b: Bounds) -> bool {
+        let mut ok = true;
+        for (k, &v) in values.iter().enumerate() {
+            ok &= self.within(&format!("{path}[{k}]"), v, b);
+        }
+        ok
+    }
+}
+
+fn check_payload(p: &PayloadConfig, f: &mut Findings) {
+    f.within("payload.mass", p.mass, limits::MASS);
+    f.all_within("payload.inertia", &p.inertia, limits::INERTIA);
+    f.all_within("payload.com", &p.com, limits::COORDINATE);
+}
+
+fn check_robot_types(types: &[RobotTypeConfig], f: &mut Findings) {
+    for (k, t) in types.iter().enumerate() {
+        let p = |field: &str| format!("robot_type[{k}].{field}");
+        if types[..k].iter().any(|o| o.name == t.name) {
+            f.err(
                 &p("name"),
                 format!("robot type `{}` is defined twice", t.name),
             );
         }
-        if !(t.max_thrust > 0.0 && t.max_thrust.is_finite()) {
-            err(
-                &p("max_thrust"),
-                format!("must be positive, got {}", t.max_thrust),
-            );
-        }
+        f.within(&p("max_thrust"), t.max_thrust, limits::MAX_THRUST);
         if !(t.min_thrust >= 0.0 && t.min_thrust < t.max_thrust) {
-            err(
+            f.err(
                 &p("min_thrust"),
                 format!(
-                    "must be in [0, max_thrust = {}), got {}",
-                    t.max_thrust, t.min_thrust
+                    "must be in [0, max_thrust = {}) N, got {}",
+                    number(t.max_thrust),
+                    number(t.min_thrust)
                 ),
             );
         }
-        if !(t.c_q > 0.0 && t.c_q.is_finite()) {
-            err(&p("c_q"), format!("must be positive, got {}", t.c_q));
-        }
-        if !(t.motor_time_constant > 0.0 && t.motor_time_constant.is_finite()) {
-            err(
-                &p("motor_time_constant"),
-                format!("must be positive, got {}", t.motor_time_constant),
-            );
-        }
-        if !(0.0..=1.0).contains(&t.thrust_curve.thr_mdl_fac) {
-            err(
-                &p("thrust_curve.thr_mdl_fac"),
-                format!("must be in [0, 1], got {}", t.thrust_curve.thr_mdl_fac),
-            );
-        }
+        f.within(&p("c_q"), t.c_q, limits::C_Q);
+        f.within(
+            &p("motor_time_constant"),
+            t.motor_time_constant,
+            limits::MOTOR_TIME_CONSTANT,
+        );
+        f.within(
+            &p("thrust_curve.thr_mdl_fac"),
+            t.thrust_curve.thr_mdl_fac,
+            limits::THR_MDL_FAC,
+        );
     }
+}
 
-    // robots
+fn check_robots(c: &TeamConfig, f: &mut Findings) {
     if c.robots.is_empty() {
-        err("robot", "the team has no robot".into());
+        f.err("robot", "the team has no robot".into());
+    }
+    if c.robots.len() > limits::MAX_ROBOTS {
+        f.err(
+            "robot",
+            format!(
+                "the team has {} robots, at most {} are supported (the flight daemon carries the failed robots as a 64-bit mask)",
+                c.robots.len(),
+                limits::MAX_ROBOTS
+            ),
+        );
     }
     for (k, r) in c.robots.iter().enumerate() {
-        let p = |f: &str| format!("robot[{k}].{f}");
-        if c.robots[..k].iter().any(|o| o.id == r.id) {
-            err(&p("id"), format!("robot id {} is used twice", r.id));
+        let p = |field: &str| format!("robot[{k}].{field}");
+        if !limits::ROBOT_IDS.contains(&r.id) {
+            f.err(
+                &p("id"),
+                format!(
+                    "robot id {} is outside {}..={}: ids start at 1 because MAV_CMD_INJECT_FAILURE instance 0 means every robot",
+                    r.id,
+                    limits::ROBOT_IDS.start(),
+                    limits::ROBOT_IDS.end()
+                ),
+            );
+        } else if c.robots[..k].iter().any(|o| o.id == r.id) {
+            f.err(&p("id"), format!("robot id {} is used twice", r.id));
         }
-        if c.robots[..k].iter().any(|o| o.channel == r.channel) {
-            err(
+        if !limits::CHANNELS.contains(&r.channel) {
+            f.err(
+                &p("channel"),
+                format!(
+                    "motor channel {} is outside {}..={}, the channels of SET_ACTUATOR_CONTROL_TARGET groups 0..=255 (HIL_ACTUATOR_CONTROLS carries 0..=15)",
+                    r.channel,
+                    limits::CHANNELS.start(),
+                    limits::CHANNELS.end()
+                ),
+            );
+        } else if c.robots[..k].iter().any(|o| o.channel == r.channel) {
+            f.err(
                 &p("channel"),
                 format!("actuator channel {} is used twice", r.channel),
             );
         }
         if !c.robot_types.iter().any(|t| t.name == r.robot_type) {
             let names: Vec<&str> = c.robot_types.iter().map(|t| t.name.as_str()).collect();
-            err(
+            f.err(
                 &p("type"),
                 format!(
                     "unknown robot type `{}`, defined are: {}",
@@ -262,18 +313,19 @@ fn check_fields(c: &TeamConfig, diags: &mut Vec<Diagnostic>) {
                 ),
             );
         }
+        let placed = f.all_within(&p("position"), &r.position, limits::COORDINATE);
         if !(1..=4).contains(&r.quadrant) {
-            err(
+            f.err(
                 &p("quadrant"),
                 format!(
                     "must be 1..4 (Q1 +x+y, Q2 -x+y, Q3 -x-y, Q4 +x-y), got {}",
                     r.quadrant
                 ),
             );
-        } else {
+        } else if placed {
             let (sx, sy) = quadrant_signs(r.quadrant);
             if r.position[0] * sx <= 0.0 || r.position[1] * sy <= 0.0 {
-                err(
+                f.err(
                     &p("position"),
                     format!(
                         "({}, {}) is not in quadrant {} ({}x{}y)",
@@ -287,17 +339,17 @@ fn check_fields(c: &TeamConfig, diags: &mut Vec<Diagnostic>) {
             }
         }
         if r.direction != 1 && r.direction != -1 {
-            err(
+            f.err(
                 &p("direction"),
                 format!("must be +1 or -1, got {}", r.direction),
             );
         }
-        if r.position.iter().any(|v| !v.is_finite()) {
-            err(&p("position"), "must be finite".into());
-        }
     }
+}
 
-    // quadrants (sec. 4.1.1)
+/// Sec. 4.1.1: every quadrant manned, one rotation direction per quadrant, robots near
+/// their representative point, both directions present.
+fn check_quadrants(c: &TeamConfig, f: &mut Findings) {
     let mut directions = [None::<i32>; 4];
     for q in 1..=4u8 {
         let members: Vec<(usize, &RobotConfig)> = c
@@ -308,7 +360,7 @@ fn check_fields(c: &TeamConfig, diags: &mut Vec<Diagnostic>) {
             .collect();
         if members.is_empty() {
             if !c.robots.is_empty() {
-                err(
+                f.err(
                     "robot",
                     format!("quadrant {q} has no robot; every quadrant needs at least one"),
                 );
@@ -319,7 +371,7 @@ fn check_fields(c: &TeamConfig, diags: &mut Vec<Diagnostic>) {
         directions[usize::from(q - 1)] = Some(d0);
         for &(k, r) in &members[1..] {
             if r.direction != d0 {
-                err(
+                f.err(
                     &format!("robot[{k}].direction"),
                     format!(
                         "robots of quadrant {q} must all turn the same way (sec. 4.1.1): robot {} has {}, robot {} has {}",
@@ -340,7 +392,7 @@ fn check_fields(c: &TeamConfig, diags: &mut Vec<Diagnostic>) {
         for &(k, r) in &members {
             let off = (Vector2::new(r.position[0], r.position[1]) - rep).norm();
             if off > tol {
-                err(
+                f.err(
                     &format!("robot[{k}].position"),
                     format!(
                         "robot {} is {off:.3} m from quadrant {q}'s representative point ({:.3}, {:.3}); \
@@ -353,42 +405,51 @@ fn check_fields(c: &TeamConfig, diags: &mut Vec<Diagnostic>) {
     }
     let present: Vec<i32> = directions.iter().flatten().copied().collect();
     if present.len() == 4 && !(present.contains(&1) && present.contains(&-1)) {
-        err(
+        f.err(
             "robot",
             format!(
                 "the quadrants' rotation directions {present:?} need at least one +1 and one -1, or yaw is uncontrollable (sec. 4.1.1)"
             ),
         );
     }
+}
 
-    // design
-    let d = &c.design;
+fn check_design(d: &DesignConfig, f: &mut Findings) {
     let [m1, m2] = d.mass_range;
-    if !(m1 > 0.0 && m1.is_finite() && m2.is_finite()) {
-        err(
-            "design.mass_range",
-            format!("masses must be positive, got [{m1}, {m2}]"),
-        );
-    } else if m1 > m2 {
-        err(
+    if f.all_within("design.mass_range", &d.mass_range, limits::MASS) && m1 > m2 {
+        f.err(
             "design.mass_range",
             format!("m1 = {m1} is larger than m2 = {m2}"),
         );
     }
     if d.com_range.is_empty() {
-        err("design.com_range", "needs at least one vertex".into());
+        f.err("design.com_range", "needs at least one vertex".into());
     }
     for (k, v) in d.com_range.iter().enumerate() {
-        if c.design.com_range[..k].contains(v) {
-            err(
-                &format!("design.com_range[{k}]"),
-                format!("vertex {v:?} is repeated"),
+        let path = format!("design.com_range[{k}]");
+        if f.all_within(&path, v, limits::COORDINATE) && d.com_range[..k].contains(v) {
+            f.err(&path, format!("vertex {v:?} is repeated"));
+        }
+    }
+    if let Some(points) = &d.representative_points {
+        for (q, p) in points.iter().enumerate() {
+            f.all_within(
+                &format!("design.representative_points[{q}]"),
+                p,
+                limits::COORDINATE,
             );
         }
     }
+    f.within(
+        "design.robot_offset_tolerance",
+        d.robot_offset_tolerance,
+        limits::ROBOT_OFFSET_TOLERANCE,
+    );
     let [t1, t2, t3] = d.tau;
-    if !(t1 > 0.0 && t2 > t1 && t3 > 0.0 && t2.is_finite() && t3.is_finite()) {
-        err(
+    let rates = f.all_within("design.tau", &[t1, t2], limits::POLE_RATE);
+    let sector = f.within("design.tau[2]", t3, limits::SECTOR_TANGENT);
+    if rates && sector && t2 <= t1 {
+        f.err(
             "design.tau",
             format!("need 0 < tau1 < tau2 and tau3 > 0, got [{t1}, {t2}, {t3}]"),
         );
@@ -399,22 +460,20 @@ fn check_fields(c: &TeamConfig, diags: &mut Vec<Diagnostic>) {
         ("c_z", &d.c_z[..], 2),
         ("c_psi", &d.c_psi[..], 2),
     ] {
-        if v.iter().any(|x| !x.is_finite()) {
-            err(
-                &format!("design.{name}"),
-                format!("must be finite, got {v:?}"),
-            );
-        } else if v[lead] == 0.0 {
-            err(
-                &format!("design.{name}"),
+        let path = format!("design.{name}");
+        if f.all_within(&path, v, limits::OUTPUT_COEFFICIENT) && v[lead] == 0.0 {
+            f.err(
+                &path,
                 format!(
                     "{name}{lead} = 0 makes Dhat (eq. out4_0) singular, so GD + (GD)^T > 0 cannot hold"
                 ),
             );
         }
     }
-    if !(d.k_low > 0.0 && d.k_high >= d.k_low && d.k_high.is_finite()) {
-        err(
+    let low = f.within("design.k_low", d.k_low, limits::SWITCHING_GAIN);
+    let high = f.within("design.k_high", d.k_high, limits::SWITCHING_GAIN);
+    if low && high && d.k_high < d.k_low {
+        f.err(
             "design.k_high",
             format!(
                 "need 0 < k_low <= k_high (eq. sw_gain), got k_low = {}, k_high = {}",
@@ -422,112 +481,84 @@ fn check_fields(c: &TeamConfig, diags: &mut Vec<Diagnostic>) {
             ),
         );
     }
-    if !(d.rho_slope > 0.0 && d.rho_slope.is_finite()) {
-        err(
-            "design.rho_slope",
-            format!("must be positive, got {}", d.rho_slope),
-        );
-    }
-    if !(d.lmi_margin > 0.0 && d.lmi_margin < 1.0) {
-        err(
-            "design.lmi_margin",
-            format!("must be in (0, 1), got {}", d.lmi_margin),
-        );
-    }
-    if d.robot_offset_tolerance.is_nan() || d.robot_offset_tolerance < 0.0 {
-        err(
-            "design.robot_offset_tolerance",
-            format!("must be non-negative, got {}", d.robot_offset_tolerance),
-        );
-    }
+    f.within("design.rho_slope", d.rho_slope, limits::RHO_SLOPE);
+    f.within("design.lmi_margin", d.lmi_margin, limits::LMI_MARGIN);
+}
 
-    if let Some(p) = &c.pid {
-        if p.bandwidth.iter().any(|&w| !(w > 0.0 && w.is_finite())) {
-            err(
-                "pid.bandwidth",
-                format!("every bandwidth must be positive, got {:?}", p.bandwidth),
+fn check_pid(p: &PidTuning, f: &mut Findings) {
+    f.all_within("pid.bandwidth", &p.bandwidth, limits::PID_BANDWIDTH);
+    f.within("pid.separation", p.separation, limits::PID_SEPARATION);
+    f.within(
+        "pid.integral_ratio",
+        p.integral_ratio,
+        limits::PID_INTEGRAL_RATIO,
+    );
+}
+
+/// `[flight]`; true when the control period is in range (other rules depend on it).
+fn check_flight(fl: &FlightConfig, f: &mut Findings) -> bool {
+    f.within("flight.g", fl.g, limits::GRAVITY);
+    let period_ok = f.within(
+        "flight.control_period",
+        fl.control_period,
+        limits::CONTROL_PERIOD,
+    );
+    if period_ok {
+        let cutoff = Bounds {
+            min: limits::MIN_U0_CUTOFF_HZ,
+            max: 0.5 / fl.control_period,
+            unit: "Hz",
+        };
+        if let Some(m) = cutoff.violation(fl.u0_cutoff_hz) {
+            f.err(
+                "flight.u0_cutoff_hz",
+                format!("{m} (up to Nyquist of the control period)"),
             );
         }
-        if !(p.separation > 1.0 && p.integral_ratio > 0.0) {
-            err(
-                "pid.separation",
+    }
+    if let Some(m) = fl.u0_design_mass {
+        f.within("flight.u0_design_mass", m, limits::MASS);
+    }
+    period_ok
+}
+
+/// `[failsafe]`: every time, rate and height in its range; a quadrant loss cannot be flown
+/// on. `control_period` is `None` when it is itself out of range.
+fn check_failsafe(fs: &FailsafeConfig, control_period: Option<f64>, f: &mut Findings) {
+    if let Some(period) = control_period {
+        let age = Bounds {
+            min: period,
+            max: limits::MAX_INPUT_AGE_MAX,
+            unit: "s",
+        };
+        if let Some(m) = age.violation(fs.max_input_age) {
+            f.err(
+                "failsafe.max_input_age",
                 format!(
-                    "need separation > 1 and integral_ratio > 0, got {} and {}",
-                    p.separation, p.integral_ratio
+                    "{m} (one control period up to {} s)",
+                    limits::MAX_INPUT_AGE_MAX
                 ),
             );
         }
     }
-
-    // flight
-    let f = &c.flight;
-    if !(f.g > 0.0 && f.g.is_finite()) {
-        err("flight.g", format!("must be positive, got {}", f.g));
+    for (path, v, b) in [
+        ("failsafe.mocap_hold", fs.mocap_hold, limits::MOCAP_HOLD),
+        ("failsafe.pose_hold", fs.pose_hold, limits::POSE_HOLD),
+        ("failsafe.px4_timeout", fs.px4_timeout, limits::PX4_TIMEOUT),
+        ("failsafe.gcs_timeout", fs.gcs_timeout, limits::GCS_TIMEOUT),
+        ("failsafe.max_tilt_deg", fs.max_tilt_deg, limits::MAX_TILT),
+        (
+            "failsafe.descent_rate",
+            fs.descent_rate,
+            limits::DESCENT_RATE,
+        ),
+        ("failsafe.ground_z", fs.ground_z, limits::COORDINATE),
+        ("failsafe.land_height", fs.land_height, limits::LAND_HEIGHT),
+    ] {
+        f.within(path, v, b);
     }
-    if !(f.control_period > 0.0 && f.control_period < 1.0) {
-        err(
-            "flight.control_period",
-            format!("must be in (0, 1) s, got {}", f.control_period),
-        );
-    } else if !(f.u0_cutoff_hz > 0.0 && f.u0_cutoff_hz < 0.5 / f.control_period) {
-        err(
-            "flight.u0_cutoff_hz",
-            format!(
-                "must be in (0, {}) Hz (below Nyquist of the control period), got {}",
-                0.5 / f.control_period,
-                f.u0_cutoff_hz
-            ),
-        );
-    }
-    if let Some(m) = f.u0_design_mass {
-        if !(m > 0.0 && m.is_finite()) {
-            err(
-                "flight.u0_design_mass",
-                format!("must be positive, got {m}"),
-            );
-        }
-    }
-    check_failsafe(&c.failsafe, c.flight.control_period, &mut err);
-}
-
-/// `[failsafe]`: positive, finite times; a quadrant loss cannot be flown on.
-fn check_failsafe(f: &FailsafeConfig, control_period: f64, err: &mut impl FnMut(&str, String)) {
-    let positive = [
-        ("failsafe.mocap_hold", f.mocap_hold),
-        ("failsafe.pose_hold", f.pose_hold),
-        ("failsafe.px4_timeout", f.px4_timeout),
-        ("failsafe.gcs_timeout", f.gcs_timeout),
-        ("failsafe.descent_rate", f.descent_rate),
-        ("failsafe.land_height", f.land_height),
-    ];
-    for (path, v) in positive {
-        if !(v > 0.0 && v.is_finite()) {
-            err(path, format!("must be positive and finite, got {v}"));
-        }
-    }
-    if !(f.max_input_age >= control_period && f.max_input_age.is_finite()) {
-        err(
-            "failsafe.max_input_age",
-            format!(
-                "must be at least one control period ({control_period} s), got {}",
-                f.max_input_age
-            ),
-        );
-    }
-    if !(f.max_tilt_deg > 0.0 && f.max_tilt_deg <= 90.0) {
-        err(
-            "failsafe.max_tilt_deg",
-            format!("must be in (0, 90] deg, got {}", f.max_tilt_deg),
-        );
-    }
-    if !f.ground_z.is_finite() {
-        err(
-            "failsafe.ground_z",
-            format!("must be finite, got {}", f.ground_z),
-        );
-    }
-    if f.quadrant_action == FailsafeAction::Continue {
-        err(
+    if fs.quadrant_action == FailsafeAction::Continue {
+        f.err(
             "failsafe.quadrant_action",
             "must be `cut` or `descend`: a team without a quadrant has lost a moment axis"
                 .to_string(),

@@ -4,6 +4,7 @@ mod cmd;
 mod gcs;
 mod logging;
 mod shutdown;
+mod signing_key;
 
 use std::process::ExitCode;
 
@@ -64,8 +65,26 @@ fn main() -> ExitCode {
     match result {
         Ok(code) => code,
         Err(e) => {
-            eprintln!("error: {e:#}");
+            eprintln!("error: {}", render(&e));
             ExitCode::FAILURE
         }
     }
+}
+
+/// An error and its causes, `outer: cause: root`, leaving out a cause whose text is
+/// already printed: many errors show their source in their own message and also return
+/// it from `source()`, which anyhow's `{:#}` would print twice.
+fn render(e: &anyhow::Error) -> String {
+    let mut text = String::new();
+    for cause in e.chain() {
+        let cause = cause.to_string();
+        if text.contains(cause.trim_end()) {
+            continue;
+        }
+        if !text.is_empty() {
+            text.push_str(": ");
+        }
+        text.push_str(cause.trim_end());
+    }
+    text
 }

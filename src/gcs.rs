@@ -23,6 +23,7 @@ pub const GCS: Endpoint = Endpoint {
 /// The signing configuration of a `--signing-key FILE` option (errors name the file).
 pub fn signing(key: Option<&std::path::Path>) -> anyhow::Result<Option<link::SigningConfig>> {
     key.map(|path| {
+        crate::signing_key::warn_if_exposed(path);
         link::SigningConfig::from_key_file(path, 0)
             .with_context(|| format!("--signing-key {}", path.display()))
     })

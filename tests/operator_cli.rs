@@ -134,3 +134,66 @@ fn inject_signs_when_the_daemon_wants_signed_commands() {
     );
     std::fs::remove_dir_all(dir).ok();
 }
+
+/// The stderr of a run (the runs here fail: no daemon, no gain file, no scenario).
+fn stderr_of(cmd: &mut Command) -> String {
+    let out = cmd.output().unwrap();
+    String::from_utf8_lossy(&out.stderr).into_owned()
+}
+
+#[test]
+fn a_signing_key_open_to_others_is_warned_about_by_inject_fly_and_sitl() {
+    use std::os::unix::fs::PermissionsExt;
+
+    let root = PathBuf::from(env!("CARGO_MANIFEST_DIR"));
+    let dir = std::env::temp_dir().join(format!("scratchteam-keymode-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let key = dir.join("signing.key");
+    std::fs::write(
+        &key,
+        "7f3a9c0e5b2d4f6189a7c3e1d5b9f20468ace13579bdf02468ace13579bdf024\n",
+    )
+    .unwrap();
+    let inject = || {
+        let mut c = bin();
+        c.args(["inject", "--mavlink", "udpout:127.0.0.1:9", "--robot", "7"])
+            .args(["off", "--timeout", "0.2", "--signing-key"])
+            .arg(&key);
+        c
+    };
+    let fly = || {
+        let mut c = bin();
+        c.current_dir(&root)
+            .args(["fly", "--config", "config/l_shape.toml"])
+            .arg("--gains")
+            .arg(dir.join("missing.gains.toml"))
+            .arg("--signing-key")
+            .arg(&key);
+        c
+    };
+    let sitl = || {
+        let mut c = bin();
+        c.arg("sitl")
+            .arg("--scenario")
+            .arg(dir.join("missing.toml"))
+            .arg("--signing-key")
+            .arg(&key);
+        c
+    };
+    let warning = format!(
+        "signing key {}: permissions 0640 are too open",
+        key.display()
+    );
+    std::fs::set_permissions(&key, std::fs::Permissions::from_mode(0o640)).unwrap();
+    for stderr in [inject(), fly(), sitl()].map(|mut c| stderr_of(&mut c)) {
+        assert!(
+            stderr.contains(&warning) && stderr.contains("chmod 600"),
+            "{stderr}"
+        );
+    }
+    std::fs::set_permissions(&key, std::fs::Permissions::from_mode(0o600)).unwrap();
+    for stderr in [inject(), fly(), sitl()].map(|mut c| stderr_of(&mut c)) {
+        assert!(!stderr.contains("too open"), "{stderr}");
+    }
+    std::fs::remove_dir_all(dir).ok();
+}

@@ -75,6 +75,9 @@ pub fn run(args: &Args) -> anyhow::Result<ExitCode> {
     opts.tlog = args.tlog.clone();
     opts.controller_csv = args.controller_csv.clone();
     opts.signing_key = args.signing_key.clone();
+    if let Some(key) = &args.signing_key {
+        crate::signing_key::warn_if_exposed(key);
+    }
     if !args.allow_system.is_empty() {
         opts.allowed_systems = args.allow_system.clone();
     }

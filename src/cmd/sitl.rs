@@ -77,6 +77,9 @@ pub fn run(args: &Args) -> anyhow::Result<ExitCode> {
     opts.rk4_step = args.rk4_step;
     opts.tlog = args.tlog.clone();
     opts.signing_key = args.signing_key.clone();
+    if let Some(key) = &args.signing_key {
+        crate::signing_key::warn_if_exposed(key);
+    }
     if let Some(path) = &args.faults {
         let mut faults = sitl::faults::FaultConfig::load(path)?;
         if let Some(seed) = args.fault_seed {

@@ -248,3 +248,20 @@ fn an_error_cause_is_printed_once() {
     );
     assert!(stderr.contains(&missing.display().to_string()), "{stderr}");
 }
+
+#[test]
+fn dev_zero_as_the_faults_file_is_refused_at_the_cap() {
+    let stderr = refused(
+        scratchteam()
+            .arg("sitl")
+            .arg("--scenario")
+            .arg(root().join("sitl/scenarios/l_shape_step_x.toml"))
+            .args(["--faults", "/dev/zero", "--mavlink", "udpout:127.0.0.1:9"]),
+    );
+    assert!(
+        stderr.contains(
+            "/dev/zero: error: (top level): cannot read the file: it is longer than 1048576 bytes, the cap for a config file"
+        ),
+        "{stderr}"
+    );
+}

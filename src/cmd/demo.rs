@@ -239,9 +239,27 @@ pub fn run(args: &Args) -> anyhow::Result<ExitCode> {
             .with_context(|| format!("reading {}", summary_path.display()))?,
     )?;
     let series = plot::TimeSeries::read_csv(&out.join("sitl").join("timeseries.csv"))?;
+    // The Z reference daemon 0 flew (its failsafe descent lowers it), beside the scenario's.
+    let series =
+        match super::plot::controller_reference(&out.join(record_name("controller", 0, "csv"))) {
+            Some((t, z)) => series.with_held_column(plot::FLOWN_Z_REF, &t, &z)?,
+            None => series,
+        };
+    // The scenario's events and the crash (the shim's summary), and what the failsafes of
+    // the daemons did.
+    let mut events = super::plot::event_marks(&summary);
+    for k in 0..n {
+        let path = out.join(format!("daemon{k}.json"));
+        if let Ok(text) = std::fs::read_to_string(&path) {
+            let report: serde_json::Value = serde_json::from_str(&text)
+                .with_context(|| format!("{}: not JSON", path.display()))?;
+            events.extend(super::plot::event_marks(&report));
+        }
+    }
     let figures = plot::plot_all(
         &series,
         &format!("{} over MAVLink", file.scenario.name),
+        &events,
         &out,
     )?;
     std::fs::copy(&summary_path, out.join("summary.json"))?;

@@ -7,7 +7,12 @@
 //! reference and the error: `psi = yaw_ref + e_psi`, `[x, y] = [x_ref, y_ref] +
 //! R(psi) [e_x, e_y]` (the error's horizontal components are in the heading frame),
 //! `z = z_ref + e_z`, roll and pitch = `e_phi`, `e_theta` (the reference is level);
-//! `thrust_<id>` is the controller's `u_<id>`; `phi_<id>` and `eta_<id>` are copied.
+//! `thrust_<id>` is the controller's `u_<id>`; `phi_<id>` and `eta_<id>` are copied. Such
+//! figures say so in their title ("daemon's estimate").
+//!
+//! Events are marked when a summary.json lies beside the log (as `sim`, `sitl` and `demo`
+//! leave it): its `events` (u0 latch, targets, mass/COM, failures, crash) and, from a
+//! daemon summary, its `failsafe_events`.
 
 use std::path::{Path, PathBuf};
 use std::process::ExitCode;
@@ -28,22 +33,86 @@ pub struct Args {
 }
 
 pub fn run(args: &Args) -> anyhow::Result<ExitCode> {
-    let series = read_series(&args.log)?;
-    let title = args.title.clone().unwrap_or_else(|| {
+    let (series, source) = read_series(&args.log)?;
+    let mut title = args.title.clone().unwrap_or_else(|| {
         args.log
             .parent()
             .and_then(|p| p.file_name())
             .map(|n| n.to_string_lossy().into_owned())
             .unwrap_or_else(|| "flight".into())
     });
-    for path in plot::plot_all(&series, &title, &args.out)? {
+    if source == Source::Controller {
+        title.push_str(" (daemon's estimate)");
+    }
+    let summary = args.log.with_file_name("summary.json");
+    let events = if summary.is_file() {
+        let text = std::fs::read_to_string(&summary)
+            .with_context(|| format!("reading {}", summary.display()))?;
+        let value: serde_json::Value = serde_json::from_str(&text)
+            .with_context(|| format!("{}: not JSON", summary.display()))?;
+        event_marks(&value)
+    } else {
+        Vec::new()
+    };
+    for path in plot::plot_all(&series, &title, &events, &args.out)? {
         println!("{}", path.display());
     }
     Ok(ExitCode::SUCCESS)
 }
 
+/// The event markers a summary holds: a flight summary's `events` (`t_s`, `what`) and a
+/// daemon summary's `failsafe_events` (`time_s`, `rule`, `action`). Entries without a
+/// finite time are skipped.
+pub fn event_marks(summary: &serde_json::Value) -> Vec<plot::EventMark> {
+    let list = |key: &str| {
+        summary[key]
+            .as_array()
+            .map(Vec::as_slice)
+            .unwrap_or_default()
+            .to_vec()
+    };
+    let mut marks = Vec::new();
+    for e in list("events") {
+        if let (Some(t), Some(what)) = (e["t_s"].as_f64(), e["what"].as_str()) {
+            marks.push(plot::EventMark::new(t, what));
+        }
+    }
+    for e in list("failsafe_events") {
+        if let (Some(t), Some(rule), Some(action)) = (
+            e["time_s"].as_f64(),
+            e["rule"].as_str(),
+            e["action"].as_str(),
+        ) {
+            marks.push(plot::EventMark::new(
+                t,
+                format!("failsafe {rule}: {action}"),
+            ));
+        }
+    }
+    marks.retain(|m| m.t.is_finite());
+    marks
+}
+
+/// The tick times and Z reference of a daemon's controller.csv, if it can be read (the
+/// reference the daemon flew, which its failsafe descent lowers).
+pub fn controller_reference(path: &Path) -> Option<(Vec<f64>, Vec<f64>)> {
+    let text = std::fs::read_to_string(path).ok()?;
+    let cols = columns(&text, path).ok()?;
+    let get = |name: &str| cols.iter().find(|(n, _)| n == name).map(|(_, v)| v.clone());
+    Some((get("t")?, get("z_ref")?))
+}
+
+/// Which kind of log a CSV is.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+enum Source {
+    /// The plant's true state (`sim`, `sitl`).
+    Timeseries,
+    /// What the daemon's controller saw (`fly --controller-csv`).
+    Controller,
+}
+
 /// A timeseries.csv as it is, a controller.csv (header has `e_x`, no `x`) mapped.
-fn read_series(path: &Path) -> anyhow::Result<plot::TimeSeries> {
+fn read_series(path: &Path) -> anyhow::Result<(plot::TimeSeries, Source)> {
     let text = std::fs::read_to_string(path).with_context(|| format!("{}", path.display()))?;
     let header: Vec<&str> = text
         .lines()
@@ -53,9 +122,12 @@ fn read_series(path: &Path) -> anyhow::Result<plot::TimeSeries> {
         .map(str::trim)
         .collect();
     if header.contains(&"e_x") && !header.contains(&"x") {
-        Ok(controller_series(&text, path)?)
+        Ok((controller_series(&text, path)?, Source::Controller))
     } else {
-        Ok(plot::TimeSeries::parse_csv(&text, path)?)
+        Ok((
+            plot::TimeSeries::parse_csv(&text, path)?,
+            Source::Timeseries,
+        ))
     }
 }
 

@@ -101,6 +101,7 @@ pub fn write_outputs(dir: &Path, team: &Team, result: &scenario::RunResult) -> a
         result.summary.scenario,
         result.summary.controller.name()
     );
-    plot::plot_all(&series, &title, dir)?;
+    let events = super::plot::event_marks(&serde_json::to_value(&result.summary)?);
+    plot::plot_all(&series, &title, &events, dir)?;
     Ok(())
 }

@@ -27,6 +27,10 @@ pub struct Args {
     /// Masses per grid over [m1, m2].
     #[arg(long, default_value_t = 3)]
     masses: usize,
+    /// Team name for the survival chart's title when merging (default: the team config's
+    /// name; "merged shards" when merging without it).
+    #[arg(long)]
+    team: Option<String>,
 }
 
 fn parse_shard(s: &str) -> Result<(usize, usize), String> {
@@ -60,7 +64,12 @@ pub fn run(args: &Args) -> anyhow::Result<ExitCode> {
         }
         all
     };
-    write(&args.out, &results)?;
+    let team_name = match (&args.team, &args.config) {
+        (Some(name), _) => name.clone(),
+        (None, Some(config)) => team::Team::load(config)?.team.config.name,
+        (None, None) => "merged shards".to_string(),
+    };
+    write(&args.out, &team_name, &results)?;
     print!("{}", sweep::table(&results));
     println!("outputs in {}", args.out.display());
     Ok(ExitCode::SUCCESS)
@@ -111,7 +120,7 @@ fn fly(args: &Args) -> anyhow::Result<Vec<CaseResult>> {
     Ok(results?)
 }
 
-fn write(dir: &Path, results: &[CaseResult]) -> anyhow::Result<()> {
+fn write(dir: &Path, team: &str, results: &[CaseResult]) -> anyhow::Result<()> {
     std::fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
     let csv = dir.join("sweep.csv");
     sweep::write_csv(
@@ -121,11 +130,12 @@ fn write(dir: &Path, results: &[CaseResult]) -> anyhow::Result<()> {
         results,
     )?;
     std::fs::write(dir.join("robustness.md"), sweep::table(results))?;
-    survival_picture(&dir.join("survival.png"), results)
+    survival_picture(&dir.join("survival.png"), team, results)
 }
 
-/// survival.png: per failing robot, the share of flights each controller survived.
-fn survival_picture(path: &Path, results: &[CaseResult]) -> anyhow::Result<()> {
+/// survival.png: per failing robot, the share of flights each controller survived, with
+/// the counts behind each share.
+fn survival_picture(path: &Path, team: &str, results: &[CaseResult]) -> anyhow::Result<()> {
     let mut robots: Vec<Option<u32>> = results.iter().map(|r| r.case.robot).collect();
     robots.sort();
     robots.dedup();
@@ -136,28 +146,38 @@ fn survival_picture(path: &Path, results: &[CaseResult]) -> anyhow::Result<()> {
     let series = controllers
         .iter()
         .map(|&c| {
-            let values = robots
+            let cells: Vec<(usize, usize)> = robots
                 .iter()
                 .map(|&robot| {
                     let cell: Vec<&CaseResult> = results
                         .iter()
                         .filter(|r| r.case.controller == c && r.case.robot == robot)
                         .collect();
-                    let ok = cell.iter().filter(|r| r.survived).count();
-                    100.0 * ok as f64 / cell.len().max(1) as f64
+                    (cell.iter().filter(|r| r.survived).count(), cell.len())
                 })
                 .collect();
-            (c.name().to_string(), values)
+            plot::BarSeries {
+                name: c.name().to_string(),
+                values: cells
+                    .iter()
+                    .map(|&(ok, n)| 100.0 * ok as f64 / n.max(1) as f64)
+                    .collect(),
+                notes: cells.iter().map(|(ok, n)| format!("{ok}/{n}")).collect(),
+            }
         })
         .collect::<Vec<_>>();
     let labels: Vec<String> = robots
         .iter()
         .map(|r| r.map_or("none".to_string(), |id| format!("robot {id}")))
         .collect();
+    let title = format!("{team}: survival over the design envelope, by failing robot");
     plot::bar_chart(
         path,
-        "Survival over the design envelope, by failing robot",
-        "flights survived [%]",
+        plot::BarLabels {
+            title: &title,
+            x_label: "robot that fails during the flight",
+            y_label: "flights survived [%] (counts above the bars)",
+        },
         &labels,
         &series,
         100.0,

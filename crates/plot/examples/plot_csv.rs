@@ -14,8 +14,8 @@ fn main() -> ExitCode {
         }
     };
     let title = args.get(2).map(String::as_str).unwrap_or("");
-    let result =
-        plot::TimeSeries::read_csv(&csv).and_then(|series| plot::plot_all(&series, title, &out));
+    let result = plot::TimeSeries::read_csv(&csv)
+        .and_then(|series| plot::plot_all(&series, title, &[], &out));
     match result {
         Ok(paths) => {
             for p in paths {

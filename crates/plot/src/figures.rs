@@ -12,8 +12,10 @@ use plotters::prelude::*;
 use plotters::style::text_anchor::{HPos, Pos, VPos};
 use plotters::style::{FontStyle, register_font};
 
+use crate::axes::{align_zero, equal_spans};
 use crate::decimate::{MAX_POINTS_PER_LINE, line_segments, padded_range, stride_indices};
-use crate::{PlotError, TimeSeries};
+use crate::marks::label_rows;
+use crate::{EventMark, PlotError, TimeSeries};
 
 /// Font family name the embedded DejaVu Sans is registered under; it is
 /// also plotters' default family, so every label uses it.
@@ -43,6 +45,11 @@ pub(crate) const PALETTE: [RGBColor; 10] = [
 ];
 const GRID: RGBColor = RGBColor(225, 225, 225);
 const YAW: RGBColor = RGBColor(0, 0, 0);
+const EVENT: RGBColor = RGBColor(90, 90, 90);
+const FLOWN: RGBColor = RGBColor(0, 100, 0);
+/// Optional column: the Z reference the daemon flew (see [`TimeSeries::with_held_column`]).
+pub const FLOWN_Z_REF: &str = "z_ref_flown";
+const EVENT_PX: u32 = 15;
 
 /// Size of every figure in pixels.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -331,14 +338,68 @@ fn draw_line<C: CoordTranslate<From = (f64, f64)>>(
     Ok(())
 }
 
+/// Marks each event inside `t0..t1` with a dotted vertical line over the value range
+/// `v0..v1` of the chart `coord`, and its label near the top; labels of close events are
+/// stacked in rows so that none hides another, and a label that would run past the right
+/// edge is put left of its line. An event just after the last sample (a crash ends the
+/// series within one step of it) is drawn at the end.
+fn draw_events<C: CoordTranslate<From = (f64, f64)>>(
+    root: &Area<'_>,
+    coord: &C,
+    events: &[EventMark],
+    (t0, t1): (f64, f64),
+    (v0, v1): (f64, f64),
+) -> Result<(), DrawError> {
+    let slack = 0.005 * (t1 - t0);
+    let shown: Vec<(f64, &str)> = events
+        .iter()
+        .filter(|e| e.t.is_finite() && e.t >= t0 && e.t <= t1 + slack)
+        .map(|e| (e.t.min(t1), e.label.as_str()))
+        .collect();
+    if shown.is_empty() {
+        return Ok(());
+    }
+    let font = (FONT, EVENT_PX)
+        .into_font()
+        .color(&EVENT)
+        .pos(Pos::new(HPos::Left, VPos::Top));
+    let base = root.get_base_pixel();
+    let local = |(x, y): (i32, i32)| (x - base.0, y - base.1);
+    let right = local(coord.translate(&(t1, v1))).0;
+    let mut starts = Vec::with_capacity(shown.len());
+    let mut widths = Vec::with_capacity(shown.len());
+    for &(t, label) in &shown {
+        let x = local(coord.translate(&(t, v1))).0;
+        let w = root.estimate_text_size(label, &font)?.0;
+        starts.push(if x + 3 + w as i32 <= right {
+            x + 3
+        } else {
+            x - 3 - w as i32
+        });
+        widths.push(w);
+    }
+    let rows = label_rows(&starts, &widths, 6);
+    let style = EVENT.mix(0.8).stroke_width(1);
+    for ((&(t, label), &x), row) in shown.iter().zip(&starts).zip(rows) {
+        let top = local(coord.translate(&(t, v1)));
+        let bottom = local(coord.translate(&(t, v0)));
+        root.draw(&DashedPathElement::new(vec![top, bottom], 3, 4, style))?;
+        let y = top.1 + 4 + row as i32 * (EVENT_PX as i32 + 3);
+        root.draw(&Text::new(label.to_string(), (x, y), font.clone()))?;
+    }
+    Ok(())
+}
+
 /// Top of the plotting area inside `area`, to align the legend with it.
 const CHART_MARGIN_PX: i32 = 20;
 
 /// `position.png`: X, Y, Z (solid) and references (dashed) on the left
-/// axis, yaw and its reference on the right axis.
+/// axis, yaw and its reference on the right axis (its zero on the left axis' zero), the
+/// events as vertical lines.
 pub(crate) fn position(
     series: &TimeSeries,
     title: &str,
+    events: &[EventMark],
     path: &Path,
     opts: PlotOptions,
 ) -> Result<(), PlotError> {
@@ -356,14 +417,22 @@ pub(crate) fn position(
         legend.push(label, Mark::Line(Pen::solid(color)));
         legend.push(format!("{label} ref"), Mark::Line(Pen::dashed(color)));
     }
+    // The reference the daemon flew (a failsafe descent lowers it), when recorded.
+    let flown = series.column(FLOWN_Z_REF);
+    if let Some(z) = flown {
+        lines.push((z, Pen::dashed(FLOWN)));
+        legend.push("Z ref flown by the daemon", Mark::Line(Pen::dashed(FLOWN)));
+    }
     let yaw = required(series, "yaw")?;
     let yaw_ref = required(series, "yaw_ref")?;
     legend.push("Yaw (right axis)", Mark::Line(Pen::solid(YAW)));
     legend.push("Yaw ref (right axis)", Mark::Line(Pen::dashed(YAW)));
 
     let (t0, t1) = padded_range(t, 0.0);
-    let (p0, p1) = padded_range(lines.iter().flat_map(|(v, _)| v.iter()), 0.08);
-    let (w0, w1) = padded_range(yaw.iter().chain(yaw_ref), 0.08);
+    let ((p0, p1), (w0, w1)) = align_zero(
+        padded_range(lines.iter().flat_map(|(v, _)| v.iter()), 0.08),
+        padded_range(yaw.iter().chain(yaw_ref), 0.08),
+    );
 
     let (ft, fp, fw) = (ticks(t0, t1), ticks(p0, p1), ticks(w0, w1));
     render(path, opts, |root| {
@@ -404,6 +473,7 @@ pub(crate) fn position(
         for (values, pen) in lines.iter().filter(|(_, p)| !p.dashed) {
             draw_line(root, left, t, values, *pen)?;
         }
+        draw_events(root, left, events, (t0, t1), (p0, p1))?;
         legend.draw(&legend_area, CHART_MARGIN_PX)
     })
 }
@@ -451,8 +521,8 @@ fn path_segments(x: &[f64], y: &[f64], z: &[f64]) -> Vec<Vec<P3>> {
 }
 
 /// `path3d.png`: the payload's 3-D path with the reference path and its
-/// waypoints. Plotters' vertical 3-D axis is its y, so world Z is drawn on
-/// it: points are passed as (x, z, y).
+/// waypoints, one scale on all three axes. Plotters' vertical 3-D axis is its y, so world
+/// Z is drawn on it: points are passed as (x, z, y).
 pub(crate) fn path3d(
     series: &TimeSeries,
     title: &str,
@@ -466,9 +536,11 @@ pub(crate) fn path3d(
     let yr = required(series, "y_ref")?;
     let zr = required(series, "z_ref")?;
 
-    let (x0, x1) = padded_range(x.iter().chain(xr), 0.05);
-    let (y0, y1) = padded_range(y.iter().chain(yr), 0.05);
-    let (z0, z1) = padded_range(z.iter().chain(zr), 0.05);
+    let [(x0, x1), (y0, y1), (z0, z1)] = equal_spans([
+        padded_range(x.iter().chain(xr), 0.05),
+        padded_range(y.iter().chain(yr), 0.05),
+        padded_range(z.iter().chain(zr), 0.05),
+    ]);
 
     let actual = path_segments(x, y, z);
     let reference = path_segments(xr, yr, zr);
@@ -583,23 +655,54 @@ pub(crate) fn path3d(
     })
 }
 
-/// One line per robot id for the group `prefix` (`thrust`, `phi`, ...).
+/// Groups of robot ids whose columns hold the same values (to 1e-9 relative), in first
+/// appearance order: robots with equal commands are drawn once and named together, since
+/// one line would hide the other.
+fn equal_groups<'s>(columns: &[(&'s str, &'s [f64])]) -> Vec<(Vec<&'s str>, &'s [f64])> {
+    let same = |a: &[f64], b: &[f64]| {
+        a.len() == b.len()
+            && a.iter().zip(b).all(|(x, y)| {
+                (x.is_nan() && y.is_nan()) || (x - y).abs() <= 1e-9 * (1.0 + x.abs().max(y.abs()))
+            })
+    };
+    let mut groups: Vec<(Vec<&str>, &[f64])> = Vec::new();
+    for &(id, values) in columns {
+        match groups.iter_mut().find(|(_, v)| same(v, values)) {
+            Some((ids, _)) => ids.push(id),
+            None => groups.push((vec![id], values)),
+        }
+    }
+    groups
+}
+
+/// One line per robot id for the group `prefix` (`thrust`, `phi`, ...); robots with
+/// identical values share one line whose legend entry names them all.
+#[allow(clippy::too_many_arguments)]
 fn per_robot(
     series: &TimeSeries,
     prefix: &str,
     ids: &[String],
     caption_text: &str,
     y_desc: &str,
+    events: &[EventMark],
     path: &Path,
     opts: PlotOptions,
 ) -> Result<(), PlotError> {
     let t = series.t();
+    let mut columns = Vec::with_capacity(ids.len());
+    for id in ids {
+        columns.push((id.as_str(), required(series, &format!("{prefix}_{id}"))?));
+    }
     let mut lines = Vec::with_capacity(ids.len());
     let mut legend = Legend::default();
-    for (k, id) in ids.iter().enumerate() {
+    for (k, (group, values)) in equal_groups(&columns).into_iter().enumerate() {
         let pen = Pen::solid(PALETTE[k % PALETTE.len()]);
-        lines.push((required(series, &format!("{prefix}_{id}"))?, pen));
-        legend.push(id.as_str(), Mark::Line(pen));
+        lines.push((values, pen));
+        let label = match group.as_slice() {
+            [one] => one.to_string(),
+            many => format!("{} (equal)", many.join(" = ")),
+        };
+        legend.push(label, Mark::Line(pen));
     }
     let (t0, t1) = padded_range(t, 0.0);
     let (v0, v1) = padded_range(lines.iter().flat_map(|(v, _)| v.iter()), 0.08);
@@ -625,16 +728,18 @@ fn per_robot(
         for (values, pen) in &lines {
             draw_line(root, chart.as_coord_spec(), t, values, *pen)?;
         }
+        draw_events(root, chart.as_coord_spec(), events, (t0, t1), (v0, v1))?;
         legend.draw(&legend_area, CHART_MARGIN_PX)
     })
 }
 
 /// Draws every figure the series has data for into `out_dir` (created if
-/// missing) and returns the written paths in the order position, path3d,
-/// thrust, phi.
+/// missing), with `events` marked on the time-axis figures, and returns the written paths
+/// in the order position, path3d, thrust, phi.
 pub fn plot_all_with(
     series: &TimeSeries,
     title: &str,
+    events: &[EventMark],
     out_dir: &Path,
     opts: PlotOptions,
 ) -> Result<Vec<PathBuf>, PlotError> {
@@ -645,7 +750,7 @@ pub fn plot_all_with(
     let mut written = Vec::new();
 
     let p = out_dir.join("position.png");
-    position(series, title, &p, opts)?;
+    position(series, title, events, &p, opts)?;
     written.push(p);
 
     let p = out_dir.join("path3d.png");
@@ -661,6 +766,7 @@ pub fn plot_all_with(
             &ids,
             &caption(title, "thrust per robot"),
             "Thrust [N]",
+            events,
             &p,
             opts,
         )?;
@@ -681,6 +787,7 @@ pub fn plot_all_with(
             &ids,
             &caption(title, "VG-ASSC integrator φ per robot"),
             "Integrator φ",
+            events,
             &p,
             opts,
         )?;
@@ -722,5 +829,15 @@ mod tests {
         );
         let ramp: Vec<f64> = (0..100).map(f64::from).collect();
         assert_eq!(waypoints(&ramp, &[0.0; 100], &[0.0; 100], 10), None);
+    }
+
+    #[test]
+    fn robots_with_equal_values_are_grouped() {
+        let a = [1.0, 2.0, f64::NAN];
+        let b = [1.0, 2.0 + 1e-12, f64::NAN];
+        let c = [1.0, 2.5, f64::NAN];
+        let groups = equal_groups(&[("1", &a), ("2", &c), ("3", &b)]);
+        let ids: Vec<Vec<&str>> = groups.into_iter().map(|(ids, _)| ids).collect();
+        assert_eq!(ids, [vec!["1", "3"], vec!["2"]]);
     }
 }

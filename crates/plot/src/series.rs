@@ -163,6 +163,45 @@ impl TimeSeries {
         })
     }
 
+    /// This series with one more column `name`, taken from another record `(t, values)`
+    /// on this series' time axis by zero-order hold (each row gets the last value at or
+    /// before its time; NaN before the other record starts). For a record of another
+    /// process, e.g. the daemon's reference beside the plant's true state.
+    pub fn with_held_column(
+        mut self,
+        name: &str,
+        t: &[f64],
+        values: &[f64],
+    ) -> Result<Self, PlotError> {
+        if self.columns.contains_key(name) {
+            return Err(PlotError::DuplicateColumn {
+                path: self.source.clone(),
+                column: name.to_string(),
+            });
+        }
+        if t.len() != values.len() {
+            return Err(PlotError::ColumnLength {
+                path: self.source.clone(),
+                column: name.to_string(),
+                expected: t.len(),
+                found: values.len(),
+            });
+        }
+        let mut k = 0;
+        let held = self.columns["t"]
+            .iter()
+            .map(|&now| {
+                while k < t.len() && t[k] <= now {
+                    k += 1;
+                }
+                if k == 0 { f64::NAN } else { values[k - 1] }
+            })
+            .collect();
+        self.header.push(name.to_string());
+        self.columns.insert(name.to_string(), held);
+        Ok(self)
+    }
+
     /// Where the series came from (the CSV path, or the name given to
     /// [`TimeSeries::from_columns`]).
     pub fn source(&self) -> &Path {

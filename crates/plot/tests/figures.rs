@@ -7,7 +7,9 @@ use std::fmt::Write as _;
 use std::path::{Path, PathBuf};
 use std::sync::atomic::{AtomicUsize, Ordering};
 
-use plot::{PlotError, PlotOptions, TimeSeries, plot_all, plot_all_with};
+use plot::{
+    BarLabels, BarSeries, EventMark, PlotError, PlotOptions, TimeSeries, plot_all, plot_all_with,
+};
 
 /// A unique, empty temp directory, removed on drop unless PLOT_TEST_KEEP is set.
 struct TempDir(PathBuf);
@@ -188,7 +190,7 @@ fn plot_all_writes_four_valid_pngs() {
     assert!(series.robot_ids("nothing").is_empty());
 
     let out = dir.0.join("figures");
-    let written = plot_all(&series, "Step response, 4 robots", &out).unwrap();
+    let written = plot_all(&series, "Step response, 4 robots", &[], &out).unwrap();
     assert_eq!(
         names(&written),
         ["position.png", "path3d.png", "thrust.png", "phi.png"]
@@ -215,7 +217,7 @@ fn requested_size_is_written_to_ihdr() {
         width: 900,
         height: 640,
     };
-    let written = plot_all_with(&series, "", &dir.0, opts).unwrap();
+    let written = plot_all_with(&series, "", &[], &dir.0, opts).unwrap();
     assert_eq!(written.len(), 4);
     for p in &written {
         assert_png(p, 900, 640);
@@ -234,7 +236,7 @@ fn no_robot_columns_gives_position_and_path_only() {
         }),
     );
     let series = TimeSeries::read_csv(&csv).unwrap();
-    let written = plot_all(&series, "no robots", &dir.0).unwrap();
+    let written = plot_all(&series, "no robots", &[], &dir.0).unwrap();
     assert_eq!(names(&written), ["position.png", "path3d.png"]);
     assert!(!dir.0.join("thrust.png").exists());
 }
@@ -252,7 +254,7 @@ fn all_zero_phi_is_not_plotted() {
         }),
     );
     let series = TimeSeries::read_csv(&csv).unwrap();
-    let written = plot_all(&series, "pid", &dir.0).unwrap();
+    let written = plot_all(&series, "pid", &[], &dir.0).unwrap();
     assert_eq!(
         names(&written),
         ["position.png", "path3d.png", "thrust.png"]
@@ -360,7 +362,7 @@ fn nan_values_and_in_memory_series_still_plot() {
     let series = TimeSeries::from_columns(Path::new("memory"), cols).unwrap();
     assert_eq!(series.column("t"), Some(t.as_slice()));
     assert_eq!(series.robot_ids("thrust"), ["7"]);
-    let written = plot_all(&series, "NaN", &dir.0).unwrap();
+    let written = plot_all(&series, "NaN", &[], &dir.0).unwrap();
     assert_eq!(
         names(&written),
         ["position.png", "path3d.png", "thrust.png"]
@@ -382,19 +384,85 @@ fn nan_values_and_in_memory_series_still_plot() {
 
 #[test]
 fn bar_chart_writes_a_png_and_checks_lengths() {
-    let dir = std::env::temp_dir().join(format!("plot-bars-{}", std::process::id()));
-    std::fs::create_dir_all(&dir).unwrap();
-    let path = dir.join("bars.png");
-    let categories: Vec<String> = ["none", "robot 1", "robot 2"].map(String::from).to_vec();
-    let series = vec![
-        ("vgassc".to_string(), vec![100.0, 80.0, 60.0]),
-        ("pid".to_string(), vec![90.0, 40.0, 0.0]),
-    ];
-    plot::bar_chart(&path, "survival", "%", &categories, &series, 100.0).unwrap();
-    let bytes = std::fs::read(&path).unwrap();
-    assert_eq!(&bytes[..8], b"\x89PNG\r\n\x1a\n");
-    let short = vec![("pid".to_string(), vec![1.0])];
-    let err = plot::bar_chart(&path, "x", "%", &categories, &short, 100.0).unwrap_err();
-    assert!(err.to_string().contains("pid"), "{err}");
-    std::fs::remove_dir_all(dir).ok();
+    let dir = TempDir::new("bars");
+    let path = dir.0.join("bars.png");
+    let categories: Vec<String> = (0..=10)
+        .map(|i| {
+            if i == 0 {
+                "none".into()
+            } else {
+                format!("robot {i}")
+            }
+        })
+        .collect();
+    let bars = |name: &str, v: f64| BarSeries {
+        name: name.into(),
+        values: vec![v; categories.len()],
+        notes: vec!["3/4".into(); categories.len()],
+    };
+    let labels = BarLabels {
+        title: "survival",
+        x_label: "failing robot",
+        y_label: "%",
+    };
+    let series = [bars("vgassc", 75.0), bars("pid", 50.0)];
+    plot::bar_chart(&path, labels, &categories, &series, 100.0).unwrap();
+    assert_png(&path, 1280, 800);
+    let mut short = bars("pid", 1.0);
+    short.notes.pop();
+    let err = plot::bar_chart(&path, labels, &categories, &[short], 100.0).unwrap_err();
+    assert!(err.to_string().contains("pid (notes)"), "{err}");
+}
+
+#[test]
+fn events_are_drawn_inside_the_time_range_only() {
+    let dir = TempDir::new("events");
+    let csv = write_csv(
+        &dir.0,
+        &synth_csv(&Synth {
+            seconds: 4.0,
+            ..Synth::default()
+        }),
+    );
+    let series = TimeSeries::read_csv(&csv).unwrap();
+    let png = |events: &[EventMark], sub: &str| {
+        let out = dir.0.join(sub);
+        plot_all(&series, "events", events, &out).unwrap();
+        std::fs::read(out.join("position.png")).unwrap()
+    };
+    let none = png(&[], "none");
+    let inside = png(&[EventMark::new(2.0, "robot 7 fails")], "inside");
+    let outside = png(&[EventMark::new(99.0, "later")], "outside");
+    assert_ne!(none, inside, "an event inside the range changes the figure");
+    assert_eq!(none, outside, "an event outside the range is not drawn");
+}
+
+#[test]
+fn a_held_column_follows_the_other_record_and_is_drawn() {
+    let dir = TempDir::new("held");
+    let t: Vec<f64> = (0..10).map(f64::from).collect();
+    let mut cols = vec![("t".to_string(), t)];
+    for name in ["x", "y", "z", "yaw", "x_ref", "y_ref", "z_ref", "yaw_ref"] {
+        cols.push((name.to_string(), vec![1.0; 10]));
+    }
+    let series = TimeSeries::from_columns(Path::new("memory"), cols).unwrap();
+    // The other record starts at 2.5 s and steps down at 6 s.
+    let held = series
+        .clone()
+        .with_held_column(plot::FLOWN_Z_REF, &[2.5, 4.0, 6.0], &[2.0, 2.0, 0.5])
+        .unwrap();
+    let z = held.column(plot::FLOWN_Z_REF).unwrap();
+    assert!(z[..3].iter().all(|v| v.is_nan()), "{z:?}");
+    assert_eq!(&z[3..], &[2.0, 2.0, 2.0, 0.5, 0.5, 0.5, 0.5]);
+    let err = held
+        .clone()
+        .with_held_column(plot::FLOWN_Z_REF, &[0.0], &[1.0])
+        .unwrap_err();
+    assert!(err.to_string().contains("more than once"), "{err}");
+    let png = |s: &TimeSeries, sub: &str| {
+        let out = dir.0.join(sub);
+        plot_all(s, "held", &[], &out).unwrap();
+        std::fs::read(out.join("position.png")).unwrap()
+    };
+    assert_ne!(png(&series, "plain"), png(&held, "flown"));
 }

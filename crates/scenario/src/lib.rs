@@ -8,9 +8,11 @@ pub mod gains;
 pub mod run;
 pub mod summary;
 pub mod sweep;
+pub mod timeline;
 
 pub use controllers::ControllerKind;
 pub use file::{Scenario, ScenarioError, ScenarioFile, StepAxis};
 pub use gains::Gains;
 pub use run::{Flight, Notice, RunOptions, RunResult, run};
 pub use summary::{Sample, Summary};
+pub use timeline::{TimelineEvent, timeline};

@@ -8,6 +8,7 @@ use team::Team;
 
 use crate::controllers::{ControllerKind, Internals};
 use crate::file::{EventSpec, ReferencePoint, ScenarioFile, StepAxis};
+use crate::timeline::{TimelineEvent, timeline};
 
 /// One control tick.
 #[derive(Debug, Clone, PartialEq)]
@@ -79,6 +80,8 @@ pub struct Summary {
     pub final_yaw_error_rad: Option<f64>,
     /// Largest commanded thrust relative to each robot's maximum over the run.
     pub peak_thrust_ratio: f64,
+    /// The scripted events and the crash, in time order (the figures mark them).
+    pub events: Vec<TimelineEvent>,
 }
 
 fn error_between(samples: &[Sample], from: f64, to: f64) -> Option<f64> {
@@ -178,6 +181,7 @@ pub fn summarize(
             .map(|x| error_between(std::slice::from_ref(x), x.t, end).unwrap_or(0.0)),
         final_yaw_error_rad: last.map(|x| (x.euler[2] - x.reference_yaw).abs()),
         peak_thrust_ratio,
+        events: timeline(file, crash),
     }
 }
 

@@ -139,11 +139,51 @@ pub async fn fly(file: &ScenarioFile, shim: Link, daemons: Vec<Link>) -> anyhow:
         }));
         handles.push(Daemon { link, acks });
     }
+    // A line every few seconds of wall time: a real-time flight is otherwise silent
+    // between its actions.
+    let mut watch = sim.clone();
+    let duration = file.scenario.duration;
+    tasks.push(tokio::spawn(async move {
+        let mut every = tokio::time::interval(PROGRESS_EVERY);
+        every.tick().await;
+        loop {
+            every.tick().await;
+            let t = *watch.borrow_and_update();
+            if t >= 0.0 {
+                eprintln!("demo: flight time {t:.1} s of {duration:.1} s");
+            }
+        }
+    }));
     let result = script(file, &mut sim, &mut handles).await;
+    // The operator stays on the link (heartbeats, ACKs) until the flight is over: a ground
+    // station that went quiet after its last action would start the daemon's link-loss
+    // descent (docs/safety.md), which is not what the scenario flies.
+    let result = match result {
+        Ok(log) => {
+            until_end(&mut sim, duration).await;
+            Ok(log)
+        }
+        Err(e) => Err(e),
+    };
     for t in tasks {
         t.abort();
     }
     result
+}
+
+/// How often the ground station reports the flight time on stderr.
+const PROGRESS_EVERY: Duration = Duration::from_secs(5);
+
+/// Waits until the shim's clock reaches `end` or its stream ends (the shim stops at the
+/// scenario's duration, or at a crash).
+async fn until_end(sim: &mut tokio::sync::watch::Receiver<f64>, end: f64) {
+    while *sim.borrow_and_update() < end {
+        match tokio::time::timeout(Duration::from_secs(10), sim.changed()).await {
+            Ok(Ok(())) => {}
+            // The shim stopped sending: the flight is over.
+            Ok(Err(_)) | Err(_) => return,
+        }
+    }
 }
 
 async fn script(
@@ -152,6 +192,7 @@ async fn script(
     daemons: &mut [Daemon],
 ) -> anyhow::Result<GcsLog> {
     let mut log = GcsLog::default();
+    let mut shown = 0;
     let target = Endpoint {
         system: 1,
         component: link::MAV_COMP_ID_ONBOARD_COMPUTER,
@@ -175,6 +216,7 @@ async fn script(
             .push((0.0, format!("arm daemon {k}"), "ACCEPTED".into()));
     }
     for (time, action) in schedule(file) {
+        show_new(&log, &mut shown);
         let now = wait_until(sim, time).await?;
         match action {
             Action::LatchU0 => {
@@ -216,7 +258,16 @@ async fn script(
             }
         }
     }
+    show_new(&log, &mut shown);
     Ok(log)
+}
+
+/// Prints the actions logged since the last call on stderr, as they happen.
+fn show_new(log: &GcsLog, shown: &mut usize) {
+    for (t, what, result) in &log.actions[*shown..] {
+        eprintln!("demo: {t:7.2} s  {what}: {result}");
+    }
+    *shown = log.actions.len();
 }
 
 /// Sends a COMMAND_LONG and waits for its ACK (resending twice); `None` when no ACK came

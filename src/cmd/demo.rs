@@ -155,6 +155,17 @@ pub fn run(args: &Args) -> anyhow::Result<ExitCode> {
             &out.join(format!("daemon{k}.log")),
         )?);
     }
+    // The wiring, so that an operator can attach a tool of their own (status, MAVProxy).
+    for k in 0..n {
+        eprintln!(
+            "demo: daemon {k}: PX4/mocap side udpin:127.0.0.1:{}, ground-station side udpin:127.0.0.1:{}",
+            offboard[k], daemon_gcs[k]
+        );
+    }
+    eprintln!(
+        "demo: shim: sends to every daemon's PX4 side and its ground-station stream to udpin:127.0.0.1:{gcs_port}; logs in {}",
+        out.display()
+    );
     // The daemons bind their ports before the shim starts sending.
     std::thread::sleep(Duration::from_millis(300));
     let mut a: Vec<String> = vec![

@@ -1,0 +1,323 @@
+//! The DDS participant: writers for PX4's `/fmu/in` topics, readers for its `/fmu/out`
+//! topics, with the QoS that matches PX4's uxrce_dds_client.
+//!
+//! PX4 (through the agent) creates its readers BEST_EFFORT, VOLATILE, KEEP_LAST and its
+//! writers BEST_EFFORT, TRANSIENT_LOCAL, KEEP_LAST. A RELIABLE reader here would never
+//! match PX4's best-effort writers, so every endpoint here is BEST_EFFORT, VOLATILE,
+//! KEEP_LAST (a volatile reader matches a transient-local writer; a volatile writer
+//! matches a volatile reader).
+//!
+//! The API is synchronous and never blocks: [`Px4Dds::publish`] hands a sample to
+//! rustdds (its own threads send it), [`Px4Dds::poll`] drains what has arrived. The
+//! daemon calls both from its control loop. Samples are raw CDR (see [`crate::wire`]);
+//! the rustdds adapters below only strip and add the encapsulation header.
+
+use std::collections::HashMap;
+use std::net::IpAddr;
+
+use rustdds::bytes::Bytes;
+use rustdds::no_key::{
+    DataReader, DataWriter, Decode, DefaultDecoder, DeserializerAdapter, SerializerAdapter,
+};
+use rustdds::policy::{Durability, History, Reliability};
+use rustdds::{
+    DomainParticipant, DomainParticipantBuilder, QosPolicies, QosPolicyBuilder,
+    RepresentationIdentifier, TopicKind,
+};
+
+use crate::Release;
+use crate::offboard::Input;
+use crate::topics::{Direction, Px4Topic};
+use crate::wire::{self, CDR_LE_HEADER, WireError};
+
+/// One CDR payload, without the encapsulation header (rustdds adds and strips it).
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct Payload(pub Vec<u8>);
+
+/// Passes CDR_LE payloads through unchanged.
+pub struct RawCdr;
+
+#[derive(Debug, Clone, Copy)]
+pub struct RawDecoder;
+
+impl SerializerAdapter<Payload> for RawCdr {
+    type Error = std::convert::Infallible;
+    fn output_encoding() -> RepresentationIdentifier {
+        RepresentationIdentifier::CDR_LE
+    }
+    fn to_bytes(value: &Payload) -> Result<Bytes, Self::Error> {
+        Ok(Bytes::copy_from_slice(&value.0))
+    }
+}
+
+impl DeserializerAdapter<Payload> for RawCdr {
+    type Error = std::convert::Infallible;
+    type Decoded = Payload;
+    fn supported_encodings() -> &'static [RepresentationIdentifier] {
+        &[RepresentationIdentifier::CDR_LE]
+    }
+    fn transform_decoded(decoded: Payload) -> Payload {
+        decoded
+    }
+}
+
+impl DefaultDecoder<Payload> for RawCdr {
+    type Decoder = RawDecoder;
+    const DECODER: RawDecoder = RawDecoder;
+}
+
+impl<'de> Decode<'de, Payload> for RawDecoder {
+    type Error = std::convert::Infallible;
+    fn decode_bytes(
+        self,
+        input: &'de [u8],
+        _: RepresentationIdentifier,
+    ) -> Result<Payload, Self::Error> {
+        Ok(Payload(input.to_vec()))
+    }
+}
+
+/// Where and how to join the DDS domain.
+#[derive(Debug, Clone, PartialEq)]
+pub struct DdsConfig {
+    /// DDS domain id (ROS_DOMAIN_ID; the agent's default is 0).
+    pub domain: u16,
+    /// PX4's UXRCE_DDS_NS namespace, if any.
+    pub namespace: Option<String>,
+    pub release: Release,
+    /// Interfaces to use for discovery and multicast (e.g. 127.0.0.1 only); all when empty.
+    pub only_networks: Vec<IpAddr>,
+    /// `/fmu/out` topics to read.
+    pub read: Vec<Px4Topic>,
+}
+
+impl DdsConfig {
+    /// The topics the offboard gate needs: it writes the four `/fmu/in` topics and reads
+    /// vehicle_status, vehicle_control_mode, vehicle_command_ack and
+    /// message_format_response.
+    pub fn gate(domain: u16, namespace: Option<String>, release: Release) -> Self {
+        Self {
+            domain,
+            namespace,
+            release,
+            only_networks: Vec::new(),
+            read: vec![
+                Px4Topic::VehicleStatus,
+                Px4Topic::VehicleControlMode,
+                Px4Topic::VehicleCommandAck,
+                Px4Topic::MessageFormatResponse,
+            ],
+        }
+    }
+}
+
+#[derive(Debug, thiserror::Error)]
+pub enum TransportError {
+    #[error("DDS: cannot create {what}: {detail}")]
+    Create { what: String, detail: String },
+    #[error("DDS: writing {topic}: {detail}")]
+    Write { topic: String, detail: String },
+    #[error("DDS: reading {topic}: {detail}")]
+    Read { topic: String, detail: String },
+    #[error("{0} is an /fmu/out topic; the daemon does not write it")]
+    NotWritable(Px4Topic),
+    #[error("{0} is not read by this participant (add it to DdsConfig::read)")]
+    NotRead(Px4Topic),
+    #[error(transparent)]
+    Wire(#[from] WireError),
+}
+
+impl std::fmt::Display for Px4Topic {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(self.uorb_name())
+    }
+}
+
+/// PX4's reader QoS, which every endpoint here uses (see the module doc).
+pub fn px4_qos() -> QosPolicies {
+    QosPolicyBuilder::new()
+        .reliability(Reliability::BestEffort)
+        .durability(Durability::Volatile)
+        .history(History::KeepLast { depth: 1 })
+        .build()
+}
+
+/// The daemon's participant on PX4's DDS domain.
+pub struct Px4Dds {
+    release: Release,
+    namespace: Option<String>,
+    writers: HashMap<Px4Topic, DataWriter<Payload, RawCdr>>,
+    readers: Vec<(Px4Topic, DataReader<Payload, RawCdr>)>,
+    // Dropped last: the endpoints above belong to it.
+    _participant: DomainParticipant,
+}
+
+impl Px4Dds {
+    pub fn new(config: &DdsConfig) -> Result<Self, TransportError> {
+        let create = |what: &str| {
+            let what = what.to_string();
+            move |e: rustdds::dds::CreateError| TransportError::Create {
+                what,
+                detail: e.to_string(),
+            }
+        };
+        let mut builder = DomainParticipantBuilder::new(config.domain);
+        if !config.only_networks.is_empty() {
+            builder = builder.with_only_networks(config.only_networks.iter().copied());
+        }
+        let participant = builder.build().map_err(create("participant"))?;
+        let qos = px4_qos();
+        let publisher = participant
+            .create_publisher(&qos)
+            .map_err(create("publisher"))?;
+        let subscriber = participant
+            .create_subscriber(&qos)
+            .map_err(create("subscriber"))?;
+        let ns = config.namespace.as_deref();
+        let topic = |t: Px4Topic| {
+            let name = t.topic_name(config.release, ns);
+            participant
+                .create_topic(name.clone(), t.type_name(), &qos, TopicKind::NoKey)
+                .map_err(create(&name))
+        };
+
+        let mut writers = HashMap::new();
+        for t in Px4Topic::ALL
+            .into_iter()
+            .filter(|t| t.direction() == Direction::In)
+        {
+            let w = publisher
+                .create_datawriter_no_key::<Payload, RawCdr>(&topic(t)?, None)
+                .map_err(create(&format!("writer {t}")))?;
+            writers.insert(t, w);
+        }
+        let mut readers = Vec::new();
+        for &t in &config.read {
+            if t.direction() == Direction::In {
+                return Err(TransportError::Create {
+                    what: format!("reader {t}"),
+                    detail: "an /fmu/in topic".into(),
+                });
+            }
+            let r = subscriber
+                .create_datareader_no_key::<Payload, RawCdr>(&topic(t)?, None)
+                .map_err(create(&format!("reader {t}")))?;
+            readers.push((t, r));
+        }
+        Ok(Self {
+            release: config.release,
+            namespace: config.namespace.clone(),
+            writers,
+            readers,
+            _participant: participant,
+        })
+    }
+
+    pub fn release(&self) -> Release {
+        self.release
+    }
+
+    /// The DDS topic name of `topic` as this participant uses it.
+    pub fn topic_name(&self, topic: Px4Topic) -> String {
+        topic.topic_name(self.release, self.namespace.as_deref())
+    }
+
+    /// Publishes one sample (header + CDR, as [`crate::wire`] makes them) on an
+    /// `/fmu/in` topic.
+    pub fn publish(&self, topic: Px4Topic, sample: &[u8]) -> Result<(), TransportError> {
+        let writer = self
+            .writers
+            .get(&topic)
+            .ok_or(TransportError::NotWritable(topic))?;
+        let payload = sample.strip_prefix(&CDR_LE_HEADER[..]).unwrap_or(sample);
+        writer
+            .write(Payload(payload.to_vec()), None)
+            .map_err(|e| TransportError::Write {
+                topic: self.topic_name(topic),
+                detail: e.to_string(),
+            })
+    }
+
+    /// Publishes what the offboard gate asked for; the events (`Engaged`, `Stopped`)
+    /// are the caller's to report.
+    pub fn publish_outputs(
+        &self,
+        outputs: &[crate::offboard::Output],
+    ) -> Result<(), TransportError> {
+        use crate::offboard::Output;
+        for o in outputs {
+            match o {
+                Output::Heartbeat => self.publish(
+                    Px4Topic::OffboardControlMode,
+                    &wire::offboard_direct_actuator(self.release),
+                )?,
+                Output::Command(c) => self.publish(
+                    Px4Topic::VehicleCommand,
+                    &wire::vehicle_command(self.release, c),
+                )?,
+                Output::Motors(m) => self.publish(
+                    Px4Topic::ActuatorMotors,
+                    &wire::actuator_motors(self.release, m),
+                )?,
+                Output::Engaged | Output::Stopped(_) => {}
+            }
+        }
+        Ok(())
+    }
+
+    /// Every sample that has arrived on `topic` since the last call, header included.
+    pub fn take(&mut self, topic: Px4Topic) -> Result<Vec<Vec<u8>>, TransportError> {
+        let name = self.topic_name(topic);
+        let reader = self
+            .readers
+            .iter_mut()
+            .find(|(t, _)| *t == topic)
+            .map(|(_, r)| r)
+            .ok_or(TransportError::NotRead(topic))?;
+        let mut out = Vec::new();
+        loop {
+            match reader.take_next_sample() {
+                Ok(Some(s)) => {
+                    let mut sample = CDR_LE_HEADER.to_vec();
+                    sample.extend_from_slice(&s.into_value().0);
+                    out.push(sample);
+                }
+                Ok(None) => return Ok(out),
+                Err(e) => {
+                    return Err(TransportError::Read {
+                        topic: name,
+                        detail: e.to_string(),
+                    });
+                }
+            }
+        }
+    }
+
+    /// The gate's inputs that have arrived (vehicle_status, vehicle_control_mode,
+    /// vehicle_command_ack), decoded, in topic order. A sample that does not decode is
+    /// an error naming the message: a layout mismatch must not pass silently.
+    pub fn poll(&mut self) -> Result<Vec<Input<'static>>, TransportError> {
+        let mut inputs = Vec::new();
+        for topic in [
+            Px4Topic::VehicleStatus,
+            Px4Topic::VehicleControlMode,
+            Px4Topic::VehicleCommandAck,
+        ] {
+            if !self.readers.iter().any(|(t, _)| *t == topic) {
+                continue;
+            }
+            for s in self.take(topic)? {
+                inputs.push(match topic {
+                    Px4Topic::VehicleStatus => {
+                        Input::Status(wire::decode_vehicle_status(self.release, &s)?)
+                    }
+                    Px4Topic::VehicleControlMode => {
+                        Input::ControlMode(wire::decode_vehicle_control_mode(self.release, &s)?)
+                    }
+                    _ => Input::Ack(wire::decode_vehicle_command_ack(self.release, &s)?),
+                });
+            }
+        }
+        Ok(inputs)
+    }
+}

@@ -8,7 +8,9 @@
 //!    the heartbeat stops, and PX4 leaves offboard after `COM_OF_LOSS_T`. That matters
 //!    because PX4 has no timeout on ActuatorMotors itself: the last sample holds.
 //! 2. **Switch.** After [`Input::Engage`], once the stream has run at more than 2 Hz
-//!    (no gap above `max_tick_gap_us`) for `stream_before_switch_us`, send
+//!    (no gap above `max_tick_gap_us`) for `stream_before_switch_us` *since PX4's reader
+//!    of it matched* ([`Input::HeartbeatMatched`]: until DDS discovery has matched the
+//!    endpoints, heartbeats reach no one, so they do not count), send
 //!    VehicleCommand DO_SET_MODE (176, param1 1 = custom, param2 6 = offboard). Done when
 //!    PX4 acks it ACCEPTED and vehicle_status.nav_state is 14 (offboard) with
 //!    vehicle_control_mode.flag_control_allocation_enabled false.
@@ -87,6 +89,9 @@ pub enum Input<'a> {
     },
     /// Switch PX4 to offboard and arm (once the stream is long enough).
     Engage,
+    /// Whether PX4's reader of the OffboardControlMode heartbeat is matched (the
+    /// transport reports DDS publication-matched changes).
+    HeartbeatMatched(bool),
     Status(Status),
     ControlMode(ControlMode),
     Ack(Ack),
@@ -159,6 +164,8 @@ pub struct OffboardGate {
     last_tick: Option<u64>,
     stream_since: Option<u64>,
     status: Option<(u64, Status)>,
+    /// Since when PX4's reader of the heartbeat is matched.
+    matched_at: Option<u64>,
     control_mode: Option<(u64, ControlMode)>,
     /// Time the switch began (the first DO_SET_MODE), for the PX4 silence rule.
     engaged_at: Option<u64>,
@@ -173,6 +180,7 @@ impl OffboardGate {
             last_tick: None,
             stream_since: None,
             status: None,
+            matched_at: None,
             control_mode: None,
             engaged_at: None,
         }
@@ -223,6 +231,14 @@ impl OffboardGate {
                 self.status = Some((now, s));
                 Vec::new()
             }
+            Input::HeartbeatMatched(matched) => {
+                self.matched_at = if matched {
+                    Some(self.matched_at.unwrap_or(now))
+                } else {
+                    None
+                };
+                Vec::new()
+            }
             Input::ControlMode(c) => {
                 self.control_mode = Some((now, c));
                 Vec::new()
@@ -254,7 +270,9 @@ impl OffboardGate {
         let mut out = vec![Output::Heartbeat];
         match self.phase {
             Phase::Streaming { engage: true }
-                if now - stream_since >= self.config.stream_before_switch_us =>
+                if self.matched_at.is_some_and(|m| {
+                    now - stream_since.max(m) >= self.config.stream_before_switch_us
+                }) =>
             {
                 self.engaged_at = Some(now);
                 out.push(self.send(CMD_DO_SET_MODE, now, 1));
@@ -397,11 +415,12 @@ mod tests {
     }
 
     impl Bench {
+        /// A gate whose heartbeat PX4 hears from time 0.
         fn new() -> Self {
-            Self {
-                gate: OffboardGate::new(GateConfig::default(), MotorMap::new(&[2, 1]).unwrap()),
-                now_ms: 0,
-            }
+            let mut gate =
+                OffboardGate::new(GateConfig::default(), MotorMap::new(&[2, 1]).unwrap());
+            assert!(gate.handle(Input::HeartbeatMatched(true), 0).is_empty());
+            Self { gate, now_ms: 0 }
         }
         fn at(&mut self, ms: u64, input: Input<'_>) -> Vec<Output> {
             self.now_ms = ms;
@@ -520,6 +539,22 @@ mod tests {
             ),
             (1, 1, 1, 191)
         );
+    }
+
+    #[test]
+    fn the_stream_counts_only_while_px4s_reader_is_matched() {
+        let mut b = Bench::new();
+        b.at(0, Input::HeartbeatMatched(false));
+        b.px4(0, 2, true, false);
+        b.at(0, Input::Engage);
+        let out = b.stream(1500);
+        assert!(commands(&out).is_empty(), "nobody listens: {out:?}");
+        b.at(1502, Input::HeartbeatMatched(true));
+        b.px4(1502, 2, true, false);
+        assert!(commands(&b.ticks(1500, 2500)).is_empty());
+        b.px4(2500, 2, true, false);
+        b.at(2501, Input::HeartbeatMatched(true)); // a second match does not restart it
+        assert_eq!(commands(&b.tick(2505)), vec![(CMD_DO_SET_MODE, 1.0, 6.0)]);
     }
 
     #[test]

@@ -21,8 +21,8 @@ use rustdds::no_key::{
 };
 use rustdds::policy::{Durability, History, Reliability};
 use rustdds::{
-    DomainParticipant, DomainParticipantBuilder, QosPolicies, QosPolicyBuilder,
-    RepresentationIdentifier, TopicKind,
+    DataWriterStatus, DomainParticipant, DomainParticipantBuilder, QosPolicies, QosPolicyBuilder,
+    RepresentationIdentifier, StatusEvented, TopicKind,
 };
 
 use crate::Release;
@@ -148,6 +148,8 @@ pub struct Px4Dds {
     namespace: Option<String>,
     writers: HashMap<Px4Topic, DataWriter<Payload, RawCdr>>,
     readers: Vec<(Px4Topic, DataReader<Payload, RawCdr>)>,
+    /// Matched readers of the heartbeat writer, as last reported by rustdds.
+    heartbeat_readers: i32,
     // Dropped last: the endpoints above belong to it.
     _participant: DomainParticipant,
 }
@@ -209,6 +211,7 @@ impl Px4Dds {
             namespace: config.namespace.clone(),
             writers,
             readers,
+            heartbeat_readers: 0,
             _participant: participant,
         })
     }
@@ -293,11 +296,22 @@ impl Px4Dds {
         }
     }
 
-    /// The gate's inputs that have arrived (vehicle_status, vehicle_control_mode,
-    /// vehicle_command_ack), decoded, in topic order. A sample that does not decode is
-    /// an error naming the message: a layout mismatch must not pass silently.
+    /// The gate's inputs that have arrived: a change in whether PX4's reader of the
+    /// heartbeat is matched, then vehicle_status, vehicle_control_mode and
+    /// vehicle_command_ack samples, decoded, in topic order. A sample that does not
+    /// decode is an error naming the message: a layout mismatch must not pass silently.
     pub fn poll(&mut self) -> Result<Vec<Input<'static>>, TransportError> {
         let mut inputs = Vec::new();
+        let heartbeat = &self.writers[&Px4Topic::OffboardControlMode];
+        while let Some(status) = heartbeat.try_recv_status() {
+            if let DataWriterStatus::PublicationMatched { current, .. } = status {
+                let was = self.heartbeat_readers > 0;
+                self.heartbeat_readers = current.count();
+                if was != (self.heartbeat_readers > 0) {
+                    inputs.push(Input::HeartbeatMatched(self.heartbeat_readers > 0));
+                }
+            }
+        }
         for topic in [
             Px4Topic::VehicleStatus,
             Px4Topic::VehicleControlMode,

@@ -1,0 +1,350 @@
+#!/usr/bin/env python3
+"""Interop with a third-party DDS stack: CycloneDDS (PyPI) as a fake PX4 v1.16.
+
+Usage: python3 tests/interop/test_cyclonedds.py path/to/offboard_stream
+
+The script re-runs itself in a network namespace that has only loopback (`unshare -n`,
+or `unshare -rn` without root), with lo up and multicast on, so DDS discovery never
+leaves the machine. There, with CycloneDDS and the px4_msgs v1.16 types written below
+(PX4's type names `px4_msgs::msg::dds_::<Type>_`, PX4's QoS: its readers BEST_EFFORT +
+VOLATILE, its writers BEST_EFFORT + TRANSIENT_LOCAL), it plays PX4's side:
+publishes rt/fmu/out/vehicle_status_v1 and vehicle_control_mode, reads
+rt/fmu/in/offboard_control_mode, vehicle_command and actuator_motors, answers
+DO_SET_MODE(offboard) and ARM with rt/fmu/out/vehicle_command_ack and switches its state.
+
+Run 1 (`--stall-after`): the 200 Hz gate streams, engages, and then its control loop
+stops. Checks: the mode switch comes after >= 1 s of heartbeat as received here (the gate
+counts from the DDS match of PX4's reader); no ActuatorMotors before
+PX4 is in offboard with allocation off; every sample decodes with the expected controls
+(robot r = 0.1 (r+1) on Motor r+1, NaN elsewhere); motors and heartbeat arrive at
+>= 150 Hz; nothing arrives later than 20 ms after the last tick.
+Run 2: the fake PX4 leaves offboard (nav_state 4, allocation on) while the gate flies.
+Checks: the gate reports the stop and nothing arrives later than 100 ms after the change.
+Exit status 0 on success; an AssertionError names what failed.
+"""
+
+import json
+import math
+import os
+import subprocess
+import sys
+import threading
+import time
+from dataclasses import dataclass
+
+NETNS_FLAG = "PX4DDS_INTEROP_NETNS"
+ROBOTS = 4
+RATE_MIN_HZ = 150.0
+STALL_SLACK_S = 0.020
+LEAVE_SLACK_S = 0.100
+
+
+def enter_loopback_netns():
+    if os.environ.get(NETNS_FLAG) == "1":
+        subprocess.run(["ip", "link", "set", "lo", "up"], check=True)
+        subprocess.run(["ip", "link", "set", "lo", "multicast", "on"], check=True)
+        subprocess.run(["ip", "route", "add", "224.0.0.0/4", "dev", "lo"], check=True)
+        links = subprocess.run(["ip", "-o", "link"], capture_output=True, text=True, check=True).stdout
+        names = [line.split(":")[1].strip() for line in links.splitlines()]
+        assert names == ["lo"], f"the namespace must have only loopback, has {names}"
+        return
+    unshare = ["unshare", "-n"] if os.geteuid() == 0 else ["unshare", "-rn"]
+    env = dict(os.environ, **{NETNS_FLAG: "1"})
+    sys.exit(subprocess.run(unshare + [sys.executable] + sys.argv, env=env).returncode)
+
+
+enter_loopback_netns()
+os.environ["CYCLONEDDS_URI"] = (
+    "<CycloneDDS><Domain id='any'><General><Interfaces>"
+    "<NetworkInterface name='lo' multicast='true'/></Interfaces></General>"
+    "<Discovery><ParticipantIndex>auto</ParticipantIndex><Peers><Peer address='127.0.0.1'/></Peers>"
+    "</Discovery></Domain></CycloneDDS>"
+)
+
+from cyclonedds.core import Policy, Qos  # noqa: E402
+from cyclonedds.domain import DomainParticipant  # noqa: E402
+from cyclonedds.idl import IdlStruct  # noqa: E402
+from cyclonedds.idl import types  # noqa: E402
+from cyclonedds.pub import DataWriter  # noqa: E402
+from cyclonedds.sub import DataReader, InvalidSample  # noqa: E402
+from cyclonedds.topic import Topic  # noqa: E402
+
+
+# px4_msgs release/1.16, msg/*.msg, field for field.
+@dataclass
+class ActuatorMotors_(IdlStruct, typename="px4_msgs::msg::dds_::ActuatorMotors_"):
+    timestamp: types.uint64
+    timestamp_sample: types.uint64
+    reversible_flags: types.uint16
+    control: types.array[types.float32, 12]
+
+
+@dataclass
+class OffboardControlMode_(IdlStruct, typename="px4_msgs::msg::dds_::OffboardControlMode_"):
+    timestamp: types.uint64
+    position: bool
+    velocity: bool
+    acceleration: bool
+    attitude: bool
+    body_rate: bool
+    thrust_and_torque: bool
+    direct_actuator: bool
+
+
+@dataclass
+class VehicleCommand_(IdlStruct, typename="px4_msgs::msg::dds_::VehicleCommand_"):
+    timestamp: types.uint64
+    param1: types.float32
+    param2: types.float32
+    param3: types.float32
+    param4: types.float32
+    param5: types.float64
+    param6: types.float64
+    param7: types.float32
+    command: types.uint32
+    target_system: types.uint8
+    target_component: types.uint8
+    source_system: types.uint8
+    source_component: types.uint16
+    confirmation: types.uint8
+    from_external: bool
+
+
+@dataclass
+class VehicleCommandAck_(IdlStruct, typename="px4_msgs::msg::dds_::VehicleCommandAck_"):
+    timestamp: types.uint64
+    command: types.uint32
+    result: types.uint8
+    result_param1: types.uint8
+    result_param2: types.int32
+    target_system: types.uint8
+    target_component: types.uint16
+    from_external: bool
+
+
+@dataclass
+class VehicleStatus_(IdlStruct, typename="px4_msgs::msg::dds_::VehicleStatus_"):
+    timestamp: types.uint64
+    armed_time: types.uint64
+    takeoff_time: types.uint64
+    arming_state: types.uint8
+    latest_arming_reason: types.uint8
+    latest_disarming_reason: types.uint8
+    nav_state_timestamp: types.uint64
+    nav_state_user_intention: types.uint8
+    nav_state: types.uint8
+    executor_in_charge: types.uint8
+    valid_nav_states_mask: types.uint32
+    can_set_nav_states_mask: types.uint32
+    failure_detector_status: types.uint16
+    hil_state: types.uint8
+    vehicle_type: types.uint8
+    failsafe: bool
+    failsafe_and_user_took_over: bool
+    failsafe_defer_state: types.uint8
+    gcs_connection_lost: bool
+    gcs_connection_lost_counter: types.uint8
+    high_latency_data_link_lost: bool
+    is_vtol: bool
+    is_vtol_tailsitter: bool
+    in_transition_mode: bool
+    in_transition_to_fw: bool
+    system_type: types.uint8
+    system_id: types.uint8
+    component_id: types.uint8
+    safety_button_available: bool
+    safety_off: bool
+    power_input_valid: bool
+    usb_connected: bool
+    open_drone_id_system_present: bool
+    open_drone_id_system_healthy: bool
+    parachute_system_present: bool
+    parachute_system_healthy: bool
+    rc_calibration_in_progress: bool
+    calibration_enabled: bool
+    pre_flight_checks_pass: bool
+
+
+@dataclass
+class VehicleControlMode_(IdlStruct, typename="px4_msgs::msg::dds_::VehicleControlMode_"):
+    timestamp: types.uint64
+    flag_armed: bool
+    flag_multicopter_position_control_enabled: bool
+    flag_control_manual_enabled: bool
+    flag_control_auto_enabled: bool
+    flag_control_offboard_enabled: bool
+    flag_control_position_enabled: bool
+    flag_control_velocity_enabled: bool
+    flag_control_altitude_enabled: bool
+    flag_control_climb_rate_enabled: bool
+    flag_control_acceleration_enabled: bool
+    flag_control_attitude_enabled: bool
+    flag_control_rates_enabled: bool
+    flag_control_allocation_enabled: bool
+    flag_control_termination_enabled: bool
+    source_id: types.uint8
+
+
+def status(nav_state, armed):
+    zeros = {f: 0 for f in VehicleStatus_.__annotations__}
+    zeros.update(nav_state=nav_state, nav_state_user_intention=nav_state, arming_state=2 if armed else 1)
+    return VehicleStatus_(**{k: (bool(v) if VehicleStatus_.__annotations__[k] is bool else v) for k, v in zeros.items()})
+
+
+def control_mode(nav_state, armed):
+    fields = {f: False for f in VehicleControlMode_.__annotations__}
+    offboard = nav_state == 14
+    fields.update(timestamp=0, source_id=nav_state, flag_armed=armed, flag_control_offboard_enabled=offboard)
+    # PX4 turns its allocator off in offboard with direct_actuator.
+    fields.update(flag_control_allocation_enabled=not offboard, flag_control_rates_enabled=not offboard)
+    return VehicleControlMode_(**fields)
+
+
+class FakePx4:
+    """PX4's side of the DDS face, with PX4's names and QoS."""
+
+    def __init__(self, leave_after_engage_s=None):
+        dp = DomainParticipant(0)
+        px4_reader = Qos(Policy.Reliability.BestEffort, Policy.Durability.Volatile, Policy.History.KeepLast(64))
+        px4_writer = Qos(
+            Policy.Reliability.BestEffort,
+            Policy.Durability.TransientLocal,
+            Policy.History.KeepLast(1),
+            Policy.DataRepresentation(use_cdrv0_representation=True),
+        )
+        self.motors = DataReader(dp, Topic(dp, "rt/fmu/in/actuator_motors", ActuatorMotors_), qos=px4_reader)
+        self.offboard = DataReader(dp, Topic(dp, "rt/fmu/in/offboard_control_mode", OffboardControlMode_), qos=px4_reader)
+        self.command = DataReader(dp, Topic(dp, "rt/fmu/in/vehicle_command", VehicleCommand_), qos=px4_reader)
+        self.status_w = DataWriter(dp, Topic(dp, "rt/fmu/out/vehicle_status_v1", VehicleStatus_), qos=px4_writer)
+        self.mode_w = DataWriter(dp, Topic(dp, "rt/fmu/out/vehicle_control_mode", VehicleControlMode_), qos=px4_writer)
+        self.ack_w = DataWriter(dp, Topic(dp, "rt/fmu/out/vehicle_command_ack", VehicleCommandAck_), qos=px4_writer)
+        self.nav_state, self.armed = 2, False  # POSCTL, disarmed
+        self.leave_after_engage_s = leave_after_engage_s
+        self.log = {"heartbeat": [], "motors": [], "command": []}
+        self.switched_at = self.armed_at = self.left_at = None
+        self.bad = []
+        self.stop = threading.Event()
+
+    def publish_state(self):
+        self.status_w.write(status(self.nav_state, self.armed))
+        self.mode_w.write(control_mode(self.nav_state, self.armed))
+
+    def ack(self, cmd, result):
+        self.ack_w.write(
+            VehicleCommandAck_(
+                timestamp=0, command=cmd.command, result=result, result_param1=0, result_param2=0,
+                target_system=cmd.source_system, target_component=cmd.source_component, from_external=False,
+            )
+        )
+
+    def run(self):
+        last_state = 0.0
+        while not self.stop.is_set():
+            now = time.time()
+            for s in self.offboard.take(N=256):
+                if isinstance(s, InvalidSample):  # a writer went away
+                    continue
+                if not s.direct_actuator or s.position or s.body_rate:
+                    self.bad.append(f"offboard_control_mode {s}")
+                self.log["heartbeat"].append(now)
+            for m in self.motors.take(N=256):
+                if isinstance(m, InvalidSample):
+                    continue
+                self.log["motors"].append(now)
+                want = [0.1 * (r + 1) for r in range(ROBOTS)]
+                ok = all(abs(a - b) < 1e-6 for a, b in zip(m.control[:ROBOTS], want))
+                ok = ok and all(math.isnan(x) for x in m.control[ROBOTS:]) and len(m.control) == 12
+                if not ok:
+                    self.bad.append(f"actuator_motors control {list(m.control)}")
+                if self.switched_at is None:
+                    self.bad.append(f"actuator_motors at {now:.3f} before the switch to offboard")
+            for c in self.command.take(N=16):
+                if isinstance(c, InvalidSample):
+                    continue
+                self.log["command"].append((now, c.command, c.param1, c.param2, c.from_external))
+                if c.command == 176 and c.param1 == 1 and c.param2 == 6 and c.from_external:
+                    self.nav_state = 14
+                    self.switched_at = self.switched_at or now
+                    self.ack(c, 0)
+                elif c.command == 400 and c.param1 == 1 and self.nav_state == 14:
+                    self.armed = True
+                    self.armed_at = self.armed_at or now
+                    self.ack(c, 0)
+                else:
+                    self.ack(c, 2)
+                self.publish_state()
+            if self.leave_after_engage_s is not None and self.armed_at and self.left_at is None:
+                if now - self.armed_at >= self.leave_after_engage_s:
+                    self.nav_state = 4  # PX4's own failsafe: AUTO_LOITER, allocator on
+                    self.left_at = now
+                    self.publish_state()
+            if now - last_state >= 0.02:  # 50 Hz, like PX4's vehicle_status at speed
+                self.publish_state()
+                last_state = now
+            time.sleep(0.001)
+
+
+def run_gate(binary, extra, fake, seconds):
+    thread = threading.Thread(target=fake.run, daemon=True)
+    thread.start()
+    cmd = [binary, "--release", "1.16", "--robots", str(ROBOTS), "--seconds", str(seconds), "--loopback"] + extra
+    out = subprocess.run(cmd, capture_output=True, text=True, timeout=seconds + 30)
+    time.sleep(0.5)  # anything still in flight arrives in the log
+    fake.stop.set()
+    thread.join()
+    assert out.returncode == 0, f"{cmd} failed ({out.returncode}): {out.stderr}"
+    events = [json.loads(line) for line in out.stdout.splitlines() if line.startswith("{")]
+    return {e["event"]: e for e in events}
+
+
+def rate(times, t0, t1):
+    n = sum(1 for t in times if t0 <= t < t1)
+    return n / (t1 - t0)
+
+
+def check_stall(binary):
+    fake = FakePx4()
+    ev = run_gate(binary, ["--stall-after", "4"], fake, seconds=5.5)
+    assert not fake.bad, fake.bad[:5]
+    assert "engaged" in ev, f"the gate never engaged: {ev}, commands {fake.log['command']}"
+    hb, motors = fake.log["heartbeat"], fake.log["motors"]
+    first_cmd = fake.log["command"][0][0]
+    before = sum(1 for t in hb if t <= first_cmd)
+    print(f"cyclonedds: mode switch {first_cmd - hb[0]:.3f} s and {before} heartbeats after the first heartbeat")
+    # The gate counts 1 s from the match; at 200 Hz that is 200 heartbeats (190: jitter).
+    assert first_cmd - hb[0] >= 0.95, f"mode switch {first_cmd - hb[0]:.3f} s after the first heartbeat"
+    assert before >= 190, f"mode switch after only {before} heartbeats (1 s at 200 Hz is 200)"
+    assert motors and motors[0] >= fake.switched_at, "motors before the switch"
+    last_tick = ev["stall"]["last_tick_unix_s"]
+    t0, t1 = ev["engaged"]["unix_s"] + 0.2, last_tick - 0.05
+    motors_hz, hb_hz = rate(motors, t0, t1), rate(hb, t0, t1)
+    print(f"cyclonedds: actuator_motors {motors_hz:.1f} Hz, offboard_control_mode {hb_hz:.1f} Hz over {t1 - t0:.2f} s")
+    assert motors_hz >= RATE_MIN_HZ, f"actuator_motors at {motors_hz:.1f} Hz"
+    assert hb_hz >= RATE_MIN_HZ, f"offboard_control_mode at {hb_hz:.1f} Hz"
+    late = max(hb[-1], motors[-1]) - last_tick
+    print(f"cyclonedds: last sample {1000 * late:.1f} ms after the last tick; "
+          f"received {len(motors)} of {ev['summary']['motors']} motor samples, "
+          f"{len(hb)} of {ev['summary']['heartbeats']} heartbeats")
+    assert late <= STALL_SLACK_S, f"samples {1000 * late:.1f} ms after the control loop stopped"
+
+
+def check_leave(binary):
+    fake = FakePx4(leave_after_engage_s=1.0)
+    ev = run_gate(binary, [], fake, seconds=4.0)
+    assert not fake.bad, fake.bad[:5]
+    assert "engaged" in ev and fake.left_at, f"no engagement or no leave: {ev}"
+    assert "stopped" in ev and "left direct motor control" in ev["stopped"]["reason"], ev
+    late = max(fake.log["heartbeat"][-1], fake.log["motors"][-1]) - fake.left_at
+    print(f"cyclonedds: gate stopped {1000 * late:.1f} ms after PX4 left offboard ({ev['stopped']['reason']})")
+    assert late <= LEAVE_SLACK_S, f"samples {1000 * late:.1f} ms after PX4 left offboard"
+
+
+def main():
+    binary = sys.argv[1]
+    check_stall(binary)
+    check_leave(binary)
+    print("cyclonedds interop: ok")
+
+
+if __name__ == "__main__":
+    main()

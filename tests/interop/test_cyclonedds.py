@@ -18,8 +18,12 @@ counts from the DDS match of PX4's reader); no ActuatorMotors before
 PX4 is in offboard with allocation off; every sample decodes with the expected controls
 (robot r = 0.1 (r+1) on Motor r+1, NaN elsewhere); motors and heartbeat arrive at
 >= 150 Hz; nothing arrives later than 20 ms after the last tick.
+It also asks for the message formats first (message_format_request/response; the fake
+answers with PX4's hash of the field lines below): all must agree.
 Run 2: the fake PX4 leaves offboard (nav_state 4, allocation on) while the gate flies.
 Checks: the gate reports the stop and nothing arrives later than 100 ms after the change.
+Run 3: the fake answers a wrong hash for VehicleControlMode: the example must refuse
+with an error naming the message, the release, both hashes, before any heartbeat.
 Exit status 0 on success; an AssertionError names what failed.
 """
 
@@ -31,6 +35,7 @@ import sys
 import threading
 import time
 from dataclasses import dataclass
+from types import new_class
 
 NETNS_FLAG = "PX4DDS_INTEROP_NETNS"
 ROBOTS = 4
@@ -70,119 +75,154 @@ from cyclonedds.sub import DataReader, InvalidSample  # noqa: E402
 from cyclonedds.topic import Topic  # noqa: E402
 
 
-# px4_msgs release/1.16, msg/*.msg, field for field.
-@dataclass
-class ActuatorMotors_(IdlStruct, typename="px4_msgs::msg::dds_::ActuatorMotors_"):
-    timestamp: types.uint64
-    timestamp_sample: types.uint64
-    reversible_flags: types.uint16
-    control: types.array[types.float32, 12]
+# The fields of px4_msgs release/1.16 msg/*.msg, in file order: the CycloneDDS types are
+# built from these lines, and the fake PX4 hashes them for message_format_response the
+# way PX4's generator does (32-bit FNV-1a over "<type> <name>\n" per field).
+MSG_1_16 = {
+    "ActuatorMotors": """
+        uint64 timestamp
+        uint64 timestamp_sample
+        uint16 reversible_flags
+        float32[12] control""",
+    "OffboardControlMode": """
+        uint64 timestamp
+        bool position
+        bool velocity
+        bool acceleration
+        bool attitude
+        bool body_rate
+        bool thrust_and_torque
+        bool direct_actuator""",
+    "VehicleCommand": """
+        uint64 timestamp
+        float32 param1
+        float32 param2
+        float32 param3
+        float32 param4
+        float64 param5
+        float64 param6
+        float32 param7
+        uint32 command
+        uint8 target_system
+        uint8 target_component
+        uint8 source_system
+        uint16 source_component
+        uint8 confirmation
+        bool from_external""",
+    "VehicleCommandAck": """
+        uint64 timestamp
+        uint32 command
+        uint8 result
+        uint8 result_param1
+        int32 result_param2
+        uint8 target_system
+        uint16 target_component
+        bool from_external""",
+    "VehicleStatus": """
+        uint64 timestamp
+        uint64 armed_time
+        uint64 takeoff_time
+        uint8 arming_state
+        uint8 latest_arming_reason
+        uint8 latest_disarming_reason
+        uint64 nav_state_timestamp
+        uint8 nav_state_user_intention
+        uint8 nav_state
+        uint8 executor_in_charge
+        uint32 valid_nav_states_mask
+        uint32 can_set_nav_states_mask
+        uint16 failure_detector_status
+        uint8 hil_state
+        uint8 vehicle_type
+        bool failsafe
+        bool failsafe_and_user_took_over
+        uint8 failsafe_defer_state
+        bool gcs_connection_lost
+        uint8 gcs_connection_lost_counter
+        bool high_latency_data_link_lost
+        bool is_vtol
+        bool is_vtol_tailsitter
+        bool in_transition_mode
+        bool in_transition_to_fw
+        uint8 system_type
+        uint8 system_id
+        uint8 component_id
+        bool safety_button_available
+        bool safety_off
+        bool power_input_valid
+        bool usb_connected
+        bool open_drone_id_system_present
+        bool open_drone_id_system_healthy
+        bool parachute_system_present
+        bool parachute_system_healthy
+        bool rc_calibration_in_progress
+        bool calibration_enabled
+        bool pre_flight_checks_pass""",
+    "VehicleControlMode": """
+        uint64 timestamp
+        bool flag_armed
+        bool flag_multicopter_position_control_enabled
+        bool flag_control_manual_enabled
+        bool flag_control_auto_enabled
+        bool flag_control_offboard_enabled
+        bool flag_control_position_enabled
+        bool flag_control_velocity_enabled
+        bool flag_control_altitude_enabled
+        bool flag_control_climb_rate_enabled
+        bool flag_control_acceleration_enabled
+        bool flag_control_attitude_enabled
+        bool flag_control_rates_enabled
+        bool flag_control_allocation_enabled
+        bool flag_control_termination_enabled
+        uint8 source_id""",
+    "MessageFormatRequest": """
+        uint64 timestamp
+        uint16 protocol_version
+        char[50] topic_name""",
+    "MessageFormatResponse": """
+        uint64 timestamp
+        uint16 protocol_version
+        char[50] topic_name
+        bool success
+        uint32 message_hash""",
+}
+IDL = {"bool": bool, "char": types.uint8, "uint8": types.uint8, "uint16": types.uint16, "uint32": types.uint32,
+       "int32": types.int32, "uint64": types.uint64, "float32": types.float32, "float64": types.float64}
 
 
-@dataclass
-class OffboardControlMode_(IdlStruct, typename="px4_msgs::msg::dds_::OffboardControlMode_"):
-    timestamp: types.uint64
-    position: bool
-    velocity: bool
-    acceleration: bool
-    attitude: bool
-    body_rate: bool
-    thrust_and_torque: bool
-    direct_actuator: bool
+def field_lines(name):
+    return [line.split() for line in MSG_1_16[name].strip().splitlines()]
 
 
-@dataclass
-class VehicleCommand_(IdlStruct, typename="px4_msgs::msg::dds_::VehicleCommand_"):
-    timestamp: types.uint64
-    param1: types.float32
-    param2: types.float32
-    param3: types.float32
-    param4: types.float32
-    param5: types.float64
-    param6: types.float64
-    param7: types.float32
-    command: types.uint32
-    target_system: types.uint8
-    target_component: types.uint8
-    source_system: types.uint8
-    source_component: types.uint16
-    confirmation: types.uint8
-    from_external: bool
+def fnv1a32(text):
+    h = 0x811C9DC5
+    for b in text.encode():
+        h = ((h ^ b) * 0x01000193) & 0xFFFFFFFF
+    return h
 
 
-@dataclass
-class VehicleCommandAck_(IdlStruct, typename="px4_msgs::msg::dds_::VehicleCommandAck_"):
-    timestamp: types.uint64
-    command: types.uint32
-    result: types.uint8
-    result_param1: types.uint8
-    result_param2: types.int32
-    target_system: types.uint8
-    target_component: types.uint16
-    from_external: bool
+def px4_hash(name):
+    return fnv1a32("".join(f"{t} {f}\n" for t, f in field_lines(name)))
 
 
-@dataclass
-class VehicleStatus_(IdlStruct, typename="px4_msgs::msg::dds_::VehicleStatus_"):
-    timestamp: types.uint64
-    armed_time: types.uint64
-    takeoff_time: types.uint64
-    arming_state: types.uint8
-    latest_arming_reason: types.uint8
-    latest_disarming_reason: types.uint8
-    nav_state_timestamp: types.uint64
-    nav_state_user_intention: types.uint8
-    nav_state: types.uint8
-    executor_in_charge: types.uint8
-    valid_nav_states_mask: types.uint32
-    can_set_nav_states_mask: types.uint32
-    failure_detector_status: types.uint16
-    hil_state: types.uint8
-    vehicle_type: types.uint8
-    failsafe: bool
-    failsafe_and_user_took_over: bool
-    failsafe_defer_state: types.uint8
-    gcs_connection_lost: bool
-    gcs_connection_lost_counter: types.uint8
-    high_latency_data_link_lost: bool
-    is_vtol: bool
-    is_vtol_tailsitter: bool
-    in_transition_mode: bool
-    in_transition_to_fw: bool
-    system_type: types.uint8
-    system_id: types.uint8
-    component_id: types.uint8
-    safety_button_available: bool
-    safety_off: bool
-    power_input_valid: bool
-    usb_connected: bool
-    open_drone_id_system_present: bool
-    open_drone_id_system_healthy: bool
-    parachute_system_present: bool
-    parachute_system_healthy: bool
-    rc_calibration_in_progress: bool
-    calibration_enabled: bool
-    pre_flight_checks_pass: bool
+def idl_class(name):
+    fields = {}
+    for t, f in field_lines(name):
+        if "[" in t:
+            base, n = t[:-1].split("[")
+            fields[f] = types.array[IDL[base], int(n)]
+        else:
+            fields[f] = IDL[t]
+    cls = new_class(f"{name}_", (IdlStruct,), {"typename": f"px4_msgs::msg::dds_::{name}_"},
+                    lambda ns: ns.update(__annotations__=fields))
+    return dataclass(cls)
 
 
-@dataclass
-class VehicleControlMode_(IdlStruct, typename="px4_msgs::msg::dds_::VehicleControlMode_"):
-    timestamp: types.uint64
-    flag_armed: bool
-    flag_multicopter_position_control_enabled: bool
-    flag_control_manual_enabled: bool
-    flag_control_auto_enabled: bool
-    flag_control_offboard_enabled: bool
-    flag_control_position_enabled: bool
-    flag_control_velocity_enabled: bool
-    flag_control_altitude_enabled: bool
-    flag_control_climb_rate_enabled: bool
-    flag_control_acceleration_enabled: bool
-    flag_control_attitude_enabled: bool
-    flag_control_rates_enabled: bool
-    flag_control_allocation_enabled: bool
-    flag_control_termination_enabled: bool
-    source_id: types.uint8
+ActuatorMotors_, OffboardControlMode_, VehicleCommand_, VehicleCommandAck_, VehicleStatus_, VehicleControlMode_, \
+    MessageFormatRequest_, MessageFormatResponse_ = (idl_class(n) for n in MSG_1_16)
+UORB = {"actuator_motors": "ActuatorMotors", "offboard_control_mode": "OffboardControlMode",
+        "vehicle_command": "VehicleCommand", "vehicle_command_ack": "VehicleCommandAck",
+        "vehicle_status": "VehicleStatus", "vehicle_control_mode": "VehicleControlMode"}
 
 
 def status(nav_state, armed):
@@ -203,7 +243,7 @@ def control_mode(nav_state, armed):
 class FakePx4:
     """PX4's side of the DDS face, with PX4's names and QoS."""
 
-    def __init__(self, leave_after_engage_s=None):
+    def __init__(self, leave_after_engage_s=None, wrong_hash_for=None):
         dp = DomainParticipant(0)
         px4_reader = Qos(Policy.Reliability.BestEffort, Policy.Durability.Volatile, Policy.History.KeepLast(64))
         px4_writer = Qos(
@@ -218,6 +258,14 @@ class FakePx4:
         self.status_w = DataWriter(dp, Topic(dp, "rt/fmu/out/vehicle_status_v1", VehicleStatus_), qos=px4_writer)
         self.mode_w = DataWriter(dp, Topic(dp, "rt/fmu/out/vehicle_control_mode", VehicleControlMode_), qos=px4_writer)
         self.ack_w = DataWriter(dp, Topic(dp, "rt/fmu/out/vehicle_command_ack", VehicleCommandAck_), qos=px4_writer)
+        self.format_r = DataReader(
+            dp, Topic(dp, "rt/fmu/in/message_format_request", MessageFormatRequest_), qos=px4_reader
+        )
+        self.format_w = DataWriter(
+            dp, Topic(dp, "rt/fmu/out/message_format_response", MessageFormatResponse_), qos=px4_writer
+        )
+        self.format_requests = []
+        self.wrong_hash_for = wrong_hash_for
         self.nav_state, self.armed = 2, False  # POSCTL, disarmed
         self.leave_after_engage_s = leave_after_engage_s
         self.log = {"heartbeat": [], "motors": [], "command": []}
@@ -236,6 +284,19 @@ class FakePx4:
                 target_system=cmd.source_system, target_component=cmd.source_component, from_external=False,
             )
         )
+
+    def answer_format(self, q):
+        """Like PX4's uxrce_dds_client: look up the name after the last '/'."""
+        name = bytes(q.topic_name).split(b"\0")[0].decode()
+        self.format_requests.append(name)
+        msg = UORB.get(name.rsplit("/", 1)[-1])
+        h = px4_hash(msg) if msg else 0
+        if msg == self.wrong_hash_for:
+            h ^= 1
+        self.format_w.write(MessageFormatResponse_(
+            timestamp=0, protocol_version=q.protocol_version, topic_name=list(q.topic_name),
+            success=msg is not None, message_hash=h,
+        ))
 
     def run(self):
         last_state = 0.0
@@ -258,6 +319,10 @@ class FakePx4:
                     self.bad.append(f"actuator_motors control {list(m.control)}")
                 if self.switched_at is None:
                     self.bad.append(f"actuator_motors at {now:.3f} before the switch to offboard")
+            for q in self.format_r.take(N=16):
+                if isinstance(q, InvalidSample):
+                    continue
+                self.answer_format(q)
             for c in self.command.take(N=16):
                 if isinstance(c, InvalidSample):
                     continue
@@ -284,7 +349,7 @@ class FakePx4:
             time.sleep(0.001)
 
 
-def run_gate(binary, extra, fake, seconds):
+def run_gate(binary, extra, fake, seconds, expect_status=0):
     thread = threading.Thread(target=fake.run, daemon=True)
     thread.start()
     cmd = [binary, "--release", "1.16", "--robots", str(ROBOTS), "--seconds", str(seconds), "--loopback"] + extra
@@ -292,9 +357,9 @@ def run_gate(binary, extra, fake, seconds):
     time.sleep(0.5)  # anything still in flight arrives in the log
     fake.stop.set()
     thread.join()
-    assert out.returncode == 0, f"{cmd} failed ({out.returncode}): {out.stderr}"
+    assert out.returncode == expect_status, f"{cmd}: status {out.returncode}: {out.stdout} {out.stderr}"
     events = [json.loads(line) for line in out.stdout.splitlines() if line.startswith("{")]
-    return {e["event"]: e for e in events}
+    return {e["event"]: e for e in events}, [e for e in events if e["event"] == "format"]
 
 
 def rate(times, t0, t1):
@@ -304,8 +369,12 @@ def rate(times, t0, t1):
 
 def check_stall(binary):
     fake = FakePx4()
-    ev = run_gate(binary, ["--stall-after", "4"], fake, seconds=5.5)
+    ev, formats = run_gate(binary, ["--stall-after", "4", "--check-formats"], fake, seconds=5.5)
     assert not fake.bad, fake.bad[:5]
+    checked = sorted(f["message"] for f in formats)
+    assert checked == sorted(UORB.values()), f"format checked for {checked}"
+    assert all(f["hash"] == px4_hash(f["message"]) for f in formats), formats
+    print(f"cyclonedds: message formats agree for {', '.join(checked)}")
     assert "engaged" in ev, f"the gate never engaged: {ev}, commands {fake.log['command']}"
     hb, motors = fake.log["heartbeat"], fake.log["motors"]
     first_cmd = fake.log["command"][0][0]
@@ -330,7 +399,7 @@ def check_stall(binary):
 
 def check_leave(binary):
     fake = FakePx4(leave_after_engage_s=1.0)
-    ev = run_gate(binary, [], fake, seconds=4.0)
+    ev, _ = run_gate(binary, [], fake, seconds=4.0)
     assert not fake.bad, fake.bad[:5]
     assert "engaged" in ev and fake.left_at, f"no engagement or no leave: {ev}"
     assert "stopped" in ev and "left direct motor control" in ev["stopped"]["reason"], ev
@@ -339,10 +408,22 @@ def check_leave(binary):
     assert late <= LEAVE_SLACK_S, f"samples {1000 * late:.1f} ms after PX4 left offboard"
 
 
+def check_format_mismatch(binary):
+    fake = FakePx4(wrong_hash_for="VehicleControlMode")
+    ev, _ = run_gate(binary, ["--check-formats"], fake, seconds=8.0, expect_status=3)
+    err = ev["format_error"]["error"]
+    print(f"cyclonedds: a wrong hash is refused: {err}")
+    want = px4_hash("VehicleControlMode")
+    for part in ["VehicleControlMode", "1.16", f"{want:#010x}", f"{want ^ 1:#010x}"]:
+        assert part in err, f"`{part}` missing in: {err}"
+    assert not fake.log["heartbeat"] and not fake.log["motors"], "published before the format check passed"
+
+
 def main():
     binary = sys.argv[1]
     check_stall(binary)
     check_leave(binary)
+    check_format_mismatch(binary)
     print("cyclonedds interop: ok")
 
 

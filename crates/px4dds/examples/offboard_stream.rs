@@ -3,9 +3,11 @@
 //!
 //! ```text
 //! offboard_stream --release 1.16 [--domain 0] [--namespace NS] [--robots 4]
-//!                 [--seconds 4] [--stall-after 3] [--loopback]
+//!                 [--seconds 4] [--stall-after 3] [--check-formats] [--loopback]
 //! ```
 //!
+//! With `--check-formats` it first asks PX4 for the format hash of each message the gate
+//! uses and exits with status 3 and the error on a mismatch, before any heartbeat.
 //! Robot r commands `0.1 * (r + 1)` on `Motor r+1`. After `--stall-after` seconds the
 //! control loop stops ticking (the process stays up), as if the daemon's loop hung.
 //! Prints one JSON line per event on stdout: `engaged`, `stopped`, `stall` (with the
@@ -14,10 +16,11 @@
 use std::net::{IpAddr, Ipv4Addr};
 use std::time::{Duration, Instant, SystemTime, UNIX_EPOCH};
 
-use px4dds::Release;
 use px4dds::motors::MotorMap;
 use px4dds::offboard::{GateConfig, Input, OffboardGate, Output};
+use px4dds::topics::Px4Topic;
 use px4dds::transport::{DdsConfig, Px4Dds};
+use px4dds::{Release, format_check};
 
 const TICK: Duration = Duration::from_millis(5);
 
@@ -28,6 +31,7 @@ struct Args {
     robots: usize,
     seconds: f64,
     stall_after: Option<f64>,
+    check_formats: bool,
     loopback: bool,
 }
 
@@ -39,6 +43,7 @@ fn parse_args() -> Result<Args, String> {
         robots: 4,
         seconds: 4.0,
         stall_after: None,
+        check_formats: false,
         loopback: false,
     };
     let mut it = std::env::args().skip(1);
@@ -58,6 +63,7 @@ fn parse_args() -> Result<Args, String> {
                 )
             }
             "--loopback" => a.loopback = true,
+            "--check-formats" => a.check_formats = true,
             other => return Err(format!("unknown argument `{other}`")),
         }
     }
@@ -90,6 +96,15 @@ fn run(args: &Args) -> Result<(), Box<dyn std::error::Error>> {
         config.only_networks = vec![IpAddr::V4(Ipv4Addr::LOCALHOST)];
     }
     let mut dds = Px4Dds::new(&config)?;
+    if args.check_formats {
+        if let Err(e) = check_formats(&mut dds) {
+            println!(
+                "{{\"event\":\"format_error\",\"error\":{:?}}}",
+                e.to_string()
+            );
+            std::process::exit(3);
+        }
+    }
     let map = MotorMap::identity(args.robots)?;
     let commands: Vec<f32> = (0..args.robots).map(|r| 0.1 * (r as f32 + 1.0)).collect();
     let mut gate = OffboardGate::new(GateConfig::default(), map);
@@ -148,6 +163,42 @@ fn run(args: &Args) -> Result<(), Box<dyn std::error::Error>> {
     println!(
         "{{\"event\":\"summary\",\"ticks\":{ticks},\"heartbeats\":{heartbeats},\"motors\":{motors}}}"
     );
+    Ok(())
+}
+
+/// Asks for each message's format hash (again every 200 ms while discovery matches
+/// the endpoints) and checks every answer; gives up after 5 s.
+fn check_formats(dds: &mut Px4Dds) -> Result<(), Box<dyn std::error::Error>> {
+    let mut pending: Vec<Px4Topic> = vec![
+        Px4Topic::ActuatorMotors,
+        Px4Topic::OffboardControlMode,
+        Px4Topic::VehicleCommand,
+        Px4Topic::VehicleStatus,
+        Px4Topic::VehicleControlMode,
+        Px4Topic::VehicleCommandAck,
+    ];
+    let start = Instant::now();
+    while !pending.is_empty() {
+        if start.elapsed() > Duration::from_secs(5) {
+            return Err(format!("no message_format_response for {pending:?} within 5 s").into());
+        }
+        let names: Vec<(Px4Topic, String)> = pending
+            .iter()
+            .map(|&t| dds.request_format(t).map(|n| (t, n)))
+            .collect::<Result<_, _>>()?;
+        std::thread::sleep(Duration::from_millis(200));
+        for response in dds.format_responses()? {
+            if let Some((topic, name)) = names.iter().find(|(_, n)| *n == response.topic_name) {
+                format_check::check_response(dds.release(), topic.message(), name, &response)?;
+                println!(
+                    "{{\"event\":\"format\",\"message\":\"{}\",\"hash\":{}}}",
+                    topic.message(),
+                    response.message_hash
+                );
+                pending.retain(|t| t != topic);
+            }
+        }
+    }
     Ok(())
 }
 

@@ -268,6 +268,26 @@ impl Px4Dds {
         Ok(())
     }
 
+    /// Asks PX4 for the format hash of `topic`'s message (message_format_request).
+    /// Returns the topic name sent, which PX4 echoes in its response; check the response
+    /// with [`crate::format_check::check_response`].
+    pub fn request_format(&self, topic: Px4Topic) -> Result<String, TransportError> {
+        let name = crate::format_check::request_topic_name(topic.uorb_name(), topic.direction());
+        let sample = wire::message_format_request(self.release, &name)?;
+        self.publish(Px4Topic::MessageFormatRequest, &sample)?;
+        Ok(name)
+    }
+
+    /// The message_format_response samples that have arrived, decoded.
+    pub fn format_responses(&mut self) -> Result<Vec<wire::FormatResponse>, TransportError> {
+        let release = self.release;
+        let samples = self.take(Px4Topic::MessageFormatResponse)?;
+        Ok(samples
+            .iter()
+            .map(|s| wire::decode_message_format_response(release, s))
+            .collect::<Result<_, _>>()?)
+    }
+
     /// Every sample that has arrived on `topic` since the last call, header included.
     pub fn take(&mut self, topic: Px4Topic) -> Result<Vec<Vec<u8>>, TransportError> {
         let name = self.topic_name(topic);

@@ -133,12 +133,17 @@ impl std::fmt::Display for Px4Topic {
     }
 }
 
-/// PX4's reader QoS, which every endpoint here uses (see the module doc).
-pub fn px4_qos() -> QosPolicies {
+/// Samples a reader keeps between two polls: enough that an ack is not pushed out by
+/// others within one tick.
+pub const READER_DEPTH: i32 = 16;
+
+/// PX4's reader QoS (BEST_EFFORT, VOLATILE, KEEP_LAST `depth`), which every endpoint
+/// here uses (see the module doc).
+pub fn px4_qos(depth: i32) -> QosPolicies {
     QosPolicyBuilder::new()
         .reliability(Reliability::BestEffort)
         .durability(Durability::Volatile)
-        .history(History::KeepLast { depth: 1 })
+        .history(History::KeepLast { depth })
         .build()
 }
 
@@ -168,7 +173,8 @@ impl Px4Dds {
             builder = builder.with_only_networks(config.only_networks.iter().copied());
         }
         let participant = builder.build().map_err(create("participant"))?;
-        let qos = px4_qos();
+        let qos = px4_qos(1);
+        let reader_qos = px4_qos(READER_DEPTH);
         let publisher = participant
             .create_publisher(&qos)
             .map_err(create("publisher"))?;
@@ -202,7 +208,7 @@ impl Px4Dds {
                 });
             }
             let r = subscriber
-                .create_datareader_no_key::<Payload, RawCdr>(&topic(t)?, None)
+                .create_datareader_no_key::<Payload, RawCdr>(&topic(t)?, Some(reader_qos.clone()))
                 .map_err(create(&format!("reader {t}")))?;
             readers.push((t, r));
         }

@@ -411,7 +411,6 @@ mod tests {
     /// A gate on a fake clock, driven in milliseconds.
     struct Bench {
         gate: OffboardGate,
-        now_ms: u64,
     }
 
     impl Bench {
@@ -420,10 +419,9 @@ mod tests {
             let mut gate =
                 OffboardGate::new(GateConfig::default(), MotorMap::new(&[2, 1]).unwrap());
             assert!(gate.handle(Input::HeartbeatMatched(true), 0).is_empty());
-            Self { gate, now_ms: 0 }
+            Self { gate }
         }
         fn at(&mut self, ms: u64, input: Input<'_>) -> Vec<Output> {
-            self.now_ms = ms;
             self.gate.handle(input, ms * MS)
         }
         fn tick(&mut self, ms: u64) -> Vec<Output> {

@@ -111,6 +111,13 @@ impl Px4Topic {
     }
 }
 
+/// The uORB name, e.g. `vehicle_status`.
+impl std::fmt::Display for Px4Topic {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(self.uorb_name())
+    }
+}
+
 /// `rt/[<ns>/]fmu/<dir>/<name>[_v<version>]`, the suffix only when `release` versions
 /// topics and `version` is not 0.
 pub fn topic_name(

@@ -127,12 +127,6 @@ pub enum TransportError {
     Wire(#[from] WireError),
 }
 
-impl std::fmt::Display for Px4Topic {
-    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        f.write_str(self.uorb_name())
-    }
-}
-
 /// Samples a reader keeps between two polls: enough that an ack is not pushed out by
 /// others within one tick.
 pub const READER_DEPTH: i32 = 16;

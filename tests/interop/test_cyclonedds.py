@@ -1,14 +1,14 @@
 #!/usr/bin/env python3
-"""Interop with a third-party DDS stack: CycloneDDS (PyPI) as a fake PX4 v1.16.
+"""Interop with a third-party DDS stack: CycloneDDS (PyPI) as a fake PX4 v1.16 and v1.18.
 
 Usage: python3 tests/interop/test_cyclonedds.py path/to/offboard_stream
 
 The script re-runs itself in a network namespace that has only loopback (`unshare -n`,
 or `unshare -rn` without root), with lo up and multicast on, so DDS discovery never
-leaves the machine. There, with CycloneDDS and the px4_msgs v1.16 types written below
+leaves the machine. There, with CycloneDDS and the px4_msgs types written below
 (PX4's type names `px4_msgs::msg::dds_::<Type>_`, PX4's QoS: its readers BEST_EFFORT +
 VOLATILE, its writers BEST_EFFORT + TRANSIENT_LOCAL), it plays PX4's side:
-publishes rt/fmu/out/vehicle_status_v1 and vehicle_control_mode, reads
+publishes rt/fmu/out/vehicle_status_v<N> and vehicle_control_mode, reads
 rt/fmu/in/offboard_control_mode, vehicle_command and actuator_motors, answers
 DO_SET_MODE(offboard) and ARM with rt/fmu/out/vehicle_command_ack and switches its state.
 
@@ -20,7 +20,8 @@ PX4 is in offboard with allocation off; every sample decodes with the expected c
 >= 150 Hz; nothing arrives later than 20 ms after the last tick.
 It also asks for the message formats first (message_format_request/response; the fake
 answers with PX4's hash of the field lines below): all must agree.
-Run 2: the fake PX4 leaves offboard (nav_state 4, allocation on) while the gate flies.
+Run 2, for v1.16 and again for v1.18 (other VehicleStatus and VehicleControlMode
+layouts, vehicle_status_v4, vehicle_command_ack_v1): the fake PX4 leaves offboard (nav_state 4, allocation on) while the gate flies.
 Checks: the gate reports the stop and nothing arrives later than 100 ms after the change.
 Run 3: the fake answers a wrong hash for VehicleControlMode: the example must refuse
 with an error naming the message, the release, both hashes, before any heartbeat.
@@ -186,12 +187,76 @@ MSG_1_16 = {
         bool success
         uint32 message_hash""",
 }
+# release/1.18 changed VehicleStatus (nav_state_display, accepts_offboard_setpoints, no
+# failure_detector_status) and VehicleControlMode (no acceleration, termination, source_id).
+MSG_1_18 = dict(MSG_1_16, **{
+    "VehicleStatus": """
+        uint64 timestamp
+        uint64 armed_time
+        uint64 takeoff_time
+        uint8 arming_state
+        uint8 latest_arming_reason
+        uint8 latest_disarming_reason
+        uint64 nav_state_timestamp
+        uint8 nav_state_user_intention
+        uint8 nav_state
+        uint8 executor_in_charge
+        uint8 nav_state_display
+        bool accepts_offboard_setpoints
+        uint32 valid_nav_states_mask
+        uint32 can_set_nav_states_mask
+        uint8 hil_state
+        uint8 vehicle_type
+        bool failsafe
+        bool failsafe_and_user_took_over
+        uint8 failsafe_defer_state
+        bool gcs_connection_lost
+        uint8 gcs_connection_lost_counter
+        bool high_latency_data_link_lost
+        bool is_vtol
+        bool is_vtol_tailsitter
+        bool in_transition_mode
+        bool in_transition_to_fw
+        uint8 system_type
+        uint8 system_id
+        uint8 component_id
+        bool safety_button_available
+        bool safety_off
+        bool power_input_valid
+        bool usb_connected
+        bool open_drone_id_system_present
+        bool open_drone_id_system_healthy
+        bool parachute_system_present
+        bool parachute_system_healthy
+        bool traffic_avoidance_system_present
+        bool rc_calibration_in_progress
+        bool calibration_enabled
+        bool pre_flight_checks_pass""",
+    "VehicleControlMode": """
+        uint64 timestamp
+        bool flag_armed
+        bool flag_multicopter_position_control_enabled
+        bool flag_control_manual_enabled
+        bool flag_control_auto_enabled
+        bool flag_control_offboard_enabled
+        bool flag_control_position_enabled
+        bool flag_control_velocity_enabled
+        bool flag_control_altitude_enabled
+        bool flag_control_climb_rate_enabled
+        bool flag_control_attitude_enabled
+        bool flag_control_rates_enabled
+        bool flag_control_allocation_enabled""",
+})
+# VehicleCommandAck kept its fields in 1.18 but went to MESSAGE_VERSION 1.
+MSGS = {"1.16": MSG_1_16, "1.18": MSG_1_18}
+# Topics whose MESSAGE_VERSION is not 0 carry a `_v<N>` suffix from 1.16 on.
+VERSIONED = {"1.16": {"vehicle_status": 1}, "1.18": {"vehicle_status": 4, "vehicle_command_ack": 1}}
 IDL = {"bool": bool, "char": types.uint8, "uint8": types.uint8, "uint16": types.uint16, "uint32": types.uint32,
        "int32": types.int32, "uint64": types.uint64, "float32": types.float32, "float64": types.float64}
 
 
-def field_lines(name):
-    return [line.split() for line in MSG_1_16[name].strip().splitlines()]
+def field_lines(name, release="1.16"):
+    return [line.split() for line in MSGS[release][name].strip().splitlines()]
 
 
 def fnv1a32(text):
@@ -201,13 +266,13 @@ def fnv1a32(text):
     return h
 
 
-def px4_hash(name):
-    return fnv1a32("".join(f"{t} {f}\n" for t, f in field_lines(name)))
+def px4_hash(name, release="1.16"):
+    return fnv1a32("".join(f"{t} {f}\n" for t, f in field_lines(name, release)))
 
 
-def idl_class(name):
+def idl_class(name, release):
     fields = {}
-    for t, f in field_lines(name):
+    for t, f in field_lines(name, release):
         if "[" in t:
             base, n = t[:-1].split("[")
             fields[f] = types.array[IDL[base], int(n)]
@@ -218,32 +283,42 @@ def idl_class(name):
     return dataclass(cls)
 
 
-ActuatorMotors_, OffboardControlMode_, VehicleCommand_, VehicleCommandAck_, VehicleStatus_, VehicleControlMode_, \
-    MessageFormatRequest_, MessageFormatResponse_ = (idl_class(n) for n in MSG_1_16)
+# The CycloneDDS classes per release (only the layouts that differ are distinct).
+CLASSES = {r: {n: idl_class(n, r) for n in MSGS[r]} for r in MSGS}
 UORB = {"actuator_motors": "ActuatorMotors", "offboard_control_mode": "OffboardControlMode",
         "vehicle_command": "VehicleCommand", "vehicle_command_ack": "VehicleCommandAck",
         "vehicle_status": "VehicleStatus", "vehicle_control_mode": "VehicleControlMode"}
 
 
-def status(nav_state, armed):
-    zeros = {f: 0 for f in VehicleStatus_.__annotations__}
-    zeros.update(nav_state=nav_state, nav_state_user_intention=nav_state, arming_state=2 if armed else 1)
-    return VehicleStatus_(**{k: (bool(v) if VehicleStatus_.__annotations__[k] is bool else v) for k, v in zeros.items()})
+def out_topic(name, release):
+    version = VERSIONED[release].get(name, 0)
+    return f"rt/fmu/out/{name}" + (f"_v{version}" if version else "")
 
 
-def control_mode(nav_state, armed):
-    fields = {f: False for f in VehicleControlMode_.__annotations__}
+def status(cls, nav_state, armed):
+    ann = cls.__annotations__
+    fields = {f: (False if ann[f] is bool else 0) for f in ann}
+    fields.update(nav_state=nav_state, nav_state_user_intention=nav_state, arming_state=2 if armed else 1)
+    return cls(**fields)
+
+
+def control_mode(cls, nav_state, armed):
+    ann = cls.__annotations__
+    fields = {f: (False if ann[f] is bool else 0) for f in ann}
     offboard = nav_state == 14
-    fields.update(timestamp=0, source_id=nav_state, flag_armed=armed, flag_control_offboard_enabled=offboard)
+    fields.update(flag_armed=armed, flag_control_offboard_enabled=offboard)
     # PX4 turns its allocator off in offboard with direct_actuator.
     fields.update(flag_control_allocation_enabled=not offboard, flag_control_rates_enabled=not offboard)
-    return VehicleControlMode_(**fields)
+    return cls(**fields)
 
 
 class FakePx4:
     """PX4's side of the DDS face, with PX4's names and QoS."""
 
-    def __init__(self, leave_after_engage_s=None, wrong_hash_for=None):
+    def __init__(self, release="1.16", leave_after_engage_s=None, wrong_hash_for=None):
+        self.release = release
+        c = CLASSES[release]
+        self.c = c
         dp = DomainParticipant(0)
         px4_reader = Qos(Policy.Reliability.BestEffort, Policy.Durability.Volatile, Policy.History.KeepLast(64))
         px4_writer = Qos(
@@ -252,17 +327,17 @@ class FakePx4:
             Policy.History.KeepLast(1),
             Policy.DataRepresentation(use_cdrv0_representation=True),
         )
-        self.motors = DataReader(dp, Topic(dp, "rt/fmu/in/actuator_motors", ActuatorMotors_), qos=px4_reader)
-        self.offboard = DataReader(dp, Topic(dp, "rt/fmu/in/offboard_control_mode", OffboardControlMode_), qos=px4_reader)
-        self.command = DataReader(dp, Topic(dp, "rt/fmu/in/vehicle_command", VehicleCommand_), qos=px4_reader)
-        self.status_w = DataWriter(dp, Topic(dp, "rt/fmu/out/vehicle_status_v1", VehicleStatus_), qos=px4_writer)
-        self.mode_w = DataWriter(dp, Topic(dp, "rt/fmu/out/vehicle_control_mode", VehicleControlMode_), qos=px4_writer)
-        self.ack_w = DataWriter(dp, Topic(dp, "rt/fmu/out/vehicle_command_ack", VehicleCommandAck_), qos=px4_writer)
+        self.motors = DataReader(dp, Topic(dp, "rt/fmu/in/actuator_motors", c["ActuatorMotors"]), qos=px4_reader)
+        self.offboard = DataReader(dp, Topic(dp, "rt/fmu/in/offboard_control_mode", c["OffboardControlMode"]), qos=px4_reader)
+        self.command = DataReader(dp, Topic(dp, "rt/fmu/in/vehicle_command", c["VehicleCommand"]), qos=px4_reader)
+        self.status_w = DataWriter(dp, Topic(dp, out_topic("vehicle_status", release), c["VehicleStatus"]), qos=px4_writer)
+        self.mode_w = DataWriter(dp, Topic(dp, out_topic("vehicle_control_mode", release), c["VehicleControlMode"]), qos=px4_writer)
+        self.ack_w = DataWriter(dp, Topic(dp, out_topic("vehicle_command_ack", release), c["VehicleCommandAck"]), qos=px4_writer)
         self.format_r = DataReader(
-            dp, Topic(dp, "rt/fmu/in/message_format_request", MessageFormatRequest_), qos=px4_reader
+            dp, Topic(dp, "rt/fmu/in/message_format_request", c["MessageFormatRequest"]), qos=px4_reader
         )
         self.format_w = DataWriter(
-            dp, Topic(dp, "rt/fmu/out/message_format_response", MessageFormatResponse_), qos=px4_writer
+            dp, Topic(dp, out_topic("message_format_response", release), c["MessageFormatResponse"]), qos=px4_writer
         )
         self.format_requests = []
         self.wrong_hash_for = wrong_hash_for
@@ -274,12 +349,12 @@ class FakePx4:
         self.stop = threading.Event()
 
     def publish_state(self):
-        self.status_w.write(status(self.nav_state, self.armed))
-        self.mode_w.write(control_mode(self.nav_state, self.armed))
+        self.status_w.write(status(self.c["VehicleStatus"], self.nav_state, self.armed))
+        self.mode_w.write(control_mode(self.c["VehicleControlMode"], self.nav_state, self.armed))
 
     def ack(self, cmd, result):
         self.ack_w.write(
-            VehicleCommandAck_(
+            self.c["VehicleCommandAck"](
                 timestamp=0, command=cmd.command, result=result, result_param1=0, result_param2=0,
                 target_system=cmd.source_system, target_component=cmd.source_component, from_external=False,
             )
@@ -290,10 +365,10 @@ class FakePx4:
         name = bytes(q.topic_name).split(b"\0")[0].decode()
         self.format_requests.append(name)
         msg = UORB.get(name.rsplit("/", 1)[-1])
-        h = px4_hash(msg) if msg else 0
+        h = px4_hash(msg, self.release) if msg else 0
         if msg == self.wrong_hash_for:
             h ^= 1
-        self.format_w.write(MessageFormatResponse_(
+        self.format_w.write(self.c["MessageFormatResponse"](
             timestamp=0, protocol_version=q.protocol_version, topic_name=list(q.topic_name),
             success=msg is not None, message_hash=h,
         ))
@@ -352,7 +427,7 @@ class FakePx4:
 def run_gate(binary, extra, fake, seconds, expect_status=0):
     thread = threading.Thread(target=fake.run, daemon=True)
     thread.start()
-    cmd = [binary, "--release", "1.16", "--robots", str(ROBOTS), "--seconds", str(seconds), "--loopback"] + extra
+    cmd = [binary, "--release", fake.release, "--robots", str(ROBOTS), "--seconds", str(seconds), "--loopback"] + extra
     out = subprocess.run(cmd, capture_output=True, text=True, timeout=seconds + 30)
     time.sleep(0.5)  # anything still in flight arrives in the log
     fake.stop.set()
@@ -397,19 +472,20 @@ def check_stall(binary):
     assert late <= STALL_SLACK_S, f"samples {1000 * late:.1f} ms after the control loop stopped"
 
 
-def check_leave(binary):
-    fake = FakePx4(leave_after_engage_s=1.0)
-    ev, _ = run_gate(binary, [], fake, seconds=4.0)
+def check_leave(binary, release):
+    fake = FakePx4(release, leave_after_engage_s=1.0)
+    ev, formats = run_gate(binary, ["--check-formats"], fake, seconds=4.0)
     assert not fake.bad, fake.bad[:5]
+    assert len(formats) == 6 and all(f["hash"] == px4_hash(f["message"], release) for f in formats), formats
     assert "engaged" in ev and fake.left_at, f"no engagement or no leave: {ev}"
     assert "stopped" in ev and "left direct motor control" in ev["stopped"]["reason"], ev
     late = max(fake.log["heartbeat"][-1], fake.log["motors"][-1]) - fake.left_at
-    print(f"cyclonedds: gate stopped {1000 * late:.1f} ms after PX4 left offboard ({ev['stopped']['reason']})")
+    print(f"cyclonedds: PX4 {release}: gate stopped {1000 * late:.1f} ms after PX4 left offboard ({ev['stopped']['reason']})")
     assert late <= LEAVE_SLACK_S, f"samples {1000 * late:.1f} ms after PX4 left offboard"
 
 
 def check_format_mismatch(binary):
-    fake = FakePx4(wrong_hash_for="VehicleControlMode")
+    fake = FakePx4("1.16", wrong_hash_for="VehicleControlMode")
     ev, _ = run_gate(binary, ["--check-formats"], fake, seconds=8.0, expect_status=3)
     err = ev["format_error"]["error"]
     print(f"cyclonedds: a wrong hash is refused: {err}")
@@ -422,7 +498,8 @@ def check_format_mismatch(binary):
 def main():
     binary = sys.argv[1]
     check_stall(binary)
-    check_leave(binary)
+    check_leave(binary, "1.16")
+    check_leave(binary, "1.18")
     check_format_mismatch(binary)
     print("cyclonedds interop: ok")
 

@@ -355,3 +355,23 @@ impl Px4Dds {
         Ok(inputs)
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// The daemon may own the participant on its own thread.
+    #[test]
+    fn the_participant_can_move_to_another_thread() {
+        fn send<T: Send>() {}
+        send::<Px4Dds>();
+    }
+
+    #[test]
+    fn qos_is_px4s_reader_qos() {
+        let q = px4_qos(READER_DEPTH);
+        assert_eq!(q.reliability(), Some(Reliability::BestEffort));
+        assert_eq!(q.durability(), Some(Durability::Volatile));
+        assert_eq!(q.history(), Some(History::KeepLast { depth: 16 }));
+    }
+}

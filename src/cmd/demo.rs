@@ -42,16 +42,17 @@ fn free_udp_port() -> anyhow::Result<u16> {
 struct Processes(Vec<(String, Child)>);
 
 impl Processes {
-    /// Asks every process to stop (SIGINT, as a user's Ctrl-C) and waits for it.
+    /// Asks every process to stop (SIGINT, as a user's Ctrl-C) and waits for it. A daemon
+    /// still running half a second later gets a second SIGINT: the shim (the vehicle) is
+    /// gone, so a flying daemon must not wait for a descent that cannot happen
+    /// (docs/safety.md: the first signal lands, the second cuts).
     fn stop(&mut self) {
-        for (_, child) in &mut self.0 {
-            if let Ok(None) = child.try_wait() {
-                // SAFETY: plain kill(2) on a child we spawned and have not reaped.
-                unsafe {
-                    libc::kill(child.id() as i32, libc::SIGINT);
-                }
-            }
+        self.interrupt();
+        let again = Instant::now() + Duration::from_millis(500);
+        while self.running() && Instant::now() < again {
+            std::thread::sleep(Duration::from_millis(20));
         }
+        self.interrupt();
         let deadline = Instant::now() + Duration::from_secs(10);
         for (_, child) in &mut self.0 {
             while matches!(child.try_wait(), Ok(None)) && Instant::now() < deadline {
@@ -60,6 +61,26 @@ impl Processes {
             let _ = child.kill();
             let _ = child.wait();
         }
+    }
+}
+
+impl Processes {
+    /// SIGINT to every process still running.
+    fn interrupt(&mut self) {
+        for (_, child) in &mut self.0 {
+            if let Ok(None) = child.try_wait() {
+                // SAFETY: plain kill(2) on a child we spawned and have not reaped.
+                unsafe {
+                    libc::kill(child.id() as i32, libc::SIGINT);
+                }
+            }
+        }
+    }
+
+    fn running(&mut self) -> bool {
+        self.0
+            .iter_mut()
+            .any(|(_, child)| matches!(child.try_wait(), Ok(None)))
     }
 }
 

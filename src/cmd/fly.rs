@@ -6,7 +6,18 @@ use std::process::ExitCode;
 
 use crate::cmd::output::OutputArg;
 
+/// How `fly` stops; shown by `scratchteam fly --help` (docs/safety.md).
+const STOP_HELP: &str = "\
+Stopping (SIGTERM, SIGINT / Ctrl-C; `systemctl stop` sends SIGTERM):
+  not flying   the daemon stops at once (last motor message 0, disarmed).
+  flying       the first signal starts the controlled descent of the failsafe (rule
+               stop_signal, the team config's descent_rate down to ground_z); the motors
+               are cut at touchdown, by any cut rule on the way, or --stop-descent-max
+               seconds after the signal, whichever comes first; then the daemon stops.
+  again        a second signal cuts the motors at once and stops.";
+
 #[derive(clap::Args)]
+#[command(after_help = STOP_HELP)]
 pub struct Args {
     /// Team config (TOML).
     #[arg(long)]
@@ -49,6 +60,18 @@ pub struct Args {
     /// repeatable (default: 255, the ground station).
     #[arg(long = "allow-system", value_name = "N")]
     allow_system: Vec<u8>,
+    /// The longest a stop signal in flight may fly the descent before the motors are cut [s].
+    #[arg(long, value_name = "SECONDS", default_value_t = daemon::DEFAULT_STOP_DESCENT_MAX.as_secs_f64(), value_parser = stop_descent_max)]
+    stop_descent_max: f64,
+}
+
+fn stop_descent_max(s: &str) -> Result<f64, String> {
+    let v: f64 = s.parse().map_err(|e| format!("{e}"))?;
+    if v.is_finite() && (0.0..=600.0).contains(&v) {
+        Ok(v)
+    } else {
+        Err(format!("{v} is not a time in 0..=600 s"))
+    }
 }
 
 #[derive(Clone, Copy, clap::ValueEnum)]
@@ -83,7 +106,9 @@ pub fn run(args: &Args) -> anyhow::Result<ExitCode> {
         .thread_name("scratchteam-fly")
         .enable_all()
         .build()?;
-    let report = runtime.block_on(daemon::fly(opts, crate::shutdown::signal()))?;
+    opts.stop_descent_max = std::time::Duration::from_secs_f64(args.stop_descent_max);
+    let report =
+        runtime.block_on(async { daemon::fly(opts, crate::shutdown::stop_requests()).await })?;
     println!("{}", serde_json::to_string_pretty(&report)?);
     Ok(ExitCode::SUCCESS)
 }

@@ -11,6 +11,7 @@
 //! | `quadrant_failed` | every robot of a quadrant failed                 | none                      | `quadrant_action` |
 //! | `px4_heartbeat`   | PX4 heartbeat silent `px4_timeout`               | (the timeout)             | cut             |
 //! | `attitude`        | roll or pitch beyond `max_tilt_deg`              | none                      | cut             |
+//! | `stop_signal`     | a stop request (SIGTERM/SIGINT) while flying     | none                      | descend         |
 //!
 //! A controlled descent, once started, lasts until the payload is down (then cut), the
 //! descent has taken 10 s longer than its height needs (then cut), or a cut rule fires.
@@ -37,6 +38,8 @@ pub enum Rule {
     QuadrantFailed,
     Px4Heartbeat,
     Attitude,
+    /// A stop request (SIGTERM, SIGINT) while flying: land, then stop.
+    StopSignal,
 }
 
 impl Rule {
@@ -48,6 +51,38 @@ impl Rule {
             Rule::QuadrantFailed => "quadrant_failed",
             Rule::Px4Heartbeat => "px4_heartbeat",
             Rule::Attitude => "attitude",
+            Rule::StopSignal => "stop_signal",
+        }
+    }
+}
+
+/// What a failsafe rule did.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Action {
+    /// Flying on a fallback (PX4's estimate, the last error) for the rule's hold time.
+    Hold,
+    /// The input is back before the hold ran out.
+    Recovered,
+    /// The controlled descent started.
+    Descend,
+    /// Motors off.
+    Cut,
+    /// The rule fired and is configured to fly on.
+    Continue,
+    /// The descent touched down: motors off.
+    Landed,
+}
+
+impl Action {
+    pub fn name(self) -> &'static str {
+        match self {
+            Action::Hold => "hold",
+            Action::Recovered => "recovered",
+            Action::Descend => "descend",
+            Action::Cut => "cut",
+            Action::Continue => "continue",
+            Action::Landed => "landed",
         }
     }
 }
@@ -58,15 +93,14 @@ pub struct FailsafeEvent {
     /// Daemon time of the event [s] (simulated time in lockstep).
     pub time_s: f64,
     pub rule: Rule,
-    /// `hold`, `recovered`, `descend`, `cut`, `continue` or `landed`.
-    pub action: &'static str,
+    pub action: Action,
     pub text: String,
 }
 
 impl FailsafeEvent {
     /// Actions that end or change the flight are critical; holds and recoveries warnings.
     pub fn critical(&self) -> bool {
-        matches!(self.action, "descend" | "cut")
+        matches!(self.action, Action::Descend | Action::Cut)
     }
 }
 
@@ -200,7 +234,7 @@ impl Failsafe {
     /// Record a cut the core made itself outside a tick (PX4 heartbeat loss), at the time
     /// of the last tick.
     pub fn record_cut(&mut self, rule: Rule, text: String) {
-        self.push(self.now_us, rule, "cut", text);
+        self.push(self.now_us, rule, Action::Cut, text);
     }
 
     /// Events since the last call (for the log and STATUSTEXT).
@@ -215,7 +249,7 @@ impl Failsafe {
         &self.events
     }
 
-    fn push(&mut self, now_us: u64, rule: Rule, action: &'static str, text: String) {
+    fn push(&mut self, now_us: u64, rule: Rule, action: Action, text: String) {
         self.events.push(FailsafeEvent {
             time_s: secs(now_us),
             rule,
@@ -242,7 +276,7 @@ impl Failsafe {
                     "mocap back after {:.2} s",
                     secs(now_us.saturating_sub(since))
                 );
-                self.push(now_us, Rule::MocapStale, "recovered", text);
+                self.push(now_us, Rule::MocapStale, Action::Recovered, text);
             }
             self.mocap_acted = false;
         } else if self.mocap_stale_since.is_none() {
@@ -253,7 +287,7 @@ impl Failsafe {
                 c.mocap_hold,
                 c.mocap_action.name()
             );
-            self.push(now_us, Rule::MocapStale, "hold", text);
+            self.push(now_us, Rule::MocapStale, Action::Hold, text);
         }
 
         let Some(p) = pose else {
@@ -265,7 +299,7 @@ impl Failsafe {
                         "no current pose (mocap nor PX4 estimate): holding the last error for {:.2} s, then cut",
                         c.pose_hold
                     );
-                    self.push(now_us, Rule::PoseLost, "hold", text);
+                    self.push(now_us, Rule::PoseLost, Action::Hold, text);
                     now_us
                 }
             };
@@ -274,7 +308,7 @@ impl Failsafe {
                     "no current pose for {:.2} s: motors off",
                     secs(now_us.saturating_sub(since))
                 );
-                self.push(now_us, Rule::PoseLost, "cut", text);
+                self.push(now_us, Rule::PoseLost, Action::Cut, text);
                 return Verdict::Cut(Rule::PoseLost);
             }
             return Verdict::HoldLastError;
@@ -284,7 +318,7 @@ impl Failsafe {
                 "pose back after {:.2} s",
                 secs(now_us.saturating_sub(since))
             );
-            self.push(now_us, Rule::PoseLost, "recovered", text);
+            self.push(now_us, Rule::PoseLost, Action::Recovered, text);
         }
         if p.tilt.to_degrees() > c.max_tilt_deg {
             let text = format!(
@@ -292,7 +326,7 @@ impl Failsafe {
                 p.tilt.to_degrees(),
                 c.max_tilt_deg
             );
-            self.push(now_us, Rule::Attitude, "cut", text);
+            self.push(now_us, Rule::Attitude, Action::Cut, text);
             return Verdict::Cut(Rule::Attitude);
         }
 
@@ -308,6 +342,7 @@ impl Failsafe {
                 Rule::GcsLink => c.gcs_action,
                 Rule::QuadrantFailed => c.quadrant_action,
                 Rule::PoseLost | Rule::Px4Heartbeat | Rule::Attitude => FailsafeAction::Cut,
+                Rule::StopSignal => FailsafeAction::Descend,
             };
             if let Some(v) = self.act(now_us, rule, action, reference) {
                 return v;
@@ -325,14 +360,14 @@ impl Failsafe {
     ) -> Option<Verdict> {
         match action {
             FailsafeAction::Cut => {
-                self.push(now_us, rule, "cut", "motors off".to_string());
+                self.push(now_us, rule, Action::Cut, "motors off".to_string());
                 Some(Verdict::Cut(rule))
             }
             FailsafeAction::Continue => {
                 if !self.continued.contains(&rule) {
                     self.continued.push(rule);
                     let text = "continuing (configured)".to_string();
-                    self.push(now_us, rule, "continue", text);
+                    self.push(now_us, rule, Action::Continue, text);
                 }
                 None
             }
@@ -348,7 +383,7 @@ impl Failsafe {
                         "controlled descent at {:.2} m/s from z {:.2} m",
                         self.cfg.descent_rate, reference.position.z
                     );
-                    self.push(now_us, rule, "descend", text);
+                    self.push(now_us, rule, Action::Descend, text);
                 }
                 None
             }
@@ -379,7 +414,7 @@ impl Failsafe {
         let allowed = (d.from.position.z - c.ground_z).max(0.0) / c.descent_rate + DESCENT_GRACE_S;
         if low && now_us.saturating_sub(low_since) >= us(LANDED_TIME_S) {
             let text = format!("landed at z {:.2} m after {t:.1} s: motors off", p.z);
-            self.push(now_us, rule, "landed", text);
+            self.push(now_us, rule, Action::Landed, text);
             return Verdict::Cut(rule);
         }
         if t > allowed {
@@ -387,7 +422,7 @@ impl Failsafe {
                 "descent not down after {t:.1} s (z {:.2} m): motors off",
                 p.z
             );
-            self.push(now_us, rule, "cut", text);
+            self.push(now_us, rule, Action::Cut, text);
             return Verdict::Cut(rule);
         }
         Verdict::Fly(r)
@@ -449,7 +484,7 @@ mod tests {
         assert_eq!(f.tick(81 * TICK, at(2.0, true), r), Verdict::Fly(r));
         assert_eq!(f.state(), State::Normal);
         let actions: Vec<_> = f.events().iter().map(|e| e.action).collect();
-        assert_eq!(actions, ["hold", "recovered"]);
+        assert_eq!(actions, [Action::Hold, Action::Recovered]);
     }
 
     #[test]
@@ -464,7 +499,7 @@ mod tests {
             k += 1;
         }
         let e = f.events().last().unwrap();
-        assert_eq!((e.rule, e.action), (Rule::MocapStale, "descend"));
+        assert_eq!((e.rule, e.action), (Rule::MocapStale, Action::Descend));
         assert!(
             (e.time_s - (TICK as f64 * 1e-6 + 0.5)).abs() < 1e-9,
             "{}",
@@ -490,7 +525,7 @@ mod tests {
         }
         assert_eq!(verdict, Verdict::Cut(Rule::MocapStale));
         let e = f.events().last().unwrap();
-        assert_eq!(e.action, "landed");
+        assert_eq!(e.action, Action::Landed);
     }
 
     #[test]
@@ -512,11 +547,11 @@ mod tests {
         assert_eq!(g.tick(2 * TICK, at(2.0, true), r), Verdict::Fly(r));
         let actions: Vec<_> = g.events().iter().map(|e| (e.rule, e.action)).collect();
         assert!(
-            actions.contains(&(Rule::PoseLost, "recovered")),
+            actions.contains(&(Rule::PoseLost, Action::Recovered)),
             "{actions:?}"
         );
         assert!(
-            actions.contains(&(Rule::MocapStale, "recovered")),
+            actions.contains(&(Rule::MocapStale, Action::Recovered)),
             "{actions:?}"
         );
     }

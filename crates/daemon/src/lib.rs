@@ -18,6 +18,7 @@ pub mod clock;
 mod core;
 pub mod estimator;
 pub mod failsafe;
+mod handshake;
 pub mod hist;
 pub mod inbound;
 pub mod options;
@@ -25,6 +26,7 @@ mod record;
 pub mod report;
 mod robot;
 mod rx;
+mod shell;
 pub mod startup;
 pub mod state;
 mod writer;
@@ -37,8 +39,12 @@ use link::{Endpoint, Link, SigningConfig};
 use tokio::sync::{broadcast, mpsc, watch};
 
 pub use clock::Tick;
+pub use core::StopRequest;
 pub use hist::Stats;
-pub use options::{Clock, DEFAULT_ALLOWED_SYSTEMS, DEFAULT_MAVLINK, FlyOptions, HandshakeOptions};
+pub use options::{
+    Clock, DEFAULT_ALLOWED_SYSTEMS, DEFAULT_MAVLINK, DEFAULT_STOP_DESCENT_MAX, FlyOptions,
+    HandshakeOptions,
+};
 pub use report::{FlightReport, Rejections};
 pub use startup::{Setup, prepare};
 
@@ -47,6 +53,7 @@ use crate::failsafe::Failsafe;
 use crate::report::{Metrics, Outside};
 use crate::robot::robot_task;
 use crate::rx::{Rx, Shared};
+use crate::shell::Shell;
 use crate::state::{Estimator, Freshness};
 use crate::writer::{Writer, WriterRobot};
 
@@ -60,13 +67,16 @@ fn result_wait(clock: Clock, period: Duration) -> Duration {
     }
 }
 
-/// Fly until `shutdown` resolves. Refuses to start (an `Err` naming the reason) on an
+/// Fly until a stop request on `stops` has been carried out (docs/safety.md): `Land`
+/// while flying lands the team first (the controlled descent, cut at touchdown or after
+/// [`FlyOptions::stop_descent_max`]), `Now` or a second request cuts at once; not flying,
+/// either stops at once. A closed channel asks nothing. Refuses to start (an `Err` naming the reason) on an
 /// invalid config, a gain file whose certificate does not verify against it, unknown
 /// `robots` ids, or a motor layout the link cannot carry. On shutdown: one last motor
 /// message with every hosted channel 0 and disarmed, PX4 disarmed if this daemon armed it.
 pub async fn fly(
     opts: FlyOptions,
-    shutdown: impl std::future::Future<Output = ()>,
+    stops: mpsc::UnboundedReceiver<StopRequest>,
 ) -> anyhow::Result<FlightReport> {
     let started = Instant::now();
     // The certificate check is a few hundred eigenvalue problems: keep it off the runtime.
@@ -179,13 +189,10 @@ pub async fn fly(
     let core = Core::new(
         CoreConfig {
             clock: opts.clock,
-            links: links.clone(),
-            shared: shared.clone(),
             metrics: metrics.clone(),
             team_ids: team.robots.iter().map(|r| r.id).collect(),
             quadrants: team.robots.iter().map(|r| (r.id, r.quadrant)).collect(),
             hosted_ids: hosted_ids.clone(),
-            robot_cmds,
             estimator: Estimator::new(
                 opts.angular_accel_cutoff_hz,
                 period.as_secs_f64(),
@@ -198,9 +205,19 @@ pub async fn fly(
             failsafe: Failsafe::new(failsafe),
             handshake: opts.handshake,
             stats_interval: opts.stats_interval,
+            stop_descent_max: opts.stop_descent_max,
         },
-        snap_tx,
+        Instant::now(),
     );
+    let shell = Shell {
+        core,
+        clock: opts.clock,
+        links: links.clone(),
+        shared: shared.clone(),
+        metrics: metrics.clone(),
+        robot_cmds,
+        snapshots: Some(snap_tx),
+    };
 
     let (tick_thread, tick_rx) = match opts.clock {
         Clock::Monotonic => {
@@ -211,7 +228,7 @@ pub async fn fly(
         Clock::Link => (None, None),
     };
 
-    let mut core = core.run(events_rx, tick_rx, shutdown).await;
+    let mut shell = shell.run(events_rx, tick_rx, stops).await;
     // Deadlines the thread skipped show up as gaps in the tick index (counted by the core).
     if let Some(t) = tick_thread {
         t.stop();
@@ -220,7 +237,7 @@ pub async fn fly(
     if let Err(e) = writer_task.await {
         tracing::error!("writer task: {e}");
     }
-    core.finish().await;
+    shell.finish().await;
     for t in robot_tasks {
         let _ = t.await;
     }
@@ -248,7 +265,7 @@ pub async fn fly(
                 decode_errors,
                 link_skipped_frames: skipped_frames,
                 rejected: shared.rejections(),
-                failsafe_events: core.failsafe_events().to_vec(),
+                failsafe_events: shell.core.failsafe_events().to_vec(),
             },
         )
     };
@@ -289,40 +306,4 @@ fn signing_config(opts: &FlyOptions) -> anyhow::Result<Option<SigningConfig>> {
         opts.allowed_systems
     );
     Ok(Some(c))
-}
-
-/// Resolves on ctrl-c or (Unix) SIGTERM: the `shutdown` future the CLI passes to [`fly`].
-pub async fn shutdown_signal() {
-    #[cfg(unix)]
-    {
-        use tokio::signal::unix::{SignalKind, signal};
-        match signal(SignalKind::terminate()) {
-            Ok(mut term) => {
-                tokio::select! {
-                    _ = tokio::signal::ctrl_c() => {}
-                    _ = term.recv() => {}
-                }
-            }
-            Err(e) => {
-                tracing::warn!("cannot watch SIGTERM ({e}); ctrl-c only");
-                let _ = tokio::signal::ctrl_c().await;
-            }
-        }
-    }
-    #[cfg(not(unix))]
-    {
-        let _ = tokio::signal::ctrl_c().await;
-    }
-}
-
-/// [`fly`] on its own multi-threaded tokio runtime (two workers: the tick thread is extra),
-/// until ctrl-c or SIGTERM. For a synchronous `main`.
-pub fn fly_blocking(opts: FlyOptions) -> anyhow::Result<FlightReport> {
-    let rt = tokio::runtime::Builder::new_multi_thread()
-        .worker_threads(2)
-        .thread_name("scratchteam-fly")
-        .enable_all()
-        .build()
-        .context("starting the tokio runtime")?;
-    rt.block_on(fly(opts, shutdown_signal()))
 }

@@ -90,7 +90,14 @@ pub struct FlyOptions {
     pub tlog: Option<PathBuf>,
     /// Write the controller's internals per tick here (CSV, docs/operations.md).
     pub controller_csv: Option<PathBuf>,
+    /// A stop request while flying lands the team; if it is not down this long after the
+    /// request, the motors are cut (docs/safety.md).
+    pub stop_descent_max: Duration,
 }
+
+/// Default [`FlyOptions::stop_descent_max`]: the failsafe's own descent bound (height /
+/// rate + 10 s) is 15 s from 2 m at the default 0.4 m/s; this caps it for any height.
+pub const DEFAULT_STOP_DESCENT_MAX: Duration = Duration::from_secs(30);
 
 /// Default `--allow-system`: the ground station.
 pub const DEFAULT_ALLOWED_SYSTEMS: [u8; 1] = [255];
@@ -120,6 +127,7 @@ impl FlyOptions {
             allowed_systems: DEFAULT_ALLOWED_SYSTEMS.to_vec(),
             tlog: None,
             controller_csv: None,
+            stop_descent_max: DEFAULT_STOP_DESCENT_MAX,
         }
     }
 }

@@ -2,12 +2,16 @@
 //! deadline), maps newtons to normalized commands through each robot type's thrust curve,
 //! and sends the motor message(s) stamped with the tick's time to PX4. Also sends the
 //! per-robot telemetry at 10 Hz.
+//!
+//! [`Gather`] is the pure part (which result belongs to which tick, each robot's thrust,
+//! when telemetry is due, what it says); [`Writer::run`] the send loop around it.
 
 use std::collections::VecDeque;
 use std::sync::{Arc, Mutex};
 use std::time::{Duration, Instant};
 
 use control::RobotStep;
+use link::mav::MavMessage;
 use link::{Link, MotorOutput, encode};
 use team::thrust::ThrustCurve;
 use tokio::sync::{broadcast, mpsc};
@@ -41,21 +45,131 @@ fn lock(m: &Mutex<Metrics>) -> std::sync::MutexGuard<'_, Metrics> {
     m.lock().unwrap_or_else(|p| p.into_inner())
 }
 
+/// The pure part of the writer: results matched to ticks, the thrusts and the telemetry.
+pub(crate) struct Gather {
+    thrust: Vec<f64>,
+    steps: Vec<Option<RobotStep>>,
+    /// Results not yet matched to their tick's snapshot, per robot, oldest first.
+    queued: Vec<VecDeque<RobotResult>>,
+    /// Robots (bit = hosted index) whose result of the current tick arrived.
+    got: u64,
+    all: u64,
+    next_telemetry: u64,
+    /// Largest tick lateness since the last telemetry, sent as `late_us` for operators.
+    late_max: Duration,
+}
+
+impl Gather {
+    pub fn new(n: usize) -> Self {
+        Self {
+            thrust: vec![0.0; n],
+            steps: vec![None; n],
+            queued: vec![VecDeque::new(); n],
+            got: 0,
+            all: if n == 64 { u64::MAX } else { (1u64 << n) - 1 },
+            next_telemetry: 0,
+            late_max: Duration::ZERO,
+        }
+    }
+
+    /// Start gathering the results of a new tick.
+    pub fn begin(&mut self) {
+        self.got = 0;
+    }
+
+    pub fn push(&mut self, r: RobotResult) {
+        self.queued[r.robot].push_back(r);
+    }
+
+    /// Take the queued results up to tick `index`; true once every robot answered it.
+    pub fn settle(&mut self, index: u64) -> bool {
+        for (k, q) in self.queued.iter_mut().enumerate() {
+            // A result of an older tick arrived late: its value is still the robot's
+            // newest, keep it. One of a newer tick (the robots ran ahead while snapshots
+            // queued up) waits for its own snapshot.
+            while let Some(r) = q.front().copied() {
+                if r.tick > index {
+                    break;
+                }
+                q.pop_front();
+                self.thrust[k] = r.step.u;
+                self.steps[k] = Some(r.step);
+                if r.tick == index {
+                    self.got |= 1 << k;
+                }
+            }
+        }
+        self.got == self.all
+    }
+
+    /// Robots (bit = hosted index) whose result of the current tick is missing.
+    pub fn missing(&self) -> u64 {
+        self.all & !self.got
+    }
+
+    /// Pre-flight / stopped: forget what is queued.
+    pub fn discard(&mut self) {
+        self.queued.iter_mut().for_each(VecDeque::clear);
+    }
+
+    pub fn steps(&self) -> &[Option<RobotStep>] {
+        &self.steps
+    }
+
+    /// (channel, curve, thrust [N]) per hosted robot: 0 N unless flying and not failed.
+    pub fn commands(&self, robots: &[WriterRobot], s: &Snapshot) -> Vec<(u32, ThrustCurve, f64)> {
+        robots
+            .iter()
+            .enumerate()
+            .map(|(k, r)| {
+                let t = if !s.flying || s.failed & (1 << k) != 0 {
+                    0.0
+                } else {
+                    self.thrust[k]
+                };
+                (r.channel, r.curve, t)
+            })
+            .collect()
+    }
+
+    /// The telemetry due at this snapshot (every [`TELEMETRY_INTERVAL_US`] of flying tick
+    /// time): `late_us`, then `u` and `phi` of every robot, for every link.
+    pub fn telemetry(
+        &mut self,
+        robots: &[WriterRobot],
+        s: &Snapshot,
+        cmds: &[(u32, ThrustCurve, f64)],
+    ) -> Vec<MavMessage> {
+        self.late_max = self.late_max.max(s.tick.lateness);
+        if !s.flying || s.tick.time_us < self.next_telemetry {
+            return Vec::new();
+        }
+        self.next_telemetry = s.tick.time_us + TELEMETRY_INTERVAL_US;
+        let mut out = Vec::new();
+        let late_us = self.late_max.as_secs_f64() * 1e6;
+        if let Ok(m) = encode::named_value(s.tick.time_us, "late_us", late_us) {
+            out.push(m);
+        }
+        self.late_max = Duration::ZERO;
+        for (k, r) in robots.iter().enumerate() {
+            let phi = self.steps[k].map_or(0.0, |st| st.phi);
+            let u = cmds[k].2;
+            match encode::robot_telemetry(s.tick.time_us, r.id, &[("u", u), ("phi", phi)]) {
+                Ok(msgs) => out.extend(msgs),
+                Err(e) => tracing::warn!("robot {} telemetry: {e}", r.id),
+            }
+        }
+        out
+    }
+}
+
 impl Writer {
     pub async fn run(
         mut self,
         mut snapshots: broadcast::Receiver<Arc<Snapshot>>,
         mut results: mpsc::Receiver<RobotResult>,
     ) {
-        let n = self.robots.len();
-        let all: u64 = if n == 64 { u64::MAX } else { (1u64 << n) - 1 };
-        let mut thrust = vec![0.0f64; n];
-        let mut steps: Vec<Option<RobotStep>> = vec![None; n];
-        // Results not yet matched to their tick's snapshot, per robot, oldest first.
-        let mut queued: Vec<VecDeque<RobotResult>> = vec![VecDeque::new(); n];
-        let mut next_telemetry = 0u64;
-        // Largest tick lateness since the last telemetry, sent as `late_us` for operators.
-        let mut late_max = Duration::ZERO;
+        let mut gather = Gather::new(self.robots.len());
         let mut warn = RateLimited::new(Duration::from_secs(1));
         let mut sent_any = false;
         let mut record = self.record.take();
@@ -68,97 +182,17 @@ impl Writer {
                 }
                 Err(broadcast::error::RecvError::Closed) => break,
             };
-            let mut got: u64 = 0;
+            gather.begin();
             // The robot tasks answer a flying tick only when it carries an error.
             if s.flying && s.error.is_some() {
-                let deadline = tokio::time::Instant::now() + self.result_wait;
-                loop {
-                    for (k, q) in queued.iter_mut().enumerate() {
-                        // A result of an older tick arrived late: its value is still the
-                        // robot's newest, keep it. One of a newer tick (the robots ran
-                        // ahead while snapshots queued up) waits for its own snapshot.
-                        while let Some(r) = q.front().copied() {
-                            if r.tick > s.tick.index {
-                                break;
-                            }
-                            q.pop_front();
-                            thrust[k] = r.step.u;
-                            steps[k] = Some(r.step);
-                            if r.tick == s.tick.index {
-                                got |= 1 << k;
-                            }
-                        }
-                    }
-                    if got == all {
-                        break;
-                    }
-                    match tokio::time::timeout_at(deadline, results.recv()).await {
-                        Ok(Some(r)) => queued[r.robot].push_back(r),
-                        Ok(None) | Err(_) => break,
-                    }
-                }
-                let missing = all & !got;
-                if missing != 0 {
-                    let mut m = lock(&self.metrics);
-                    for (k, r) in self.robots.iter().enumerate() {
-                        if missing & (1 << k) != 0 {
-                            *m.late_results.entry(r.id).or_default() += 1;
-                            m.window_late += 1;
-                        }
-                    }
-                }
+                self.wait_for_results(&mut gather, &mut results, s.tick.index)
+                    .await;
             } else if !s.flying {
-                // Pre-flight / stopped: discard anything left over.
                 while results.try_recv().is_ok() {}
-                queued.iter_mut().for_each(VecDeque::clear);
+                gather.discard();
             }
-            let cmds: Vec<(u32, ThrustCurve, f64)> = self
-                .robots
-                .iter()
-                .enumerate()
-                .map(|(k, r)| {
-                    let t = if !s.flying || s.failed & (1 << k) != 0 {
-                        0.0
-                    } else {
-                        thrust[k]
-                    };
-                    (r.channel, r.curve, t)
-                })
-                .collect();
-            let commands = encode::thrust_commands(&cmds);
-            let mut sent = 0u64;
-            let mut errors = 0u64;
-            if let Some((li, target)) = s.px4 {
-                match encode::motor_message(
-                    self.output,
-                    target,
-                    s.flying,
-                    &commands,
-                    s.tick.time_us,
-                ) {
-                    Ok(msgs) => {
-                        for m in &msgs {
-                            match self.links[li].send(m).await {
-                                Ok(_) => sent += 1,
-                                Err(e) => {
-                                    errors += 1;
-                                    if let Some(k) = warn.due(Instant::now()) {
-                                        tracing::warn!(
-                                            "motor message not sent: {e} (+{k} suppressed)"
-                                        );
-                                    }
-                                }
-                            }
-                        }
-                    }
-                    Err(e) => {
-                        errors += 1;
-                        if let Some(k) = warn.due(Instant::now()) {
-                            tracing::error!("motor message not encoded: {e} (+{k} suppressed)");
-                        }
-                    }
-                }
-            }
+            let cmds = gather.commands(&self.robots, &s);
+            let (sent, errors) = self.send_motors(&s, &cmds, &mut warn).await;
             let done = Instant::now();
             {
                 let mut m = lock(&self.metrics);
@@ -176,42 +210,202 @@ impl Writer {
             }
             if let Some(r) = &mut record {
                 if s.flying {
-                    r.row(&s, &steps);
+                    r.row(&s, gather.steps());
                 }
                 r.flush_due(done);
             }
             if s.last {
                 break;
             }
-            late_max = late_max.max(s.tick.lateness);
-            if s.flying && s.tick.time_us >= next_telemetry {
-                next_telemetry = s.tick.time_us + TELEMETRY_INTERVAL_US;
-                if let Ok(m) =
-                    encode::named_value(s.tick.time_us, "late_us", late_max.as_secs_f64() * 1e6)
-                {
-                    for l in &self.links {
-                        let _ = l.send(&m).await;
-                    }
-                }
-                late_max = Duration::ZERO;
-                for (k, r) in self.robots.iter().enumerate() {
-                    let phi = steps[k].map_or(0.0, |st| st.phi);
-                    let u = cmds[k].2;
-                    match encode::robot_telemetry(s.tick.time_us, r.id, &[("u", u), ("phi", phi)]) {
-                        Ok(msgs) => {
-                            for m in &msgs {
-                                for l in &self.links {
-                                    let _ = l.send(m).await;
-                                }
-                            }
-                        }
-                        Err(e) => tracing::warn!("robot {} telemetry: {e}", r.id),
-                    }
+            for m in gather.telemetry(&self.robots, &s, &cmds) {
+                for l in &self.links {
+                    let _ = l.send(&m).await;
                 }
             }
         }
         if let Some(r) = &mut record {
             r.finish();
         }
+    }
+
+    /// Wait up to `result_wait` for every robot's result of tick `index`; count the late.
+    async fn wait_for_results(
+        &self,
+        gather: &mut Gather,
+        results: &mut mpsc::Receiver<RobotResult>,
+        index: u64,
+    ) {
+        let deadline = tokio::time::Instant::now() + self.result_wait;
+        while !gather.settle(index) {
+            match tokio::time::timeout_at(deadline, results.recv()).await {
+                Ok(Some(r)) => gather.push(r),
+                Ok(None) | Err(_) => break,
+            }
+        }
+        let missing = gather.missing();
+        if missing != 0 {
+            let mut m = lock(&self.metrics);
+            for (k, r) in self.robots.iter().enumerate() {
+                if missing & (1 << k) != 0 {
+                    *m.late_results.entry(r.id).or_default() += 1;
+                    m.window_late += 1;
+                }
+            }
+        }
+    }
+
+    /// The motor message(s) of this snapshot to PX4: (sent, errors).
+    async fn send_motors(
+        &self,
+        s: &Snapshot,
+        cmds: &[(u32, ThrustCurve, f64)],
+        warn: &mut RateLimited,
+    ) -> (u64, u64) {
+        let Some((li, target)) = s.px4 else {
+            return (0, 0);
+        };
+        let commands = encode::thrust_commands(cmds);
+        let (mut sent, mut errors) = (0, 0);
+        match encode::motor_message(self.output, target, s.flying, &commands, s.tick.time_us) {
+            Ok(msgs) => {
+                for m in &msgs {
+                    match self.links[li].send(m).await {
+                        Ok(_) => sent += 1,
+                        Err(e) => {
+                            errors += 1;
+                            if let Some(k) = warn.due(Instant::now()) {
+                                tracing::warn!("motor message not sent: {e} (+{k} suppressed)");
+                            }
+                        }
+                    }
+                }
+            }
+            Err(e) => {
+                errors += 1;
+                if let Some(k) = warn.due(Instant::now()) {
+                    tracing::error!("motor message not encoded: {e} (+{k} suppressed)");
+                }
+            }
+        }
+        (sent, errors)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::clock::Tick;
+
+    fn result(robot: usize, tick: u64, u: f64) -> RobotResult {
+        RobotResult {
+            tick,
+            robot,
+            step: RobotStep {
+                eta: 0.0,
+                phi: 0.5,
+                k: 0.0,
+                u_f: 0.0,
+                u_s: u,
+                u,
+                clipped: false,
+                failed: false,
+                latched: false,
+            },
+        }
+    }
+
+    fn robots() -> Vec<WriterRobot> {
+        (0..2)
+            .map(|k| WriterRobot {
+                id: k + 1,
+                channel: k,
+                curve: ThrustCurve {
+                    max_thrust: 10.0,
+                    factor: 0.0,
+                },
+            })
+            .collect()
+    }
+
+    fn snapshot(index: u64, flying: bool, failed: u64) -> Snapshot {
+        let now = Instant::now();
+        Snapshot {
+            tick: Tick {
+                index,
+                deadline: now,
+                lateness: Duration::from_micros(index),
+                time_us: index * 5_000,
+                fresh: true,
+            },
+            flying,
+            error: None,
+            reference: None,
+            failed,
+            px4: None,
+            built: now,
+            last: false,
+        }
+    }
+
+    #[test]
+    fn results_are_matched_to_their_tick() {
+        let mut g = Gather::new(2);
+        g.begin();
+        g.push(result(0, 7, 1.0));
+        // A result of the next tick waits for its own snapshot.
+        g.push(result(1, 8, 2.0));
+        assert!(!g.settle(7));
+        assert_eq!(g.missing(), 0b10);
+        g.begin();
+        g.push(result(0, 8, 3.0));
+        assert!(g.settle(8));
+        let t: Vec<f64> = g
+            .commands(&robots(), &snapshot(8, true, 0))
+            .iter()
+            .map(|c| c.2)
+            .collect();
+        assert_eq!(t, [3.0, 2.0]);
+    }
+
+    #[test]
+    fn a_late_result_is_still_the_newest_value() {
+        let mut g = Gather::new(2);
+        g.begin();
+        g.push(result(0, 3, 1.0));
+        g.push(result(1, 4, 2.0));
+        assert!(!g.settle(4), "robot 0 answered tick 3 only");
+        let s = snapshot(4, true, 0);
+        assert_eq!(g.commands(&robots(), &s)[0].2, 1.0);
+    }
+
+    #[test]
+    fn failed_or_not_flying_robots_get_zero() {
+        let mut g = Gather::new(2);
+        g.begin();
+        g.push(result(0, 1, 1.0));
+        g.push(result(1, 1, 2.0));
+        assert!(g.settle(1));
+        let t =
+            |s: &Snapshot| -> Vec<f64> { g.commands(&robots(), s).iter().map(|c| c.2).collect() };
+        assert_eq!(t(&snapshot(1, true, 0b01)), [0.0, 2.0]);
+        assert_eq!(t(&snapshot(1, false, 0)), [0.0, 0.0]);
+    }
+
+    #[test]
+    fn telemetry_every_100_ms_of_flight_with_the_worst_lateness() {
+        let mut g = Gather::new(2);
+        let r = robots();
+        let mut due = Vec::new();
+        for k in 0..50u64 {
+            let s = snapshot(k, true, 0);
+            let cmds = g.commands(&r, &s);
+            if !g.telemetry(&r, &s, &cmds).is_empty() {
+                due.push(k);
+            }
+        }
+        // Tick time 5 ms: at 0, 100, 200 ms.
+        assert_eq!(due, [0, 20, 40]);
+        let s = snapshot(60, false, 0);
+        assert!(g.telemetry(&r, &s, &[]).is_empty(), "none on the ground");
     }
 }

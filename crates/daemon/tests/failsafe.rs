@@ -7,7 +7,7 @@ mod common;
 use std::time::{Duration, Instant};
 
 use common::*;
-use daemon::failsafe::Rule;
+use daemon::failsafe::{Action, Rule};
 use link::MotorOutput;
 use team::{FailsafeAction, FailsafeConfig};
 
@@ -83,8 +83,8 @@ async fn ground_station_silence_starts_a_bounded_controlled_descent() {
         .map(|e| (e.action, e.time_s))
         .collect();
     assert_eq!(actions.len(), 2, "{actions:?}");
-    assert_eq!(actions[0].0, "descend");
-    assert_eq!(actions[1].0, "cut");
+    assert_eq!(actions[0].0, Action::Descend);
+    assert_eq!(actions[1].0, Action::Cut);
     let took = actions[1].1 - actions[0].1;
     assert!(
         (15.0..15.1).contains(&took),

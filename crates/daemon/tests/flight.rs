@@ -276,7 +276,13 @@ async fn subset_sends_only_its_own_group_and_ignores_other_robots() {
         .iter()
         .map(|e| (e.rule, e.action))
         .collect();
-    assert_eq!(cuts, [(daemon::failsafe::Rule::QuadrantFailed, "cut")]);
+    assert_eq!(
+        cuts,
+        [(
+            daemon::failsafe::Rule::QuadrantFailed,
+            daemon::failsafe::Action::Cut
+        )]
+    );
     assert!(vehicle.seen().motors.iter().all(|m| m.group == 1));
 }
 

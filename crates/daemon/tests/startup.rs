@@ -57,7 +57,8 @@ fn tampered_gain_file_is_refused_naming_the_violation() {
 async fn fly_refuses_before_opening_a_socket() {
     let mut o = opts();
     o.gains = root().join("config/rectangle.gains.toml");
-    let fly = daemon::fly(o, std::future::pending());
+    let (_stop, stops) = tokio::sync::mpsc::unbounded_channel();
+    let fly = daemon::fly(o, stops);
     let err = tokio::time::timeout(std::time::Duration::from_secs(60), fly)
         .await
         .expect("refused at start-up")

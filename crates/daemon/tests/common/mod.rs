@@ -12,7 +12,7 @@ use std::path::PathBuf;
 use std::sync::{Arc, Mutex};
 use std::time::{Duration, Instant};
 
-use daemon::{Clock, FlyOptions, HandshakeOptions};
+use daemon::{Clock, FlyOptions, HandshakeOptions, StopRequest};
 use link::encode::{self, VehicleType};
 use link::mav::MavMessage;
 use link::*;
@@ -492,14 +492,26 @@ impl Gcs {
 
 /// `daemon::fly` running in this test's runtime.
 pub struct Daemon {
-    stop: tokio::sync::oneshot::Sender<()>,
+    stop: tokio::sync::mpsc::UnboundedSender<StopRequest>,
     task: tokio::task::JoinHandle<anyhow::Result<daemon::FlightReport>>,
 }
 
 impl Daemon {
-    /// Ask the daemon to stop (as SIGINT would) and take its report.
+    /// Ask the daemon to stop at once (as a second SIGINT would) and take its report.
     pub async fn stop(self) -> daemon::FlightReport {
-        let _ = self.stop.send(());
+        self.request(StopRequest::Now);
+        self.report().await
+    }
+
+    /// Send a stop request (as SIGTERM / SIGINT do).
+    pub fn request(&self, r: StopRequest) {
+        self.stop
+            .send(r)
+            .expect("the daemon listens for stop requests");
+    }
+
+    /// Wait until the daemon has stopped and take its report.
+    pub async fn report(self) -> daemon::FlightReport {
         tokio::time::timeout(WAIT, self.task)
             .await
             .expect("the daemon stops")
@@ -519,10 +531,8 @@ impl Daemon {
 
 /// Run the daemon with `opts`.
 pub fn start(opts: FlyOptions) -> Daemon {
-    let (stop, stop_rx) = tokio::sync::oneshot::channel::<()>();
-    let task = tokio::spawn(daemon::fly(opts, async move {
-        let _ = stop_rx.await;
-    }));
+    let (stop, stops) = tokio::sync::mpsc::unbounded_channel();
+    let task = tokio::spawn(daemon::fly(opts, stops));
     Daemon { stop, task }
 }
 

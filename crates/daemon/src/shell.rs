@@ -1,0 +1,205 @@
+//! The decision core's async shell: it reads the clock, turns what arrives (ticks, the
+//! receive tasks' events, stop requests, a 20 ms housekeeping beat) into the core's
+//! inputs, and performs the core's outputs in order: sends on the links, STATUSTEXT,
+//! snapshots to the robot tasks and the writer, requests to the robot tasks, log records.
+
+use std::sync::{Arc, Mutex};
+use std::time::{Duration, Instant};
+
+use link::{Link, Severity, encode};
+use tokio::sync::{broadcast, mpsc, watch};
+
+use crate::clock::Tick;
+use crate::core::{Core, Input, Level, Output, StopRequest};
+use crate::options::Clock;
+use crate::report::Metrics;
+use crate::robot::{RobotCmd, Snapshot};
+use crate::rx::{Event, Shared};
+
+/// The housekeeping beat.
+const HOUSEKEEPING: Duration = Duration::from_millis(20);
+
+pub(crate) struct Shell {
+    pub core: Core,
+    pub clock: Clock,
+    pub links: Vec<Arc<Link>>,
+    pub shared: Arc<Shared>,
+    pub metrics: Arc<Mutex<Metrics>>,
+    pub robot_cmds: Vec<mpsc::UnboundedSender<RobotCmd>>,
+    /// The only sender of the snapshot channel: dropped after the last snapshot, which
+    /// ends the robot tasks and the writer.
+    pub snapshots: Option<broadcast::Sender<Arc<Snapshot>>>,
+}
+
+async fn next_tick(rx: &mut Option<watch::Receiver<Option<Tick>>>) -> Option<Tick> {
+    match rx {
+        Some(rx) => loop {
+            rx.changed().await.ok()?;
+            if let Some(t) = *rx.borrow_and_update() {
+                return Some(t);
+            }
+        },
+        None => std::future::pending().await,
+    }
+}
+
+/// The next stop request; pending forever once the channel is closed (nobody can ask).
+async fn next_stop(rx: &mut mpsc::UnboundedReceiver<StopRequest>) -> StopRequest {
+    match rx.recv().await {
+        Some(r) => r,
+        None => std::future::pending().await,
+    }
+}
+
+impl Shell {
+    /// Run until the core has sent its last snapshot (a stop request handled, or every
+    /// input gone).
+    pub async fn run(
+        mut self,
+        mut events: mpsc::Receiver<Event>,
+        mut ticks: Option<watch::Receiver<Option<Tick>>>,
+        mut stops: mpsc::UnboundedReceiver<StopRequest>,
+    ) -> Self {
+        let mut housekeeping = tokio::time::interval(HOUSEKEEPING);
+        housekeeping.set_missed_tick_behavior(tokio::time::MissedTickBehavior::Skip);
+        while !self.core.finished() {
+            tokio::select! {
+                biased;
+                r = next_stop(&mut stops) => self.handle(Input::Stop(r)).await,
+                t = next_tick(&mut ticks) => match t {
+                    Some(t) => self.tick(t).await,
+                    None => self.handle(Input::InputsClosed).await,
+                },
+                ev = events.recv() => match ev {
+                    Some(ev) => self.event(ev).await,
+                    None => self.handle(Input::InputsClosed).await,
+                },
+                _ = housekeeping.tick() => self.handle(Input::Housekeeping).await,
+            }
+        }
+        self
+    }
+
+    async fn tick(&mut self, tick: Tick) {
+        // A copy: the receive tasks keep writing while the core decides.
+        let latest = self.shared.latest().clone();
+        let out = self.core.handle(
+            Input::Tick {
+                tick,
+                latest: &latest,
+            },
+            Instant::now(),
+        );
+        self.perform(out).await;
+    }
+
+    async fn event(&mut self, ev: Event) {
+        let input = match ev {
+            Event::Tick(t) => return self.tick(t).await,
+            Event::Px4Heartbeat { link, hb } => Input::Px4Heartbeat { link, hb },
+            Event::Reference(r) => Input::Reference(r),
+            Event::Command { link, cmd } => Input::Command { link, cmd },
+            Event::Ack(a) => Input::Ack(a),
+            Event::GcsHeartbeat { system } => Input::GcsHeartbeat { system },
+            Event::BadInput {
+                link,
+                from,
+                error,
+                suppressed,
+            } => Input::Malformed {
+                link,
+                from,
+                error,
+                suppressed,
+            },
+        };
+        self.handle(input).await;
+    }
+
+    async fn handle(&mut self, input: Input<'_>) {
+        let out = self.core.handle(input, Instant::now());
+        self.perform(out).await;
+    }
+
+    /// After the writer sent its zeros: the core's goodbye (PX4 disarmed if it armed it).
+    pub async fn finish(&mut self) {
+        let out = self.core.finish();
+        self.perform(out).await;
+    }
+
+    pub async fn perform(&mut self, out: Vec<Output>) {
+        for o in out {
+            match o {
+                Output::Send { link, msg } => self.send(link, &msg).await,
+                Output::SendAll(msg) => {
+                    for k in 0..self.links.len() {
+                        self.send(k, &msg).await;
+                    }
+                }
+                Output::Px4Command { link, to, command } => {
+                    match encode::command_long(to, command) {
+                        Ok(m) => self.send(link, &m).await,
+                        Err(e) => tracing::error!("cannot encode {command:?}: {e}"),
+                    }
+                }
+                Output::Ack {
+                    link,
+                    to,
+                    command,
+                    result,
+                } => match encode::command_ack(to, command, result) {
+                    Ok(m) => self.send(link, &m).await,
+                    Err(e) => tracing::warn!("cannot ACK command {command}: {e}"),
+                },
+                // Until the links can name their recently authenticated peers, an alert
+                // goes where every STATUSTEXT goes: each link's current peer.
+                Output::Status { severity, text } | Output::Alert { severity, text } => {
+                    self.status(severity, &text).await;
+                }
+                Output::Snapshot(s) => {
+                    let last = s.last;
+                    if let Some(tx) = &self.snapshots {
+                        let _ = tx.send(s);
+                    }
+                    if last {
+                        self.snapshots = None;
+                    }
+                }
+                Output::Robot { robot, cmd } => {
+                    let _ = self.robot_cmds[robot].send(cmd);
+                }
+                Output::Log { level, text } => match level {
+                    Level::Info => tracing::info!("{text}"),
+                    Level::Warn => tracing::warn!("{text}"),
+                    Level::Error => tracing::error!("{text}"),
+                },
+                Output::LogStats => {
+                    let decode_errors = self
+                        .shared
+                        .decode_errors
+                        .load(std::sync::atomic::Ordering::Relaxed);
+                    self.metrics
+                        .lock()
+                        .unwrap_or_else(|p| p.into_inner())
+                        .log_window(self.clock == Clock::Monotonic, decode_errors);
+                }
+            }
+        }
+    }
+
+    async fn send(&self, link: usize, msg: &link::mav::MavMessage) {
+        if let Err(e) = self.links[link].send(msg).await {
+            tracing::warn!("link {link}: send failed: {e}");
+        }
+    }
+
+    /// STATUSTEXT on every link.
+    async fn status(&self, sev: Severity, text: &str) {
+        tracing::info!("STATUSTEXT {sev:?}: {text}");
+        for m in encode::statustext(sev, text) {
+            for k in 0..self.links.len() {
+                self.send(k, &m).await;
+            }
+        }
+    }
+}

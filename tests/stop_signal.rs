@@ -1,0 +1,325 @@
+//! SIGTERM to a flying `scratchteam fly` (docs/safety.md, stop rules): real processes on
+//! 127.0.0.1 — the SITL shim in lockstep (the L-shape hovering at 2 m over a floor), the
+//! daemon, and this test as the ground station. The first signal must land the team (the
+//! controlled descent, motors running, then touchdown and stop), not cut the motors; a
+//! second signal cuts at once.
+
+mod common;
+
+use std::path::{Path, PathBuf};
+use std::process::{Child, Command, Stdio};
+use std::sync::Arc;
+use std::time::{Duration, Instant};
+
+use common::{Killed, free_port};
+use link::{Endpoint, Inbound, Link};
+
+fn root() -> PathBuf {
+    PathBuf::from(env!("CARGO_MANIFEST_DIR"))
+}
+
+fn out_dir(name: &str) -> PathBuf {
+    let dir = std::env::temp_dir().join(format!("scratchteam-stop-{name}-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
+    std::fs::create_dir_all(&dir).unwrap();
+    dir
+}
+
+fn spawn(args: &[String], out: &Path, name: &str) -> Child {
+    Command::new(env!("CARGO_BIN_EXE_scratchteam"))
+        .current_dir(root())
+        .args(args)
+        .stdout(std::fs::File::create(out.join(format!("{name}.out"))).unwrap())
+        .stderr(std::fs::File::create(out.join(format!("{name}.log"))).unwrap())
+        .stdin(Stdio::null())
+        .spawn()
+        .unwrap()
+}
+
+fn signal(child: &Child, sig: i32) {
+    // SAFETY: plain kill(2) on a child this test spawned and has not reaped.
+    unsafe {
+        libc::kill(child.id() as i32, sig);
+    }
+}
+
+/// The shim and a daemon flying the hovering L-shape; the ground station's links.
+struct Flight {
+    procs: Killed,
+    out: PathBuf,
+    daemon: Arc<Link>,
+    shim: Link,
+}
+
+const DAEMON: Endpoint = Endpoint {
+    system: 1,
+    component: link::MAV_COMP_ID_ONBOARD_COMPUTER,
+};
+
+impl Flight {
+    async fn start(name: &str) -> Flight {
+        let out = out_dir(name);
+        let (px4, gcs, shim_gcs) = (free_port(), free_port(), free_port());
+        let s = |v: &str| v.to_string();
+        let daemon = spawn(
+            &[
+                s("fly"),
+                s("--config"),
+                s("config/l_shape.toml"),
+                s("--gains"),
+                s("config/l_shape.gains.toml"),
+                s("--mavlink"),
+                format!("udpin:127.0.0.1:{px4}"),
+                s("--mavlink"),
+                format!("udpin:127.0.0.1:{gcs}"),
+                s("--clock"),
+                s("link"),
+                s("--controller-csv"),
+                out.join("controller.csv").display().to_string(),
+            ],
+            &out,
+            "daemon",
+        );
+        std::thread::sleep(Duration::from_millis(300));
+        let shim = spawn(
+            &[
+                s("sitl"),
+                s("--scenario"),
+                s("sitl/scenarios/l_shape_mocap_gap.toml"),
+                s("--lockstep"),
+                s("--skip-scenario-failures"),
+                s("--out"),
+                out.join("sitl").display().to_string(),
+                s("--mavlink"),
+                format!("udpout:127.0.0.1:{px4}"),
+                s("--mavlink"),
+                format!("udpout:127.0.0.1:{shim_gcs}"),
+            ],
+            &out,
+            "sitl",
+        );
+        let procs = Killed(vec![daemon, shim]);
+        let connect =
+            |a: String| async move { Link::connect_with(&a, 255, 190, None).await.unwrap() };
+        let daemon = connect(format!("udpout:127.0.0.1:{gcs}")).await;
+        let shim = connect(format!("udpin:127.0.0.1:{shim_gcs}")).await;
+        Flight {
+            procs,
+            out,
+            daemon: Arc::new(daemon),
+            shim,
+        }
+    }
+
+    fn daemon_process(&self) -> &Child {
+        &self.procs.0[0]
+    }
+
+    /// Heartbeat and ARM until the daemon accepts (it needs PX4's heartbeat first).
+    async fn arm(&self) {
+        let arm = link::encode::command_long(DAEMON, link::Command::Arm(true)).unwrap();
+        let deadline = Instant::now() + Duration::from_secs(30);
+        while Instant::now() < deadline {
+            self.daemon
+                .send(&link::encode::heartbeat_gcs())
+                .await
+                .unwrap();
+            self.daemon.send(&arm).await.unwrap();
+            let wait = tokio::time::Instant::now() + Duration::from_millis(2500);
+            while let Ok(Ok((h, m))) = tokio::time::timeout_at(wait, self.daemon.recv()).await {
+                if let Ok(Inbound::CommandAck(a)) = link::decode::decode(&h, &m) {
+                    if a.body.command == link::MAV_CMD_COMPONENT_ARM_DISARM {
+                        if a.body.result == link::CommandResult::Accepted {
+                            return;
+                        }
+                        break;
+                    }
+                }
+            }
+            tokio::time::sleep(Duration::from_millis(300)).await;
+        }
+        panic!("the daemon did not arm; see {}", self.out.display());
+    }
+
+    /// The ground station's 1 Hz heartbeat from now on (the daemon's link-loss rule).
+    fn heartbeat(&self, rt: &tokio::runtime::Runtime) {
+        let link = self.daemon.clone();
+        rt.spawn(async move {
+            let mut every = tokio::time::interval(Duration::from_secs(1));
+            loop {
+                every.tick().await;
+                let _ = link.send(&link::encode::heartbeat_gcs()).await;
+            }
+        });
+    }
+
+    /// Wait until the shim's sim time is `t`.
+    async fn until(&self, t: f64) -> f64 {
+        loop {
+            let (h, m) = tokio::time::timeout(Duration::from_secs(10), self.shim.recv())
+                .await
+                .expect("the shim's stream runs")
+                .unwrap();
+            if let Ok(Inbound::Imu(imu)) = link::decode::decode(&h, &m) {
+                let now = imu.time_us as f64 * 1e-6;
+                if now >= t {
+                    return now;
+                }
+            }
+        }
+    }
+
+    /// Wait for the daemon to exit; its report (stdout).
+    fn report(&mut self, within: Duration) -> serde_json::Value {
+        let deadline = Instant::now() + within;
+        let child = &mut self.procs.0[0];
+        let status = loop {
+            if let Some(s) = child.try_wait().unwrap() {
+                break s;
+            }
+            assert!(
+                Instant::now() < deadline,
+                "the daemon did not stop within {within:?}; see {}",
+                self.out.display()
+            );
+            std::thread::sleep(Duration::from_millis(20));
+        };
+        assert!(
+            status.success(),
+            "daemon: {status}; see {}",
+            self.out.display()
+        );
+        let text = std::fs::read_to_string(self.out.join("daemon.out")).unwrap();
+        serde_json::from_str(&text).unwrap_or_else(|e| panic!("{e}: {text}"))
+    }
+
+    /// (t, z_ref, u of the first robot) of every flying tick (controller CSV).
+    fn controller(&self) -> Vec<(f64, f64, f64)> {
+        let csv = std::fs::read_to_string(self.out.join("controller.csv")).unwrap();
+        let mut lines = csv.lines();
+        let header: Vec<&str> = lines.next().unwrap().split(',').collect();
+        let col = |name: &str| header.iter().position(|h| *h == name).unwrap();
+        let (t, z) = (col("t"), col("z_ref"));
+        let u = header
+            .iter()
+            .position(|h| h.starts_with("u_") && !h.starts_with("u_f") && !h.starts_with("u_s"))
+            .unwrap();
+        lines
+            .map(|l| {
+                let v: Vec<f64> = l.split(',').map(|x| x.parse().unwrap()).collect();
+                (v[t], v[z], v[u])
+            })
+            .collect()
+    }
+}
+
+/// (action, time) of the report's `stop_signal` events; every event of the run.
+fn stop_events(report: &serde_json::Value) -> (Vec<(String, f64)>, Vec<String>) {
+    let all = report["failsafe_events"].as_array().unwrap();
+    let stop = all
+        .iter()
+        .filter(|e| e["rule"] == "stop_signal")
+        .map(|e| {
+            (
+                e["action"].as_str().unwrap().to_owned(),
+                e["time_s"].as_f64().unwrap(),
+            )
+        })
+        .collect();
+    let names = all
+        .iter()
+        .map(|e| {
+            format!(
+                "{} {}",
+                e["rule"].as_str().unwrap(),
+                e["action"].as_str().unwrap()
+            )
+        })
+        .collect();
+    (stop, names)
+}
+
+fn runtime() -> tokio::runtime::Runtime {
+    tokio::runtime::Builder::new_multi_thread()
+        .worker_threads(1)
+        .enable_all()
+        .build()
+        .unwrap()
+}
+
+#[test]
+fn sigterm_in_flight_lands_the_team_then_stops() {
+    let rt = runtime();
+    let mut f = rt.block_on(Flight::start("land"));
+    rt.block_on(f.arm());
+    f.heartbeat(&rt);
+    let t_signal = rt.block_on(f.until(5.0));
+    signal(f.daemon_process(), libc::SIGTERM);
+    let report = f.report(Duration::from_secs(30));
+    let (stop, all) = stop_events(&report);
+    eprintln!("{stop:?} / {all:?}");
+    assert_eq!(
+        all,
+        ["stop_signal descend", "stop_signal landed"],
+        "{report}"
+    );
+    let (descend, landed) = (stop[0].1, stop[1].1);
+    assert!(
+        descend >= t_signal && descend < t_signal + 0.5,
+        "descent at {descend}"
+    );
+    // The reference sinks from 2 m at 0.4 m/s to 0.1 m below the floor (5.25 s); the
+    // team follows it with some lag and is landed 0.3 s after it is down and still.
+    let took = landed - descend;
+    assert!(
+        (5.25..=8.0).contains(&took),
+        "landed {took:.2} s after the descent began"
+    );
+    // The motors ran through the descent: the reference sank, the thrust stayed up.
+    let rows: Vec<_> = f
+        .controller()
+        .into_iter()
+        .filter(|r| r.0 >= descend)
+        .collect();
+    let flown = rows.last().unwrap().0 - rows[0].0;
+    assert!(flown >= 4.8, "flew {flown:.2} s of the descent");
+    assert!(
+        rows.windows(2).all(|w| w[1].1 <= w[0].1 + 1e-9),
+        "z_ref sinks"
+    );
+    assert!(
+        rows[0].1 > 1.9 && rows.last().unwrap().1 < 0.1,
+        "{:?}",
+        (rows[0], rows.last())
+    );
+    let mid = rows[rows.len() / 2];
+    assert!(mid.2 > 1.0, "thrust mid-descent {} N", mid.2);
+    std::fs::remove_dir_all(&f.out).ok();
+}
+
+#[test]
+fn a_second_sigterm_cuts_at_once() {
+    let rt = runtime();
+    let mut f = rt.block_on(Flight::start("cut"));
+    rt.block_on(f.arm());
+    f.heartbeat(&rt);
+    let t_signal = rt.block_on(f.until(5.0));
+    signal(f.daemon_process(), libc::SIGTERM);
+    let t_second = rt.block_on(f.until(t_signal + 1.0));
+    signal(f.daemon_process(), libc::SIGTERM);
+    let report = f.report(Duration::from_secs(10));
+    let (stop, all) = stop_events(&report);
+    eprintln!("{stop:?} / {all:?}");
+    assert_eq!(all, ["stop_signal descend"], "{report}");
+    // The last flying tick is right after the second signal: no landing was waited for.
+    let last = f.controller().last().unwrap().0;
+    assert!(
+        last < t_second + 0.5,
+        "flew until {last:.2} s, second signal at {t_second:.2} s"
+    );
+    assert!(
+        last > t_signal + 0.5,
+        "the first signal did not cut: flew until {last:.2} s"
+    );
+    std::fs::remove_dir_all(&f.out).ok();
+}

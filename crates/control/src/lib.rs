@@ -1,5 +1,7 @@
-//! Control laws for the scratch team, implementing sec. 4 of the VG-ASSC paper
-//! (/work/shared/paper/vg-assc-paper.tex) and its PID baseline (appendix).
+//! Control laws for the scratch team, implementing sec. 4 of the VG-ASSC paper (K. Oishi,
+//! Y. Amano, T. Jimbo, "Scratch Team of Single-Rotor Robots and Decentralized Cooperative
+//! Transportation with Robot Failure") and its PID baseline (appendix B). Equations are
+//! cited by their LaTeX label; docs/architecture.md maps labels to numbers.
 //!
 //! * [`error`]: the broadcast error `xi`, eq. (error), plus `[zddot_e; phiddot_e]`.
 //! * [`output`]: the output approximation, eqs. (out4_0), (out4).

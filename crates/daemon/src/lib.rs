@@ -16,6 +16,7 @@
 
 pub mod clock;
 mod core;
+mod error;
 pub mod estimator;
 pub mod failsafe;
 mod handshake;
@@ -34,12 +35,12 @@ mod writer;
 use std::sync::{Arc, Mutex};
 use std::time::{Duration, Instant};
 
-use anyhow::Context;
 use link::{Endpoint, Link, SigningConfig};
 use tokio::sync::{broadcast, mpsc, watch};
 
 pub use clock::Tick;
 pub use core::StopRequest;
+pub use error::Error;
 pub use hist::Stats;
 pub use options::{
     Clock, DEFAULT_ALLOWED_SYSTEMS, DEFAULT_MAVLINK, DEFAULT_STOP_DESCENT_MAX, FlyOptions,
@@ -77,14 +78,14 @@ fn result_wait(clock: Clock, period: Duration) -> Duration {
 pub async fn fly(
     opts: FlyOptions,
     stops: mpsc::UnboundedReceiver<StopRequest>,
-) -> anyhow::Result<FlightReport> {
+) -> Result<FlightReport, Error> {
     let started = Instant::now();
     // The certificate check is a few hundred eigenvalue problems: keep it off the runtime.
     let setup = {
         let o = opts.clone();
         tokio::task::spawn_blocking(move || prepare(&o))
             .await
-            .context("start-up checks panicked")??
+            .map_err(|_| Error::StartupPanicked)??
     };
     let team = &setup.team;
     let failsafe = opts.failsafe.unwrap_or(team.config.failsafe);
@@ -100,30 +101,36 @@ pub async fn fly(
     );
 
     if opts.mavlink.is_empty() {
-        anyhow::bail!("no --mavlink address given");
+        return Err(Error::Refused("no --mavlink address given".into()));
     }
     let tlog = match &opts.tlog {
         Some(p) => Some(
             link::TlogWriter::create(p)
-                .with_context(|| format!("creating the --tlog {}", p.display()))?,
+                .map_err(Error::io(format!("creating the --tlog {}", p.display())))?,
         ),
         None => None,
     };
     let record = match &opts.controller_csv {
         Some(p) => Some(
-            record::ControllerCsv::create(p, &hosted_ids)
-                .with_context(|| format!("creating the --controller-csv {}", p.display()))?,
+            record::ControllerCsv::create(p, &hosted_ids).map_err(Error::io(format!(
+                "creating the --controller-csv {}",
+                p.display()
+            )))?,
         ),
         None => None,
     };
     let signing = signing_config(&opts)?;
     let mut links = Vec::with_capacity(opts.mavlink.len());
     for addr in &opts.mavlink {
-        let link_id = u8::try_from(links.len()).context("more than 256 --mavlink links")?;
+        let link_id = u8::try_from(links.len())
+            .map_err(|_| Error::Refused("more than 256 --mavlink links".into()))?;
         let signing = signing.as_ref().map(|c| c.with_link_id(link_id));
         let mut l = Link::connect_with(addr, opts.system_id, opts.component_id, signing)
             .await
-            .with_context(|| format!("opening --mavlink {addr}"))?;
+            .map_err(|error| Error::Link {
+                address: addr.clone(),
+                error,
+            })?;
         if let Some(t) = &tlog {
             l = l.record_to(t.clone());
         }
@@ -222,7 +229,8 @@ pub async fn fly(
     let (tick_thread, tick_rx) = match opts.clock {
         Clock::Monotonic => {
             let (tx, rx) = watch::channel(None);
-            let t = clock::spawn_monotonic(period, tx).context("starting the tick thread")?;
+            let t = clock::spawn_monotonic(period, tx)
+                .map_err(Error::io("starting the tick thread"))?;
             (Some(t), Some(rx))
         }
         Clock::Link => (None, None),
@@ -278,16 +286,18 @@ pub async fn fly(
         report.late_robot_results
     );
     if let Some(path) = &opts.summary {
-        let text = serde_json::to_string_pretty(&report)?;
-        std::fs::write(path, text + "\n")
-            .with_context(|| format!("writing the summary {}", path.display()))?;
+        let text = serde_json::to_string_pretty(&report).expect("a FlightReport serializes");
+        std::fs::write(path, text + "\n").map_err(|error| Error::Summary {
+            path: path.clone(),
+            error,
+        })?;
     }
     Ok(report)
 }
 
 /// The links' signing set-up from `--signing-key` (an error names the file), and the
 /// start-up line saying whether commands are authenticated.
-fn signing_config(opts: &FlyOptions) -> anyhow::Result<Option<SigningConfig>> {
+fn signing_config(opts: &FlyOptions) -> Result<Option<SigningConfig>, Error> {
     let Some(path) = &opts.signing_key else {
         tracing::warn!(
             "no --signing-key: commands (arm, failure injection, references) are unauthenticated; anyone who can reach a link and claim a system in {:?} can send them (docs/security.md)",
@@ -295,8 +305,10 @@ fn signing_config(opts: &FlyOptions) -> anyhow::Result<Option<SigningConfig>> {
         );
         return Ok(None);
     };
-    let mut c = SigningConfig::from_key_file(path, 0)
-        .with_context(|| format!("--signing-key {}", path.display()))?;
+    let mut c = SigningConfig::from_key_file(path, 0).map_err(|error| Error::SigningKey {
+        path: path.clone(),
+        error,
+    })?;
     // Unsigned frames reach the receive tasks, which decide per message: PX4's serial link
     // and the mocap bridge may be unsigned, ground-station commands may not.
     c.accept_unsigned = true;

@@ -3,13 +3,13 @@
 
 use std::collections::BTreeSet;
 
-use anyhow::{Context, anyhow, bail};
 use control::RobotController;
 use link::MotorOutput;
 use rfc::{DesignProblem, GainFile};
 use team::Team;
 use team::thrust::ThrustCurve;
 
+use crate::error::Error;
 use crate::options::FlyOptions;
 
 /// A robot this daemon flies.
@@ -41,7 +41,7 @@ pub const MAX_HOSTED: usize = 64;
 
 /// Load and check everything, cheap checks first: errors name the file and field (config), the first
 /// certificate violation (gains), the unknown robot id, or the channel conflict.
-pub fn prepare(opts: &FlyOptions) -> anyhow::Result<Setup> {
+pub fn prepare(opts: &FlyOptions) -> Result<Setup, Error> {
     let loaded = Team::load(&opts.config)?;
     for w in &loaded.warnings {
         tracing::warn!("{}", w.render(&loaded.file));
@@ -52,45 +52,47 @@ pub fn prepare(opts: &FlyOptions) -> anyhow::Result<Setup> {
         None => all.iter().copied().collect(),
         Some(list) => {
             if list.is_empty() {
-                bail!("--robots: the list is empty");
+                return Err(Error::Refused("--robots: the list is empty".into()));
             }
             for id in list {
                 if !all.contains(id) {
-                    bail!(
+                    return Err(Error::Refused(format!(
                         "--robots: robot id {id} is not in team {:?} (its ids: {})",
                         team.config.name,
                         join(&all)
-                    );
+                    )));
                 }
             }
             list.iter().copied().collect()
         }
     };
     if ids.len() > MAX_HOSTED {
-        bail!(
+        return Err(Error::Refused(format!(
             "one daemon hosts at most {MAX_HOSTED} robots, asked for {}",
             ids.len()
-        );
+        )));
     }
     let period = team.config.flight.control_period;
     if !(period.is_finite() && period > 0.0) {
-        bail!(
+        return Err(Error::Refused(format!(
             "{}: flight.control_period must be > 0",
             opts.config.display()
-        );
+        )));
     }
 
     check_output(&team, &ids, opts.output)?;
-    let gains = GainFile::load(&opts.gains)
-        .with_context(|| format!("loading gain file {}", opts.gains.display()))?;
+    let gains = GainFile::load(&opts.gains).map_err(|error| Error::Gains {
+        path: opts.gains.clone(),
+        error,
+    })?;
     let problem = DesignProblem::for_team(&team);
     let report = rfc::verify(&problem, &gains);
     if let Some(v) = report.first_violation() {
-        bail!(
-            "refusing to fly: gain file {} is not certified for team config {}: first violation: {v}",
-            opts.gains.display(),
-            opts.config.display()
-        );
+        return Err(Error::NotCertified {
+            gains: opts.gains.clone(),
+            config: opts.config.clone(),
+            violation: v.to_string(),
+        });
     }
     tracing::info!(
         "gain file {} verified against {} ({} vertices)",
@@ -106,7 +108,7 @@ pub fn prepare(opts: &FlyOptions) -> anyhow::Result<Setup> {
             g: gains.g,
         },
     )
-    .map_err(|e| anyhow!("building the robot controllers: {e}"))?;
+    .map_err(|e| Error::Controllers(e.to_string()))?;
     let hosted: Vec<HostedRobot> = team
         .robots
         .iter()
@@ -133,26 +135,22 @@ fn join(ids: &[u32]) -> String {
 
 /// The hosted channels must fit the motor message. Channels of robots hosted elsewhere
 /// travel as NaN ("not mine", see `link::encode::motor_message`), so any subset works.
-pub fn check_output(
-    team: &Team,
-    hosted: &BTreeSet<u32>,
-    output: MotorOutput,
-) -> anyhow::Result<()> {
+pub fn check_output(team: &Team, hosted: &BTreeSet<u32>, output: MotorOutput) -> Result<(), Error> {
     for r in team.robots.iter().filter(|r| hosted.contains(&r.id)) {
         match output {
-            MotorOutput::HilActuatorControls if r.channel >= 16 => bail!(
-                "robot {} is on channel {}: HIL_ACTUATOR_CONTROLS carries channels 0..15",
-                r.id,
-                r.channel
-            ),
+            MotorOutput::HilActuatorControls if r.channel >= 16 => {
+                return Err(Error::Refused(format!(
+                    "robot {} is on channel {}: HIL_ACTUATOR_CONTROLS carries channels 0..15",
+                    r.id, r.channel
+                )));
+            }
             MotorOutput::ActuatorControlTarget { group }
                 if u32::from(group) + r.channel / 8 > 255 =>
             {
-                bail!(
+                return Err(Error::Refused(format!(
                     "robot {} is on channel {}: beyond actuator group 255",
-                    r.id,
-                    r.channel
-                )
+                    r.id, r.channel
+                )));
             }
             _ => {}
         }

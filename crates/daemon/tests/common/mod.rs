@@ -493,7 +493,7 @@ impl Gcs {
 /// `daemon::fly` running in this test's runtime.
 pub struct Daemon {
     stop: tokio::sync::mpsc::UnboundedSender<StopRequest>,
-    task: tokio::task::JoinHandle<anyhow::Result<daemon::FlightReport>>,
+    task: tokio::task::JoinHandle<Result<daemon::FlightReport, daemon::Error>>,
 }
 
 impl Daemon {
@@ -520,7 +520,7 @@ impl Daemon {
     }
 
     /// What `fly` returns without being asked to stop (a refused start).
-    pub async fn outcome(self) -> anyhow::Result<daemon::FlightReport> {
+    pub async fn outcome(self) -> Result<daemon::FlightReport, daemon::Error> {
         let _keep_running = self.stop;
         tokio::time::timeout(WAIT, self.task)
             .await

@@ -1,0 +1,61 @@
+//! Why [`crate::fly`] or [`crate::prepare`] refused to start or could not finish. Every
+//! message names the option, file or field at fault, and carries its cause in the text
+//! (so `to_string()` is the whole story, in a log line or a test).
+
+use std::path::PathBuf;
+
+/// The daemon's error.
+#[derive(Debug, thiserror::Error)]
+pub enum Error {
+    /// The team config does not load (file, line and field named).
+    #[error("{0}")]
+    Config(#[from] team::ConfigError),
+    /// An option or a config value the daemon cannot fly with (`--robots`, the motor
+    /// layout, the control period, no `--mavlink`).
+    #[error("{0}")]
+    Refused(String),
+    #[error("loading gain file {}: {error}", path.display())]
+    Gains {
+        path: PathBuf,
+        error: rfc::GainFileError,
+    },
+    #[error(
+        "refusing to fly: gain file {} is not certified for team config {}: first violation: {violation}",
+        gains.display(),
+        config.display()
+    )]
+    NotCertified {
+        gains: PathBuf,
+        config: PathBuf,
+        violation: String,
+    },
+    #[error("building the robot controllers: {0}")]
+    Controllers(String),
+    /// A file the daemon writes or a thread it starts: `what` names it.
+    #[error("{what}: {error}")]
+    Io { what: String, error: std::io::Error },
+    #[error("opening --mavlink {address}: {error}")]
+    Link {
+        address: String,
+        error: link::LinkError,
+    },
+    #[error("--signing-key {}: {error}", path.display())]
+    SigningKey {
+        path: PathBuf,
+        error: link::LinkError,
+    },
+    #[error("writing the summary {}: {error}", path.display())]
+    Summary {
+        path: PathBuf,
+        error: std::io::Error,
+    },
+    #[error("the start-up checks panicked")]
+    StartupPanicked,
+}
+
+impl Error {
+    pub(crate) fn io(what: impl Into<String>) -> impl FnOnce(std::io::Error) -> Error {
+        let what = what.into();
+        move |error| Error::Io { what, error }
+    }
+}

@@ -9,14 +9,18 @@
 //! - [`vehicle`]: which command PX4 would accept when;
 //! - [`streams`]: realtime stream rates;
 //! - [`faults`]: link faults per stream (loss, latency, jitter, duplicates, reordering,
-//!   drop-outs) from a faults file;
+//!   drop-outs) from a faults file; `link_faults`: the fault channel of every stream;
+//! - `outbound`: the state messages of a step, the PX4 heartbeat, the stamps;
 //! - [`run`] / [`run_full`]: the shim itself, lockstep or realtime.
 //!
 //! All frame conversion happens in `link` (`link::encode` builds every outbound message
 //! from paper-frame values).
 
+mod error;
 pub mod faults;
+mod link_faults;
 pub mod motors;
+mod outbound;
 mod shim;
 pub mod streams;
 pub mod vehicle;
@@ -26,6 +30,8 @@ use std::path::PathBuf;
 use std::time::Duration;
 
 use serde::Serialize;
+
+pub use error::Error;
 
 /// Default MAVLink links: the offboard side (the daemon) and the ground station.
 pub const DEFAULT_MAVLINK: [&str; 2] = ["udpout:127.0.0.1:14540", "udpout:127.0.0.1:14550"];
@@ -196,7 +202,7 @@ pub struct SitlRun {
 pub async fn run(
     opts: SitlOptions,
     shutdown: impl Future<Output = ()>,
-) -> anyhow::Result<scenario::Summary> {
+) -> Result<scenario::Summary, Error> {
     Ok(run_full(opts, shutdown).await?.summary)
 }
 
@@ -204,6 +210,6 @@ pub async fn run(
 pub async fn run_full(
     opts: SitlOptions,
     shutdown: impl Future<Output = ()>,
-) -> anyhow::Result<SitlRun> {
+) -> Result<SitlRun, Error> {
     shim::run(opts, shutdown).await
 }

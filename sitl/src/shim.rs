@@ -8,13 +8,9 @@ use std::sync::Arc;
 use std::sync::atomic::{AtomicU8, Ordering};
 use std::time::Duration;
 
-use anyhow::Context;
-use link::encode::{self, VehicleType};
-use link::mav::{MavHeader, MavMessage};
-use link::{
-    AttitudeSample, CommandResult, Endpoint, ImuSample, Inbound, Link, PoseSample, PositionSample,
-    Severity,
-};
+use link::encode;
+use link::mav::MavMessage;
+use link::{CommandResult, Endpoint, Inbound, Link, Severity};
 use scenario::controllers::Internals;
 use scenario::file::EventSpec;
 use scenario::{ControllerKind, Flight, Notice, Sample, ScenarioFile};
@@ -24,8 +20,11 @@ use tokio::task::JoinHandle;
 use tokio::time::{Instant, sleep, sleep_until};
 use tracing::{debug, info, warn};
 
-use crate::faults::{FaultChannel, FaultConfig, FaultReport, Stream};
+use crate::error::Error;
+use crate::faults::{FaultReport, Stream};
+use crate::link_faults::{LinkFaults, Received};
 use crate::motors::{MotorCommands, MotorUpdate};
+use crate::outbound::{self, stamp_us};
 use crate::streams::{DEFAULT_INTERVAL, Rate};
 use crate::vehicle::{self, Effect, Vehicle};
 use crate::{
@@ -52,21 +51,9 @@ struct Face {
 /// of sim time).
 const GCS_LOCKSTEP_DECIMATION: u64 = 10;
 
-/// A received message and the face (address index) it came in on.
-#[derive(Clone)]
-struct Received {
-    face: usize,
-    header: MavHeader,
-    message: MavMessage,
-}
-
-fn stamp_us(t: f64) -> u64 {
-    (t * 1e6).round().max(0.0) as u64
-}
-
 /// The scenario as flown: without its failure/restore events when a ground station
 /// injects failures instead.
-fn flown_scenario(opts: &SitlOptions) -> anyhow::Result<ScenarioFile> {
+fn flown_scenario(opts: &SitlOptions) -> Result<ScenarioFile, Error> {
     let mut file = ScenarioFile::load(&opts.scenario)?;
     if opts.skip_scenario_failures {
         let before = file.scenario.events.len();
@@ -84,11 +71,14 @@ fn flown_scenario(opts: &SitlOptions) -> anyhow::Result<ScenarioFile> {
 pub(crate) async fn run(
     opts: SitlOptions,
     shutdown: impl Future<Output = ()>,
-) -> anyhow::Result<SitlRun> {
+) -> Result<SitlRun, Error> {
     let file = flown_scenario(&opts)?;
     let team_path = file.team_path();
     let team = Team::load(&team_path)
-        .with_context(|| format!("team config {}", team_path.display()))?
+        .map_err(|error| Error::Team {
+            path: team_path.clone(),
+            error,
+        })?
         .team;
     if team.robots.iter().any(|r| r.kind.min_thrust > 0.0) {
         warn!(
@@ -97,11 +87,11 @@ pub(crate) async fn run(
         );
     }
     if opts.mavlink.is_empty() {
-        anyhow::bail!("no MAVLink address given");
+        return Err(Error::Refused("no MAVLink address given".into()));
     }
     let flight = Flight::new(&file, &team, opts.rk4_step)?;
     if let Some(f) = &opts.faults {
-        f.validate()?;
+        f.validate().map_err(Error::Faults)?;
         let faulty: Vec<&str> = Stream::ALL
             .iter()
             .filter(|&&s| !f.is_clean(s))
@@ -116,7 +106,7 @@ pub(crate) async fn run(
     let tlog = match &opts.tlog {
         Some(p) => Some(
             link::TlogWriter::create(p)
-                .with_context(|| format!("creating the tlog {}", p.display()))?,
+                .map_err(Error::io(format!("creating the tlog {}", p.display())))?,
         ),
         None => None,
     };
@@ -126,28 +116,39 @@ pub(crate) async fn run(
     };
     let signing = match &opts.signing_key {
         Some(p) => {
-            let c = link::SigningConfig::from_key_file(p, 0)
-                .with_context(|| format!("--signing-key {}", p.display()))?;
+            let c =
+                link::SigningConfig::from_key_file(p, 0).map_err(|error| Error::SigningKey {
+                    path: p.clone(),
+                    error,
+                })?;
             info!(key = %p.display(), "MAVLink signing on: unsigned or badly signed frames are dropped");
             Some(c)
         }
         None => None,
     };
     // One replay state for all the links; a link id per socket (two per address).
-    let sign = |socket: usize| -> anyhow::Result<Option<link::SigningConfig>> {
+    let sign = |socket: usize| -> Result<Option<link::SigningConfig>, Error> {
         match &signing {
-            Some(c) => Ok(Some(c.with_link_id(
-                u8::try_from(socket).context("too many --mavlink links to sign")?,
-            ))),
+            Some(c) => Ok(Some(c.with_link_id(u8::try_from(socket).map_err(
+                |_| Error::Refused("too many --mavlink links to sign".into()),
+            )?))),
             None => Ok(None),
+        }
+    };
+    let connect = |address: &String, system, component, signing| {
+        let address = address.clone();
+        async move {
+            Link::connect_with(&address, system, component, signing)
+                .await
+                .map_err(|error| Error::Link { address, error })
         }
     };
     for (i, address) in opts.mavlink.iter().enumerate() {
         let px4 = Arc::new(record(
-            Link::connect_with(address, PX4_SYSTEM, PX4_COMPONENT, sign(2 * i)?).await?,
+            connect(address, PX4_SYSTEM, PX4_COMPONENT, sign(2 * i)?).await?,
         ));
         let mocap = Arc::new(record(
-            Link::connect_with(address, MOCAP_SYSTEM, MOCAP_COMPONENT, sign(2 * i + 1)?).await?,
+            connect(address, MOCAP_SYSTEM, MOCAP_COMPONENT, sign(2 * i + 1)?).await?,
         ));
         // A udpin peer answers whichever socket sent to it last, so both faces listen.
         for link in [px4.clone(), mocap.clone()] {
@@ -253,96 +254,17 @@ async fn receive(face: usize, link: Arc<Link>, tx: mpsc::UnboundedSender<Receive
     }
 }
 
-const HB_ARMED: u8 = 1;
-const HB_OFFBOARD: u8 = 2;
-
-fn heartbeat(state: u8) -> MavMessage {
-    let main_mode = if state & HB_OFFBOARD != 0 {
-        link::PX4_MAIN_MODE_OFFBOARD
-    } else {
-        vehicle::MAIN_MODE_MANUAL
-    };
-    encode::heartbeat_px4(VehicleType::Generic, state & HB_ARMED != 0, main_mode)
-}
-
 /// HEARTBEAT at 1 Hz (wall clock) on every PX4 face.
 async fn heartbeats(links: Vec<Arc<Link>>, state: Arc<AtomicU8>) {
     let mut tick = tokio::time::interval(HEARTBEAT_PERIOD);
     loop {
         tick.tick().await;
-        let msg = heartbeat(state.load(Ordering::Relaxed));
+        let msg = outbound::heartbeat(state.load(Ordering::Relaxed));
         for l in &links {
             if let Err(e) = l.send(&msg).await {
                 debug!("heartbeat: {e}");
             }
         }
-    }
-}
-
-/// The fault channel of every stream (docs/sitl.md, "Link faults"). Outbound streams are
-/// faulted once, before the faces: every face gets the same packets.
-struct LinkFaults {
-    seed: Option<u64>,
-    attitude: FaultChannel<MavMessage>,
-    local_position: FaultChannel<MavMessage>,
-    mocap: FaultChannel<MavMessage>,
-    imu: FaultChannel<MavMessage>,
-    motors: FaultChannel<Received>,
-    /// HIGHRES_IMU goes through untouched (a daemon answering another stamp than the
-    /// step's is then worth a warning).
-    imu_clean: bool,
-}
-
-impl LinkFaults {
-    fn new(config: Option<&FaultConfig>) -> Self {
-        let seed = config.map_or(0, |c| c.seed);
-        let stream = |s: Stream| config.and_then(|c| c.stream(s));
-        Self {
-            seed: config.map(|c| c.seed),
-            attitude: FaultChannel::new(stream(Stream::Attitude), seed, Stream::Attitude),
-            local_position: FaultChannel::new(
-                stream(Stream::LocalPosition),
-                seed,
-                Stream::LocalPosition,
-            ),
-            mocap: FaultChannel::new(stream(Stream::Mocap), seed, Stream::Mocap),
-            imu: FaultChannel::new(stream(Stream::Imu), seed, Stream::Imu),
-            motors: FaultChannel::new(stream(Stream::Motors), seed, Stream::Motors),
-            imu_clean: config.is_none_or(|c| c.is_clean(Stream::Imu)),
-        }
-    }
-
-    /// The packets of every outbound stream due at `now_us`, in sending order
-    /// (ATTITUDE_QUATERNION, LOCAL_POSITION_NED, ODOMETRY, HIGHRES_IMU).
-    fn release(&mut self, now_us: u64) -> [Vec<MavMessage>; 4] {
-        [
-            self.attitude.release(now_us),
-            self.local_position.release(now_us),
-            self.mocap.release(now_us),
-            self.imu.release(now_us),
-        ]
-    }
-
-    fn next_release_us(&self) -> Option<u64> {
-        [
-            self.attitude.next_release_us(),
-            self.local_position.next_release_us(),
-            self.mocap.next_release_us(),
-            self.imu.next_release_us(),
-            self.motors.next_release_us(),
-        ]
-        .into_iter()
-        .flatten()
-        .min()
-    }
-
-    fn report(&self, into: &mut FaultReport) {
-        into.seed = self.seed;
-        into.attitude = self.attitude.counts();
-        into.local_position = self.local_position.counts();
-        into.mocap = self.mocap.counts();
-        into.imu = self.imu.counts();
-        into.motors = self.motors.counts();
     }
 }
 
@@ -388,7 +310,7 @@ impl Shim<'_> {
     }
 
     /// The frozen phase, then one control period at a time until the scenario is over.
-    async fn fly(&mut self) -> anyhow::Result<()> {
+    async fn fly(&mut self) -> Result<(), Error> {
         info!(
             scenario = %self.flight_name(),
             mode = ?self.opts.mode,
@@ -642,36 +564,8 @@ impl Shim<'_> {
             }
             due
         };
-        let attitude = att.then(|| {
-            encode::attitude_quaternion(&AttitudeSample {
-                time_us: t_us,
-                attitude: m.attitude,
-                body_rates: m.body_rates,
-            })
-        });
-        let position = pos.then(|| {
-            encode::local_position_ned(&PositionSample {
-                time_us: t_us,
-                position: m.position,
-                velocity: m.velocity,
-            })
-        });
-        let odometry = mocap.then(|| {
-            encode::odometry(&PoseSample {
-                time_us: t_us,
-                position: m.position,
-                velocity: m.velocity,
-                attitude: m.attitude,
-                body_rates: Some(m.body_rates),
-            })
-        });
-        let imu = imu.then(|| {
-            encode::highres_imu(&ImuSample {
-                time_us: t_us,
-                specific_force_body: m.specific_force,
-                gyro_body: m.body_rates,
-            })
-        });
+        let [attitude, position, odometry, imu] =
+            outbound::state_messages(t_us, &m, [att, pos, mocap, imu]);
         if self.flight_start.is_none() {
             // Frozen before arming: no faults (the handshake needs the stream).
             let batch = [attitude, position, odometry, imu].map(|m| m.into_iter().collect());
@@ -719,7 +613,7 @@ impl Shim<'_> {
                 send(&face.px4, msg).await;
             }
         }
-        imu.iter().filter_map(imu_stamp).max()
+        imu.iter().filter_map(outbound::imu_stamp).max()
     }
 
     async fn statustext(&self, severity: Severity, text: &str) {
@@ -732,15 +626,9 @@ impl Shim<'_> {
 
     /// Publish a changed armed flag / mode now (and in the 1 Hz heartbeat from now on).
     async fn state_changed(&self) {
-        let mut bits = 0;
-        if self.vehicle.armed {
-            bits |= HB_ARMED;
-        }
-        if self.vehicle.offboard {
-            bits |= HB_OFFBOARD;
-        }
+        let bits = outbound::heartbeat_bits(&self.vehicle);
         self.hb_state.store(bits, Ordering::Relaxed);
-        let msg = heartbeat(bits);
+        let msg = outbound::heartbeat(bits);
         for face in &self.faces {
             send(&face.px4, &msg).await;
         }
@@ -758,7 +646,7 @@ impl Shim<'_> {
                 return;
             }
             if let (Some(want), MotorUpdate::Applied { .. }) = (self.waiting_for, heard) {
-                let got = motor_stamp(&r.message);
+                let got = outbound::motor_stamp(&r.message);
                 if got != Some(want) && self.links.imu_clean && !self.warned_stamp {
                     self.warned_stamp = true;
                     warn!(
@@ -921,7 +809,7 @@ impl Shim<'_> {
         interrupted: bool,
         file: &ScenarioFile,
         tasks: Vec<JoinHandle<()>>,
-    ) -> anyhow::Result<SitlRun> {
+    ) -> Result<SitlRun, Error> {
         for t in &tasks {
             t.abort();
         }
@@ -972,24 +860,24 @@ impl Shim<'_> {
             "run over"
         );
         if let Some(dir) = &self.opts.out {
-            fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
+            fs::create_dir_all(dir).map_err(Error::io(format!("creating {}", dir.display())))?;
             let write = |name: &str, text: String| {
                 let path = dir.join(name);
-                fs::write(&path, text).with_context(|| format!("writing {}", path.display()))
+                fs::write(&path, text).map_err(Error::io(format!("writing {}", path.display())))
             };
-            write(
-                "summary.json",
-                serde_json::to_string_pretty(&summary)? + "\n",
-            )?;
-            write(
-                "sitl_report.json",
-                serde_json::to_string_pretty(&self.report)? + "\n",
-            )?;
+            let json = Error::io("encoding the summary as JSON");
+            let summary_json =
+                serde_json::to_string_pretty(&summary).map_err(|e| json(e.into()))?;
+            write("summary.json", summary_json + "\n")?;
+            let json = Error::io("encoding the report as JSON");
+            let report_json =
+                serde_json::to_string_pretty(&self.report).map_err(|e| json(e.into()))?;
+            write("sitl_report.json", report_json + "\n")?;
             let path = dir.join("timeseries.csv");
-            let csv =
-                fs::File::create(&path).with_context(|| format!("writing {}", path.display()))?;
+            let what = format!("writing {}", path.display());
+            let csv = fs::File::create(&path).map_err(Error::io(what.clone()))?;
             scenario::summary::write_timeseries(BufWriter::new(csv), self.team, &self.samples)
-                .with_context(|| format!("writing {}", path.display()))?;
+                .map_err(Error::io(what))?;
             info!(dir = %dir.display(), "summary.json, timeseries.csv, sitl_report.json written");
         }
         Ok(SitlRun {
@@ -997,21 +885,6 @@ impl Shim<'_> {
             report: self.report,
             samples: self.samples,
         })
-    }
-}
-
-fn imu_stamp(msg: &MavMessage) -> Option<u64> {
-    match msg {
-        MavMessage::HIGHRES_IMU(d) => Some(d.time_usec),
-        _ => None,
-    }
-}
-
-fn motor_stamp(msg: &MavMessage) -> Option<u64> {
-    match msg {
-        MavMessage::HIL_ACTUATOR_CONTROLS(d) => Some(d.time_usec),
-        MavMessage::SET_ACTUATOR_CONTROL_TARGET(d) => Some(d.time_usec),
-        _ => None,
     }
 }
 

@@ -1,0 +1,155 @@
+//! What the PX4 face and the mocap bridge send, built from the plant's state: the state
+//! streams of one step, the PX4 heartbeat, and the stamps read back from messages. Pure:
+//! the shim decides when and to which face (all frame conversion is in `link::encode`).
+
+use link::encode::{self, VehicleType};
+use link::mav::MavMessage;
+use link::{AttitudeSample, ImuSample, PoseSample, PositionSample};
+
+use crate::vehicle::{self, Vehicle};
+
+/// Sim time [s] as a MAVLink stamp [us].
+pub(crate) fn stamp_us(t: f64) -> u64 {
+    (t * 1e6).round().max(0.0) as u64
+}
+
+/// The heartbeat's state bits of `v`.
+pub(crate) fn heartbeat_bits(v: &Vehicle) -> u8 {
+    let mut bits = 0;
+    if v.armed {
+        bits |= HB_ARMED;
+    }
+    if v.offboard {
+        bits |= HB_OFFBOARD;
+    }
+    bits
+}
+
+pub(crate) const HB_ARMED: u8 = 1;
+pub(crate) const HB_OFFBOARD: u8 = 2;
+
+pub(crate) fn heartbeat(state: u8) -> MavMessage {
+    let main_mode = if state & HB_OFFBOARD != 0 {
+        link::PX4_MAIN_MODE_OFFBOARD
+    } else {
+        vehicle::MAIN_MODE_MANUAL
+    };
+    encode::heartbeat_px4(VehicleType::Generic, state & HB_ARMED != 0, main_mode)
+}
+
+/// The state messages of one step at `t_us`, for the streams `enabled` (ATTITUDE_QUATERNION,
+/// LOCAL_POSITION_NED, ODOMETRY, HIGHRES_IMU): in that order.
+pub(crate) fn state_messages(
+    t_us: u64,
+    m: &sim::Measurement,
+    enabled: [bool; 4],
+) -> [Option<MavMessage>; 4] {
+    let [att, pos, mocap, imu] = enabled;
+    let attitude = att.then(|| {
+        encode::attitude_quaternion(&AttitudeSample {
+            time_us: t_us,
+            attitude: m.attitude,
+            body_rates: m.body_rates,
+        })
+    });
+    let position = pos.then(|| {
+        encode::local_position_ned(&PositionSample {
+            time_us: t_us,
+            position: m.position,
+            velocity: m.velocity,
+        })
+    });
+    let odometry = mocap.then(|| {
+        encode::odometry(&PoseSample {
+            time_us: t_us,
+            position: m.position,
+            velocity: m.velocity,
+            attitude: m.attitude,
+            body_rates: Some(m.body_rates),
+        })
+    });
+    let imu = imu.then(|| {
+        encode::highres_imu(&ImuSample {
+            time_us: t_us,
+            specific_force_body: m.specific_force,
+            gyro_body: m.body_rates,
+        })
+    });
+    [attitude, position, odometry, imu]
+}
+
+pub(crate) fn imu_stamp(msg: &MavMessage) -> Option<u64> {
+    match msg {
+        MavMessage::HIGHRES_IMU(d) => Some(d.time_usec),
+        _ => None,
+    }
+}
+
+pub(crate) fn motor_stamp(msg: &MavMessage) -> Option<u64> {
+    match msg {
+        MavMessage::HIL_ACTUATOR_CONTROLS(d) => Some(d.time_usec),
+        MavMessage::SET_ACTUATOR_CONTROL_TARGET(d) => Some(d.time_usec),
+        _ => None,
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use nalgebra::{UnitQuaternion, Vector3};
+
+    fn hover() -> sim::Measurement {
+        sim::Measurement {
+            t: 1.5,
+            position: Vector3::new(1.0, 2.0, 3.0),
+            velocity: Vector3::zeros(),
+            attitude: UnitQuaternion::identity(),
+            euler: Vector3::zeros(),
+            body_rates: Vector3::zeros(),
+            angular_acceleration: Vector3::zeros(),
+            linear_acceleration: Vector3::zeros(),
+            specific_force: Vector3::new(0.0, 0.0, 9.81),
+            resting: false,
+        }
+    }
+
+    #[test]
+    fn only_the_enabled_streams_are_built_in_order() {
+        let [a, p, o, i] = state_messages(1_500_000, &hover(), [true, false, true, true]);
+        assert!(matches!(a, Some(MavMessage::ATTITUDE_QUATERNION(_))));
+        assert!(p.is_none());
+        assert!(matches!(o, Some(MavMessage::ODOMETRY(_))));
+        let i = i.unwrap();
+        assert_eq!(imu_stamp(&i), Some(1_500_000));
+        assert_eq!(motor_stamp(&i), None);
+    }
+
+    #[test]
+    fn the_heartbeat_says_armed_and_offboard() {
+        let v = Vehicle {
+            armed: true,
+            offboard: true,
+        };
+        let hb = heartbeat(heartbeat_bits(&v));
+        let MavMessage::HEARTBEAT(d) = &hb else {
+            panic!("{hb:?}")
+        };
+        let main_mode = (d.custom_mode >> 16) & 0xff;
+        assert_eq!(main_mode, u32::from(link::PX4_MAIN_MODE_OFFBOARD));
+        let idle = heartbeat(heartbeat_bits(&Vehicle::default()));
+        let MavMessage::HEARTBEAT(d0) = &idle else {
+            panic!("{idle:?}")
+        };
+        assert_ne!(d.base_mode, d0.base_mode, "the armed flag is in base_mode");
+        assert_eq!(
+            (d0.custom_mode >> 16) & 0xff,
+            u32::from(vehicle::MAIN_MODE_MANUAL)
+        );
+    }
+
+    #[test]
+    fn stamps_round_to_microseconds() {
+        assert_eq!(stamp_us(0.0050004), 5000);
+        assert_eq!(stamp_us(-1.0), 0);
+    }
+}

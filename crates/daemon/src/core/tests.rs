@@ -1,0 +1,551 @@
+//! The decision core on a fake clock: instants are `t0 + ms`, every input is handed in by the
+//! test, and the outputs are inspected as values.
+
+use super::*;
+use crate::state::Pose;
+use nalgebra::{UnitQuaternion, Vector3};
+use team::FailsafeConfig;
+
+const PX4_LINK: usize = 0;
+const GCS_LINK: usize = 1;
+/// Tick period of the bench [ms].
+const TICK_MS: u64 = 5;
+const ARM: u16 = link::MAV_CMD_COMPONENT_ARM_DISARM;
+const SET_MODE: u16 = link::MAV_CMD_DO_SET_MODE;
+
+fn px4() -> Endpoint {
+    Endpoint::new(1, 1)
+}
+
+fn gcs() -> Endpoint {
+    Endpoint::new(255, 190)
+}
+
+fn hs_options() -> HandshakeOptions {
+    HandshakeOptions {
+        warmup: Duration::from_millis(100),
+        step_timeout: Duration::from_millis(200),
+        attempts: 3,
+    }
+}
+
+/// A core hosting robots 1 and 2 (both in quadrant 1) of a team of 1, 2, 3.
+struct Bench {
+    core: Core,
+    metrics: Arc<Mutex<Metrics>>,
+    t0: Instant,
+    now_ms: u64,
+    tick: u64,
+    /// Height of the simulated pose; `follow` makes it track the snapshot reference.
+    z: f64,
+    follow: bool,
+    px4_alive: bool,
+    px4_armed: bool,
+    gcs_alive: bool,
+    /// Every output so far.
+    log: Vec<Output>,
+}
+
+impl Bench {
+    fn new() -> Self {
+        let t0 = Instant::now();
+        let metrics = Arc::new(Mutex::new(Metrics::default()));
+        let core = Core::new(
+            CoreConfig {
+                clock: Clock::Monotonic,
+                metrics: metrics.clone(),
+                team_ids: vec![1, 2, 3],
+                hosted_ids: vec![1, 2],
+                quadrants: vec![(1, 0), (2, 0), (3, 1)],
+                estimator: Estimator::new(30.0, TICK_MS as f64 * 1e-3, 9.81),
+                freshness: Freshness {
+                    clock: Clock::Monotonic,
+                    max_age: Duration::from_millis(100),
+                },
+                failsafe: Failsafe::new(FailsafeConfig::default()),
+                handshake: hs_options(),
+                stats_interval: Duration::from_secs(3600),
+                stop_descent_max: Duration::from_secs(30),
+            },
+            t0,
+        );
+        Self {
+            core,
+            metrics,
+            t0,
+            now_ms: 0,
+            tick: 0,
+            z: 2.0,
+            follow: false,
+            px4_alive: true,
+            px4_armed: false,
+            gcs_alive: true,
+            log: Vec::new(),
+        }
+    }
+
+    fn now(&self) -> Instant {
+        self.t0 + Duration::from_millis(self.now_ms)
+    }
+
+    fn input(&mut self, input: Input<'_>) -> Vec<Output> {
+        let out = self.core.handle(input, self.now());
+        self.log.extend(out.iter().cloned());
+        out
+    }
+
+    fn tick(&mut self) -> Vec<Output> {
+        let now = self.now();
+        let mut latest = Latest::default();
+        latest.put_mocap(
+            Pose {
+                time_us: self.now_ms * 1000,
+                position: Vector3::new(0.0, 0.0, self.z),
+                velocity: Some(Vector3::zeros()),
+                attitude: UnitQuaternion::identity(),
+                body_rates: Some(Vector3::zeros()),
+            },
+            now,
+        );
+        let tick = Tick {
+            index: self.tick,
+            deadline: now,
+            lateness: Duration::ZERO,
+            time_us: self.now_ms * 1000,
+            fresh: true,
+        };
+        self.tick += 1;
+        let out = self.input(Input::Tick {
+            tick,
+            latest: &latest,
+        });
+        if self.follow {
+            for o in &out {
+                if let Output::Snapshot(s) = o {
+                    if let Some(r) = s.reference {
+                        self.z = r.position.z.max(0.0);
+                    }
+                }
+            }
+        }
+        out
+    }
+
+    fn px4_heartbeat(&mut self) -> Vec<Output> {
+        let hb = Heartbeat {
+            system: 1,
+            component: 1,
+            autopilot: link::MAV_AUTOPILOT_PX4,
+            mav_type: 2,
+            base_mode: 0,
+            custom_mode: 0,
+            system_status: 4,
+            armed: self.px4_armed,
+        };
+        self.input(Input::Px4Heartbeat { link: PX4_LINK, hb })
+    }
+
+    fn ack(&mut self, command: u16, result: CommandResult) -> Vec<Output> {
+        self.input(Input::Ack(Addressed {
+            from: px4(),
+            target: Endpoint::new(1, 191),
+            body: CommandAck { command, result },
+        }))
+    }
+
+    fn command(&mut self, body: Command) -> Vec<Output> {
+        self.input(Input::Command {
+            link: GCS_LINK,
+            cmd: Addressed {
+                from: gcs(),
+                target: Endpoint::new(1, 191),
+                body,
+            },
+        })
+    }
+
+    /// Advance the fake clock by `ms`: a tick every 5 ms, housekeeping every 20 ms,
+    /// heartbeats of PX4 and the ground station every 500 ms while they are alive.
+    fn run(&mut self, ms: u64) -> Vec<Output> {
+        let mut out = Vec::new();
+        let end = self.now_ms + ms;
+        while self.now_ms < end && !self.core.finished() {
+            self.now_ms += TICK_MS;
+            if self.now_ms % 500 == 0 {
+                if self.px4_alive {
+                    out.extend(self.px4_heartbeat());
+                }
+                if self.gcs_alive {
+                    out.extend(self.input(Input::GcsHeartbeat { system: 255 }));
+                }
+            }
+            out.extend(self.tick());
+            if self.now_ms % 20 == 0 {
+                out.extend(self.input(Input::Housekeeping));
+            }
+        }
+        out
+    }
+
+    /// Heartbeats and a pose, then ARM from the ground station; through the warm-up
+    /// until DO_SET_MODE goes out.
+    fn start_arming(&mut self) {
+        self.px4_heartbeat();
+        self.input(Input::GcsHeartbeat { system: 255 });
+        self.run(20);
+        let out = self.command(Command::Arm(true));
+        assert!(acks(&out).is_empty(), "{out:?}");
+        let out = self.run(120);
+        assert_eq!(px4_commands(&out), [Command::SetOffboard], "{out:?}");
+    }
+
+    /// Armed and flying.
+    fn fly(&mut self) {
+        self.start_arming();
+        let out = self.ack(SET_MODE, CommandResult::Accepted);
+        assert_eq!(px4_commands(&out), [Command::Arm(true)]);
+        let out = self.ack(ARM, CommandResult::Accepted);
+        assert_eq!(acks(&out), [(ARM, CommandResult::Accepted)]);
+        assert!(self.core.flying());
+        self.px4_armed = true;
+    }
+
+    fn metrics(&self) -> std::sync::MutexGuard<'_, Metrics> {
+        lock(&self.metrics)
+    }
+
+    fn events(&self) -> Vec<(Rule, crate::failsafe::Action)> {
+        self.core
+            .failsafe_events()
+            .iter()
+            .map(|e| (e.rule, e.action))
+            .collect()
+    }
+}
+
+fn px4_commands(out: &[Output]) -> Vec<Command> {
+    out.iter()
+        .filter_map(|o| match o {
+            Output::Px4Command { link, to, command } => {
+                assert_eq!((*link, *to), (PX4_LINK, px4()));
+                Some(*command)
+            }
+            _ => None,
+        })
+        .collect()
+}
+
+fn acks(out: &[Output]) -> Vec<(u16, CommandResult)> {
+    out.iter()
+        .filter_map(|o| match o {
+            Output::Ack {
+                link,
+                to,
+                command,
+                result,
+            } => {
+                assert_eq!((*link, *to), (GCS_LINK, gcs()));
+                Some((*command, *result))
+            }
+            _ => None,
+        })
+        .collect()
+}
+
+fn alerts(out: &[Output]) -> Vec<String> {
+    out.iter()
+        .filter_map(|o| match o {
+            Output::Alert { text, .. } => Some(text.clone()),
+            _ => None,
+        })
+        .collect()
+}
+
+fn snapshots(out: &[Output]) -> Vec<Snapshot> {
+    out.iter()
+        .filter_map(|o| match o {
+            Output::Snapshot(s) => Some(**s),
+            _ => None,
+        })
+        .collect()
+}
+
+#[test]
+fn arm_waits_for_the_warmup_then_sets_offboard_and_arms() {
+    let mut b = Bench::new();
+    b.start_arming();
+    // DO_SET_MODE went out once the motor stream had run 100 ms, not before.
+    let sent_at = b.now_ms;
+    assert!((100..=160).contains(&sent_at), "{sent_at}");
+    b.ack(SET_MODE, CommandResult::Accepted);
+    let out = b.ack(ARM, CommandResult::Accepted);
+    assert_eq!(acks(&out), [(ARM, CommandResult::Accepted)]);
+    let s = snapshots(&b.run(5));
+    assert!(s[0].flying && s[0].error.is_some());
+    assert_eq!(b.metrics().handshakes_completed, 1);
+}
+
+#[test]
+fn an_unanswered_step_is_retried_then_the_arm_fails() {
+    let mut b = Bench::new();
+    b.start_arming();
+    // No ACK: a retry every step_timeout (200 ms), 3 attempts, then FAILED.
+    let out = b.run(200);
+    assert_eq!(px4_commands(&out), [Command::SetOffboard]);
+    let out = b.run(200);
+    assert_eq!(px4_commands(&out), [Command::SetOffboard]);
+    assert!(acks(&out).is_empty());
+    let out = b.run(200);
+    assert!(px4_commands(&out).is_empty());
+    assert_eq!(acks(&out), [(ARM, CommandResult::Failed)]);
+    assert!(!b.core.flying());
+    assert_eq!(b.metrics().handshakes_failed, 1);
+}
+
+#[test]
+fn a_second_arm_during_the_handshake_is_in_progress() {
+    let mut b = Bench::new();
+    b.start_arming();
+    let out = b.command(Command::Arm(true));
+    assert_eq!(acks(&out), [(ARM, CommandResult::InProgress)]);
+}
+
+#[test]
+fn px4_in_progress_restarts_the_attempt_timeout() {
+    let mut b = Bench::new();
+    b.start_arming();
+    b.ack(SET_MODE, CommandResult::Accepted);
+    b.run(150);
+    // IN_PROGRESS 150 ms into the ARM attempt: no retry until 200 ms after it.
+    assert!(px4_commands(&b.ack(ARM, CommandResult::InProgress)).is_empty());
+    assert!(px4_commands(&b.run(190)).is_empty());
+    assert_eq!(px4_commands(&b.run(20)), [Command::Arm(true)]);
+    let out = b.ack(ARM, CommandResult::Accepted);
+    assert_eq!(acks(&out), [(ARM, CommandResult::Accepted)]);
+}
+
+#[test]
+fn a_refusal_is_retried_after_a_quarter_of_the_step_timeout() {
+    let mut b = Bench::new();
+    b.start_arming();
+    assert!(px4_commands(&b.ack(SET_MODE, CommandResult::TemporarilyRejected)).is_empty());
+    assert!(px4_commands(&b.run(40)).is_empty());
+    assert_eq!(px4_commands(&b.run(20)), [Command::SetOffboard]);
+    // The last attempt refused: the arm fails at once.
+    b.ack(SET_MODE, CommandResult::Denied);
+    b.run(60);
+    let out = b.ack(SET_MODE, CommandResult::Denied);
+    assert_eq!(acks(&out), [(ARM, CommandResult::Failed)]);
+}
+
+#[test]
+fn px4_lost_mid_handshake_fails_the_arm() {
+    let mut b = Bench::new();
+    // Attempts long enough (3 x 1 s) for the heartbeat loss to come first.
+    b.core.c.handshake.step_timeout = Duration::from_secs(1);
+    b.start_arming();
+    b.ack(SET_MODE, CommandResult::Accepted);
+    b.px4_alive = false;
+    let out = b.run(2000);
+    // PX4's last heartbeat was at 0 ms; px4_timeout 1.5 s.
+    assert!(
+        acks(&out).contains(&(ARM, CommandResult::Failed)),
+        "{out:?}"
+    );
+    assert_eq!(b.metrics().px4_heartbeat_losses, 1);
+    assert_eq!(
+        b.events(),
+        [(Rule::Px4Heartbeat, crate::failsafe::Action::Cut)]
+    );
+    // Refused while PX4 is silent.
+    let out = b.command(Command::Arm(true));
+    assert_eq!(acks(&out), [(ARM, CommandResult::Failed)]);
+}
+
+#[test]
+fn ground_station_silence_in_flight_starts_the_descent() {
+    let mut b = Bench::new();
+    b.fly();
+    b.follow = true;
+    b.gcs_alive = false;
+    // Last ground-station heartbeat at 0 ms; gcs_timeout 5 s; gcs_action descend.
+    b.run(4800);
+    assert!(b.events().is_empty(), "{:?}", b.events());
+    let out = b.run(400);
+    assert_eq!(b.metrics().gcs_losses, 1);
+    assert_eq!(
+        b.events(),
+        [(Rule::GcsLink, crate::failsafe::Action::Descend)]
+    );
+    assert!(
+        alerts(&out)
+            .iter()
+            .any(|t| t.contains("controlled descent"))
+    );
+    // The reference sinks at 0.4 m/s.
+    let z0 = b.z;
+    b.run(1000);
+    assert!((z0 - b.z - 0.4).abs() < 0.01, "{z0} -> {}", b.z);
+}
+
+#[test]
+fn every_robot_of_a_quadrant_failed_cuts_and_disarms() {
+    let mut b = Bench::new();
+    b.fly();
+    let inject = |instance| Command::InjectFailure {
+        instance,
+        off: true,
+    };
+    let out = b.command(inject(1));
+    assert_eq!(
+        acks(&out),
+        [(link::MAV_CMD_INJECT_FAILURE, CommandResult::Accepted)]
+    );
+    assert!(out.iter().any(|o| matches!(
+        o,
+        Output::Robot {
+            robot: 0,
+            cmd: RobotCmd::SetFailed(true)
+        }
+    )));
+    b.run(10);
+    assert!(b.core.flying());
+    let out = b.command(inject(2));
+    assert_eq!(alerts(&out), ["every robot of quadrant 1 has failed"]);
+    let out = b.run(5);
+    assert!(!b.core.flying());
+    assert_eq!(px4_commands(&out), [Command::Arm(false)]);
+    assert_eq!(
+        b.events(),
+        [(Rule::QuadrantFailed, crate::failsafe::Action::Cut)]
+    );
+    assert!(snapshots(&out).iter().all(|s| !s.flying));
+}
+
+#[test]
+fn an_unacknowledged_disarm_is_retried_then_given_up() {
+    let mut b = Bench::new();
+    b.fly();
+    let out = b.command(Command::Arm(false));
+    assert_eq!(acks(&out), [(ARM, CommandResult::Accepted)]);
+    assert_eq!(px4_commands(&out), [Command::Arm(false)]);
+    assert_eq!(alerts(&out), ["disarmed: motors off"]);
+    assert_eq!(px4_commands(&b.run(200)), [Command::Arm(false)]);
+    assert_eq!(px4_commands(&b.run(200)), [Command::Arm(false)]);
+    let out = b.run(200);
+    assert!(px4_commands(&out).is_empty());
+    assert!(out.iter().any(|o| matches!(o, Output::Status { text, .. }
+        if text == "PX4 did not acknowledge the disarm")));
+    assert!(px4_commands(&b.run(1000)).is_empty());
+}
+
+#[test]
+fn an_acknowledged_disarm_is_not_retried() {
+    let mut b = Bench::new();
+    b.fly();
+    b.command(Command::Arm(false));
+    b.ack(ARM, CommandResult::Accepted);
+    assert!(px4_commands(&b.run(1000)).is_empty());
+}
+
+#[test]
+fn a_stop_request_in_flight_lands_then_stops() {
+    let mut b = Bench::new();
+    b.fly();
+    b.follow = true;
+    b.run(100);
+    let out = b.input(Input::Stop(StopRequest::Land));
+    assert!(!b.core.finished());
+    assert!(alerts(&out)[0].starts_with("stop requested: controlled descent"));
+    // 2 m at 0.4 m/s: down in about 5 s, landed 0.3 s later; the motors run meanwhile.
+    b.stop_at_touchdown();
+}
+
+impl Bench {
+    fn stop_at_touchdown(&mut self) {
+        let start = self.now_ms;
+        let out = self.run(8000);
+        assert!(self.core.finished());
+        let s = snapshots(&out);
+        let flying = s.iter().filter(|s| s.flying).count() as u64;
+        let took = flying * TICK_MS;
+        assert!((5000..=5800).contains(&took), "flew {took} ms of descent");
+        assert!(s.last().unwrap().last && !s.last().unwrap().flying);
+        let z: Vec<f64> = s
+            .iter()
+            .filter(|s| s.flying)
+            .filter_map(|s| s.reference.map(|r| r.position.z))
+            .collect();
+        assert!(
+            z.windows(2).all(|w| w[1] <= w[0] + 1e-12),
+            "the reference only sinks"
+        );
+        assert_eq!(
+            self.events(),
+            [
+                (Rule::StopSignal, crate::failsafe::Action::Descend),
+                (Rule::StopSignal, crate::failsafe::Action::Landed)
+            ]
+        );
+        assert!(self.now_ms - start < 6000);
+        let out = self.core.finish();
+        assert_eq!(px4_commands(&out), [Command::Arm(false)]);
+    }
+}
+
+#[test]
+fn a_second_stop_request_cuts_at_once() {
+    let mut b = Bench::new();
+    b.fly();
+    b.follow = true;
+    b.input(Input::Stop(StopRequest::Land));
+    b.run(1000);
+    assert!(b.core.flying() && b.z < 1.7);
+    let out = b.input(Input::Stop(StopRequest::Land));
+    assert!(b.core.finished());
+    let s = snapshots(&out);
+    assert_eq!(s.len(), 1);
+    assert!(s[0].last && !s[0].flying);
+}
+
+#[test]
+fn a_descent_not_down_by_the_maximum_is_cut() {
+    let mut b = Bench::new();
+    b.core.c.stop_descent_max = Duration::from_secs(2);
+    b.fly();
+    // The pose stays at 2 m (a team that does not sink): cut 2 s after the request.
+    b.input(Input::Stop(StopRequest::Land));
+    b.run(1990);
+    assert!(b.core.flying());
+    b.run(40);
+    assert!(b.core.finished());
+    assert_eq!(
+        b.events(),
+        [
+            (Rule::StopSignal, crate::failsafe::Action::Descend),
+            (Rule::StopSignal, crate::failsafe::Action::Cut)
+        ]
+    );
+}
+
+#[test]
+fn a_stop_request_on_the_ground_stops_at_once() {
+    let mut b = Bench::new();
+    b.px4_heartbeat();
+    b.run(50);
+    let out = b.input(Input::Stop(StopRequest::Land));
+    assert!(b.core.finished());
+    assert!(snapshots(&out)[0].last);
+    assert!(b.events().is_empty());
+    // Nothing more is decided.
+    assert!(b.input(Input::Housekeeping).is_empty());
+}
+
+#[test]
+fn a_stop_request_mid_handshake_fails_the_arm_and_stops() {
+    let mut b = Bench::new();
+    b.start_arming();
+    let out = b.input(Input::Stop(StopRequest::Land));
+    assert_eq!(acks(&out), [(ARM, CommandResult::Failed)]);
+    assert!(b.core.finished());
+}

@@ -10,7 +10,7 @@ ports, then, with pymavlink only:
   * on the daemon's ground-station port: its HEARTBEAT (ONBOARD_CONTROLLER, 1/191), ARM
     -> COMMAND_ACK ACCEPTED (offboard handshake with the shim), MAV_CMD_INJECT_FAILURE
     (motor, off, robot 7) -> COMMAND_ACK ACCEPTED;
-  * after about 10 s the daemon is stopped (SIGTERM) and its .tlog is read with
+  * after about 10 s the daemon is disarmed and stopped (SIGTERM) and its .tlog is read with
     pymavlink's mavlogdump: HEARTBEAT and motor-message counts must match the rates
     (daemon 1 Hz per link, PX4 1 Hz, motor messages 200 Hz per actuator group).
 Exit status 0 on success; an AssertionError (status 1) names what failed.
@@ -163,6 +163,11 @@ def main():
                                     mavutil.mavlink.MAV_AUTOPILOT_INVALID, 0, 0, 0)
             gcs.recv_match(blocking=True, timeout=0.5)
             dgcs.recv_match(blocking=True, timeout=0.5)
+        # Disarm first, as an operator would: SIGTERM in flight lands the team before the
+        # daemon exits (docs/safety.md); on the ground it stops at once.
+        r = command(dgcs, mavutil.mavlink.MAV_CMD_COMPONENT_ARM_DISARM, p1=0)
+        assert r == mavutil.mavlink.MAV_RESULT_ACCEPTED, f"DISARM: result {r}"
+        print("daemon: DISARM accepted")
         daemon.send_signal(signal.SIGTERM)
         assert daemon.wait(timeout=10) == 0, "daemon exit status"
         sitl.send_signal(signal.SIGTERM)

@@ -16,8 +16,10 @@
 
 pub mod clock;
 mod core;
+mod error;
 pub mod estimator;
 pub mod failsafe;
+mod handshake;
 pub mod hist;
 pub mod inbound;
 pub mod options;
@@ -25,6 +27,7 @@ mod record;
 pub mod report;
 mod robot;
 mod rx;
+mod shell;
 pub mod startup;
 pub mod state;
 mod writer;
@@ -32,13 +35,17 @@ mod writer;
 use std::sync::{Arc, Mutex};
 use std::time::{Duration, Instant};
 
-use anyhow::Context;
 use link::{Endpoint, Link, SigningConfig};
 use tokio::sync::{broadcast, mpsc, watch};
 
 pub use clock::Tick;
+pub use core::StopRequest;
+pub use error::Error;
 pub use hist::Stats;
-pub use options::{Clock, DEFAULT_ALLOWED_SYSTEMS, DEFAULT_MAVLINK, FlyOptions, HandshakeOptions};
+pub use options::{
+    Clock, DEFAULT_ALLOWED_SYSTEMS, DEFAULT_MAVLINK, DEFAULT_STOP_DESCENT_MAX, FlyOptions,
+    HandshakeOptions,
+};
 pub use report::{FlightReport, Rejections};
 pub use startup::{Setup, prepare};
 
@@ -47,6 +54,7 @@ use crate::failsafe::Failsafe;
 use crate::report::{Metrics, Outside};
 use crate::robot::robot_task;
 use crate::rx::{Rx, Shared};
+use crate::shell::Shell;
 use crate::state::{Estimator, Freshness};
 use crate::writer::{Writer, WriterRobot};
 
@@ -60,21 +68,24 @@ fn result_wait(clock: Clock, period: Duration) -> Duration {
     }
 }
 
-/// Fly until `shutdown` resolves. Refuses to start (an `Err` naming the reason) on an
+/// Fly until a stop request on `stops` has been carried out (docs/safety.md): `Land`
+/// while flying lands the team first (the controlled descent, cut at touchdown or after
+/// [`FlyOptions::stop_descent_max`]), `Now` or a second request cuts at once; not flying,
+/// either stops at once. A closed channel asks nothing. Refuses to start (an `Err` naming the reason) on an
 /// invalid config, a gain file whose certificate does not verify against it, unknown
 /// `robots` ids, or a motor layout the link cannot carry. On shutdown: one last motor
 /// message with every hosted channel 0 and disarmed, PX4 disarmed if this daemon armed it.
 pub async fn fly(
     opts: FlyOptions,
-    shutdown: impl std::future::Future<Output = ()>,
-) -> anyhow::Result<FlightReport> {
+    stops: mpsc::UnboundedReceiver<StopRequest>,
+) -> Result<FlightReport, Error> {
     let started = Instant::now();
     // The certificate check is a few hundred eigenvalue problems: keep it off the runtime.
     let setup = {
         let o = opts.clone();
         tokio::task::spawn_blocking(move || prepare(&o))
             .await
-            .context("start-up checks panicked")??
+            .map_err(|_| Error::StartupPanicked)??
     };
     let team = &setup.team;
     let failsafe = opts.failsafe.unwrap_or(team.config.failsafe);
@@ -90,30 +101,36 @@ pub async fn fly(
     );
 
     if opts.mavlink.is_empty() {
-        anyhow::bail!("no --mavlink address given");
+        return Err(Error::Refused("no --mavlink address given".into()));
     }
     let tlog = match &opts.tlog {
         Some(p) => Some(
             link::TlogWriter::create(p)
-                .with_context(|| format!("creating the --tlog {}", p.display()))?,
+                .map_err(Error::io(format!("creating the --tlog {}", p.display())))?,
         ),
         None => None,
     };
     let record = match &opts.controller_csv {
         Some(p) => Some(
-            record::ControllerCsv::create(p, &hosted_ids)
-                .with_context(|| format!("creating the --controller-csv {}", p.display()))?,
+            record::ControllerCsv::create(p, &hosted_ids).map_err(Error::io(format!(
+                "creating the --controller-csv {}",
+                p.display()
+            )))?,
         ),
         None => None,
     };
     let signing = signing_config(&opts)?;
     let mut links = Vec::with_capacity(opts.mavlink.len());
     for addr in &opts.mavlink {
-        let link_id = u8::try_from(links.len()).context("more than 256 --mavlink links")?;
+        let link_id = u8::try_from(links.len())
+            .map_err(|_| Error::Refused("more than 256 --mavlink links".into()))?;
         let signing = signing.as_ref().map(|c| c.with_link_id(link_id));
         let mut l = Link::connect_with(addr, opts.system_id, opts.component_id, signing)
             .await
-            .with_context(|| format!("opening --mavlink {addr}"))?;
+            .map_err(|error| Error::Link {
+                address: addr.clone(),
+                error,
+            })?;
         if let Some(t) = &tlog {
             l = l.record_to(t.clone());
         }
@@ -179,13 +196,10 @@ pub async fn fly(
     let core = Core::new(
         CoreConfig {
             clock: opts.clock,
-            links: links.clone(),
-            shared: shared.clone(),
             metrics: metrics.clone(),
             team_ids: team.robots.iter().map(|r| r.id).collect(),
             quadrants: team.robots.iter().map(|r| (r.id, r.quadrant)).collect(),
             hosted_ids: hosted_ids.clone(),
-            robot_cmds,
             estimator: Estimator::new(
                 opts.angular_accel_cutoff_hz,
                 period.as_secs_f64(),
@@ -198,20 +212,31 @@ pub async fn fly(
             failsafe: Failsafe::new(failsafe),
             handshake: opts.handshake,
             stats_interval: opts.stats_interval,
+            stop_descent_max: opts.stop_descent_max,
         },
-        snap_tx,
+        Instant::now(),
     );
+    let shell = Shell {
+        core,
+        clock: opts.clock,
+        links: links.clone(),
+        shared: shared.clone(),
+        metrics: metrics.clone(),
+        robot_cmds,
+        snapshots: Some(snap_tx),
+    };
 
     let (tick_thread, tick_rx) = match opts.clock {
         Clock::Monotonic => {
             let (tx, rx) = watch::channel(None);
-            let t = clock::spawn_monotonic(period, tx).context("starting the tick thread")?;
+            let t = clock::spawn_monotonic(period, tx)
+                .map_err(Error::io("starting the tick thread"))?;
             (Some(t), Some(rx))
         }
         Clock::Link => (None, None),
     };
 
-    let mut core = core.run(events_rx, tick_rx, shutdown).await;
+    let mut shell = shell.run(events_rx, tick_rx, stops).await;
     // Deadlines the thread skipped show up as gaps in the tick index (counted by the core).
     if let Some(t) = tick_thread {
         t.stop();
@@ -220,7 +245,7 @@ pub async fn fly(
     if let Err(e) = writer_task.await {
         tracing::error!("writer task: {e}");
     }
-    core.finish().await;
+    shell.finish().await;
     for t in robot_tasks {
         let _ = t.await;
     }
@@ -248,7 +273,7 @@ pub async fn fly(
                 decode_errors,
                 link_skipped_frames: skipped_frames,
                 rejected: shared.rejections(),
-                failsafe_events: core.failsafe_events().to_vec(),
+                failsafe_events: shell.core.failsafe_events().to_vec(),
             },
         )
     };
@@ -261,16 +286,18 @@ pub async fn fly(
         report.late_robot_results
     );
     if let Some(path) = &opts.summary {
-        let text = serde_json::to_string_pretty(&report)?;
-        std::fs::write(path, text + "\n")
-            .with_context(|| format!("writing the summary {}", path.display()))?;
+        let text = serde_json::to_string_pretty(&report).expect("a FlightReport serializes");
+        std::fs::write(path, text + "\n").map_err(|error| Error::Summary {
+            path: path.clone(),
+            error,
+        })?;
     }
     Ok(report)
 }
 
 /// The links' signing set-up from `--signing-key` (an error names the file), and the
 /// start-up line saying whether commands are authenticated.
-fn signing_config(opts: &FlyOptions) -> anyhow::Result<Option<SigningConfig>> {
+fn signing_config(opts: &FlyOptions) -> Result<Option<SigningConfig>, Error> {
     let Some(path) = &opts.signing_key else {
         tracing::warn!(
             "no --signing-key: commands (arm, failure injection, references) are unauthenticated; anyone who can reach a link and claim a system in {:?} can send them (docs/security.md)",
@@ -278,8 +305,10 @@ fn signing_config(opts: &FlyOptions) -> anyhow::Result<Option<SigningConfig>> {
         );
         return Ok(None);
     };
-    let mut c = SigningConfig::from_key_file(path, 0)
-        .with_context(|| format!("--signing-key {}", path.display()))?;
+    let mut c = SigningConfig::from_key_file(path, 0).map_err(|error| Error::SigningKey {
+        path: path.clone(),
+        error,
+    })?;
     // Unsigned frames reach the receive tasks, which decide per message: PX4's serial link
     // and the mocap bridge may be unsigned, ground-station commands may not.
     c.accept_unsigned = true;
@@ -289,40 +318,4 @@ fn signing_config(opts: &FlyOptions) -> anyhow::Result<Option<SigningConfig>> {
         opts.allowed_systems
     );
     Ok(Some(c))
-}
-
-/// Resolves on ctrl-c or (Unix) SIGTERM: the `shutdown` future the CLI passes to [`fly`].
-pub async fn shutdown_signal() {
-    #[cfg(unix)]
-    {
-        use tokio::signal::unix::{SignalKind, signal};
-        match signal(SignalKind::terminate()) {
-            Ok(mut term) => {
-                tokio::select! {
-                    _ = tokio::signal::ctrl_c() => {}
-                    _ = term.recv() => {}
-                }
-            }
-            Err(e) => {
-                tracing::warn!("cannot watch SIGTERM ({e}); ctrl-c only");
-                let _ = tokio::signal::ctrl_c().await;
-            }
-        }
-    }
-    #[cfg(not(unix))]
-    {
-        let _ = tokio::signal::ctrl_c().await;
-    }
-}
-
-/// [`fly`] on its own multi-threaded tokio runtime (two workers: the tick thread is extra),
-/// until ctrl-c or SIGTERM. For a synchronous `main`.
-pub fn fly_blocking(opts: FlyOptions) -> anyhow::Result<FlightReport> {
-    let rt = tokio::runtime::Builder::new_multi_thread()
-        .worker_threads(2)
-        .thread_name("scratchteam-fly")
-        .enable_all()
-        .build()
-        .context("starting the tokio runtime")?;
-    rt.block_on(fly(opts, shutdown_signal()))
 }

@@ -4,9 +4,9 @@
 use std::path::{Path, PathBuf};
 use std::process::ExitCode;
 
-use anyhow::{Context, bail};
-use rfc::{DesignProblem, GainFile};
-use scenario::{ControllerKind, Gains, RunOptions, ScenarioFile};
+use anyhow::Context;
+use control::TeamGains;
+use scenario::{ControllerKind, RunOptions, ScenarioFile};
 use team::Team;
 
 #[derive(clap::Args)]
@@ -31,26 +31,15 @@ enum Controller {
 }
 
 /// The team, and its gain file checked against it (as the daemon does at start-up).
-pub fn load_flight(file: &ScenarioFile) -> anyhow::Result<(Team, Gains)> {
+pub fn load_flight(file: &ScenarioFile) -> anyhow::Result<(Team, TeamGains)> {
     let loaded = Team::load(file.team_path())?;
-    let gains_path = file.gains_path();
-    let gains = GainFile::load(&gains_path)
-        .with_context(|| format!("loading gain file {}", gains_path.display()))?;
-    let report = rfc::verify(&DesignProblem::for_team(&loaded.team), &gains);
-    if let Some(v) = report.first_violation() {
-        bail!(
-            "{} does not verify against {}: {v}",
-            gains_path.display(),
-            file.team_path().display()
-        );
-    }
-    Ok((
-        loaded.team,
-        Gains {
-            f: gains.f,
-            g: gains.g,
-        },
-    ))
+    let g = rfc::load_certified(&loaded.team, &file.gains_path())?.gains;
+    let gains = TeamGains {
+        f: g.f,
+        g: g.g,
+        phi_range: g.scale.phi_range,
+    };
+    Ok((loaded.team, gains))
 }
 
 pub fn run(args: &Args) -> anyhow::Result<ExitCode> {

@@ -72,19 +72,11 @@ fn fly(args: &Args) -> anyhow::Result<Vec<CaseResult>> {
         .as_ref()
         .expect("clap requires CONFIG without --merge");
     let team = team::Team::load(config)?.team;
-    let gains_path = config.with_extension("gains.toml");
-    let gains = rfc::GainFile::load(&gains_path)
-        .with_context(|| format!("loading gain file {}", gains_path.display()))?;
-    if let Some(v) = rfc::verify(&rfc::DesignProblem::for_team(&team), &gains).first_violation() {
-        bail!(
-            "{} does not verify against {}: {v}",
-            gains_path.display(),
-            config.display()
-        );
-    }
-    let gains = scenario::Gains {
-        f: gains.f,
-        g: gains.g,
+    let g = rfc::load_certified(&team, &config.with_extension("gains.toml"))?.gains;
+    let gains = control::TeamGains {
+        f: g.f,
+        g: g.g,
+        phi_range: g.scale.phi_range,
     };
     let spec = SweepSpec {
         masses: args.masses,

@@ -7,6 +7,7 @@
 //! * [`robot`]: one robot's RFC + VG-ASSC controller with the u0 latch
 //!   (eqs. (uf_dec), (assc); sec. 5.1, 6.2).
 //! * [`lowpass`]: the 5 Hz u0 filter.
+//! * [`from_team`]: a team config + certified gains -> its controllers.
 //! * [`allocation`], [`pid`]: the centralized cascade PID baseline.
 //!
 //! Pure math: no IO, no clock, no threads; all state is fixed-size (nalgebra
@@ -16,6 +17,7 @@ pub mod allocation;
 pub mod angles;
 pub mod assc;
 pub mod error;
+pub mod from_team;
 pub mod lowpass;
 pub mod output;
 pub mod params;
@@ -25,6 +27,7 @@ pub mod robot;
 pub use allocation::NominalAllocation;
 pub use assc::{AsscGains, SwitchingFunction, switching_gain};
 pub use error::{BroadcastError, Measurement, Reference, STATE_DIM};
+pub use from_team::{TeamError, TeamGains};
 pub use lowpass::LowPass;
 pub use output::{EtaRow, OutputApprox, OutputCoeffs, OutputMatrix};
 pub use params::ParamError;

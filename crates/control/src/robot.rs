@@ -2,16 +2,21 @@
 //! VG-ASSC (eqs. (assc), (sw_gain)) on its own row of the approximated
 //! output (eq. (out4)), with the u0 estimation/latch of sec. 5.1 / 6.2.
 //!
-//! Discretization at period `h` (sample-and-hold `eta`):
+//! Discretization at period `h` (sample-and-hold `eta`), in this order:
 //! ```text
 //! eta_k   = (G_i C) xi_k + (G_i Dhat) a_k                     eq. (out4)
 //! u_f,k   = -(F xi_k)_i                                      eq. (uf_dec)
 //! K_k     = k_low before the latch, else K(phi_k, eta_k)     eq. (sw_gain)
-//! u_s,k   = rho(phi_k) + u0                                  eq. (assc)
+//! phi_k+1 = clamp(phi_k - h K_k eta_k, phi_n, phi_p)         Euler step + anti-windup
+//! u_s,k   = rho(phi_k+1) + u0                                eq. (assc), at the updated phi
 //! u_k     = clamp(u_f,k + u_s,k, U_n, U_p)
-//! phi_k+1 = clamp(phi_k - h K_k eta_k, phi_n, phi_p)         forward Euler + anti-windup
 //! y_k+1   = y_k + alpha (u_k - y_k), alpha = 1 - exp(-2 pi fc h)   u0 low-pass
 //! ```
+//! rho is evaluated at the updated `phi_k+1`, so the sample `eta_k` acts on the command of
+//! the same tick (the integrator `h z/(z-1)`). Evaluating it at `phi_k` (before the update)
+//! adds one sample of delay to the integral loop: on a static plant with loop gain
+//! `a = h K slope b` the old order has the characteristic polynomial `z^2 - z + a` (stable
+//! for `a < 1`), this order `z - 1 + a` (stable for `a < 2`): twice the gain margin.
 //! Every type is fixed-size (stack only); `step` performs no allocation.
 
 use crate::assc::{AsscGains, SwitchingFunction, switching_gain};
@@ -92,7 +97,7 @@ impl RobotParams {
 pub struct RobotStep {
     /// `eta_i` (eq. (out4)).
     pub eta: f64,
-    /// `phi` used for this step's output (before the integrator update).
+    /// `phi_k+1`: the integrator state this step's output used (after the update).
     pub phi: f64,
     /// Gain `K` used for the integrator update.
     pub k: f64,
@@ -187,23 +192,25 @@ impl RobotController {
         } else {
             self.params.gains.k_low // fixed gain until u0 is known (sec. 5.1)
         };
+        if !self.failed {
+            // Euler step of phi' = -K eta (eq. (assc)) before rho is evaluated (module docs).
+            self.phi = self.rho.clamp_phi(self.phi - self.params.h * k * eta);
+        }
         let u_s = self.rho.eval(self.phi) + self.u0; // eq. (assc)
         let raw = u_f + u_s;
         let lim = self.params.limits;
         let clipped = raw < lim.min || raw > lim.max;
-        let phi_used = self.phi;
         let u = if self.failed {
             // Failed rotor: no thrust, integrator and u0 filter frozen.
             0.0
         } else {
             let u = raw.clamp(lim.min, lim.max);
             self.filter.update(u);
-            self.phi = self.rho.clamp_phi(self.phi - self.params.h * k * eta); // eq. (assc), forward Euler
             u
         };
         self.last = RobotStep {
             eta,
-            phi: phi_used,
+            phi: self.phi,
             k,
             u_f,
             u_s,
@@ -247,7 +254,7 @@ impl RobotController {
         self.last
     }
 
-    /// Current integrator state `phi` (after the last update).
+    /// Current integrator state `phi` (the one the last output used).
     #[inline]
     pub fn phi(&self) -> f64 {
         self.phi
@@ -427,6 +434,35 @@ mod tests {
             prev = c.phi();
         }
         assert!(c.last().u < c.u0());
+    }
+
+    /// The discrete integral loop on a static plant `z_e,k = b (u_k-1 - u*)` with loop gain
+    /// `a = h k slope b = 1.5`: beyond the old order's bound (a < 1, roots of z^2 - z + a) and
+    /// inside this order's (a < 2, root 1 - a). The command must settle on the trim u*.
+    #[test]
+    fn integral_loop_is_stable_beyond_the_delayed_orders_bound() {
+        let slope = 10.0;
+        let a = 1.5;
+        let b = a / (H * 7.0 * slope);
+        // The order rho(phi_k) (one sample of delay) has |z| = sqrt(a) > 1 here.
+        assert!(a.sqrt() > 1.0 && (1.0f64 - a).abs() < 1.0);
+        let mut p = params(2, SMatrix::zeros(), Matrix4::identity());
+        p.gains.slope = slope;
+        let mut c = RobotController::new(p).unwrap();
+        let u_trim = c.u0() + 0.7;
+        let mut u = c.u0();
+        let mut worst_late = 0.0f64;
+        for k in 0..400 {
+            u = c.step(&z_error(b * (u - u_trim)));
+            if k >= 300 {
+                worst_late = worst_late.max((u - u_trim).abs());
+            }
+        }
+        assert!(worst_late < 1e-9, "|u - u*| = {worst_late}");
+        // and the step is the one the module docs state: u_s,k = rho(phi_k+1) + u0
+        let s = c.step_detailed(&z_error(0.01));
+        assert!((s.u_s - (c.u0() + slope * s.phi)).abs() < 1e-12);
+        assert_eq!(s.phi, c.phi());
     }
 
     #[test]

@@ -6,7 +6,6 @@ use std::collections::BTreeSet;
 use anyhow::{Context, anyhow, bail};
 use control::RobotController;
 use link::MotorOutput;
-use rfc::{DesignProblem, GainFile};
 use team::Team;
 use team::thrust::ThrustCurve;
 
@@ -81,32 +80,28 @@ pub fn prepare(opts: &FlyOptions) -> anyhow::Result<Setup> {
     }
 
     check_output(&team, &ids, opts.output)?;
-    let gains = GainFile::load(&opts.gains)
-        .with_context(|| format!("loading gain file {}", opts.gains.display()))?;
-    let problem = DesignProblem::for_team(&team);
-    let report = rfc::verify(&problem, &gains);
-    if let Some(v) = report.first_violation() {
-        bail!(
-            "refusing to fly: gain file {} is not certified for team config {}: first violation: {v}",
-            opts.gains.display(),
+    let certified = rfc::load_certified(&team, &opts.gains).map_err(|e| {
+        anyhow!(
+            "refusing to fly with team config {}: {e}",
             opts.config.display()
-        );
-    }
+        )
+    })?;
     tracing::info!(
         "gain file {} verified against {} ({} vertices)",
         opts.gains.display(),
         opts.config.display(),
-        problem.vertices.len()
+        certified.vertices
     );
-
-    let controllers = scenario::controllers::robot_controllers(
+    let g = &certified.gains;
+    let controllers = control::from_team::robot_controllers(
         &team,
-        &scenario::Gains {
-            f: gains.f,
-            g: gains.g,
+        &control::TeamGains {
+            f: g.f,
+            g: g.g,
+            phi_range: g.scale.phi_range,
         },
     )
-    .map_err(|e| anyhow!("building the robot controllers: {e}"))?;
+    .context("building the robot controllers")?;
     let hosted: Vec<HostedRobot> = team
         .robots
         .iter()

@@ -5,7 +5,7 @@ use std::fmt;
 
 use clarabel::solver::SolverStatus;
 
-use crate::gains::{GainFile, SolverInfo};
+use crate::gains::{GainFile, Scale, SolverInfo};
 use crate::lmi::Vars;
 use crate::problem::{DesignProblem, ProblemError};
 use crate::solve::{self, FamilySet, Objective, SolveResult, SolverSettings};
@@ -27,6 +27,10 @@ pub struct DesignSettings {
     /// On failure, also solve every vertex alone (up to this many vertices; 0 = never).
     pub diagnose_vertices_max: usize,
     pub verify: VerifySettings,
+    /// The scale rule: `||G||_2` of the written G (see [`Scale`]).
+    pub g_norm: f64,
+    /// The scale rule: `phi_p - phi_n` of every robot's rho (see [`Scale`]).
+    pub phi_range: f64,
 }
 
 impl Default for DesignSettings {
@@ -40,6 +44,8 @@ impl Default for DesignSettings {
             diagnose: true,
             diagnose_vertices_max: 256,
             verify: VerifySettings::default(),
+            g_norm: Scale::RULE.0,
+            phi_range: Scale::RULE.1,
         }
     }
 }
@@ -176,6 +182,11 @@ impl fmt::Display for DesignOutcome {
             g.solver.total_iterations,
             g.solver.solve_time_s
         )?;
+        writeln!(
+            f,
+            "scale rule: ||G||_2 = {} (G = {:.6} S^-1, P = {:.6} Q^-1), rho spans each robot's thrust range over phi_p - phi_n = {}",
+            g.scale.g_norm, g.scale.g_scale, g.scale.g_scale, g.scale.phi_range
+        )?;
         writeln!(f, "solves:")?;
         for a in &self.attempts {
             writeln!(f, "  {a}")?;
@@ -225,8 +236,14 @@ fn is_infeasible(s: SolverStatus) -> bool {
     )
 }
 
-/// Recover `F = R Q^-1`, `G = S^-1` from a solver point.
-fn recover(problem: &DesignProblem, x: &[f64], info: SolverInfo) -> Result<GainFile, String> {
+/// Recover `F = R Q^-1`, `G = c S^-1` from a solver point, with `c` from the scale rule
+/// (`||G||_2 = g_norm`; docs/rfc.md): the pair (c G, c P) is the same exact certificate.
+fn recover(
+    problem: &DesignProblem,
+    x: &[f64],
+    info: SolverInfo,
+    set: &DesignSettings,
+) -> Result<GainFile, String> {
     if x.iter().any(|v| !v.is_finite()) {
         return Err("solver point has non-finite entries".into());
     }
@@ -240,11 +257,13 @@ fn recover(problem: &DesignProblem, x: &[f64], info: SolverInfo) -> Result<GainF
     // kappa is the bound on ||F Q||_2 the file claims: the solver's sqrt(t), or the
     // actual norm if the (tolerance-limited) solver point violates t >= ||R||^2 slightly.
     let rnorm = (f * v.q).singular_values().max();
+    let scale = Scale::for_solution(set.g_norm, set.phi_range, &g);
     Ok(GainFile {
         f,
-        g,
+        g: g * scale.g_scale,
         q: v.q,
         kappa: v.t.max(0.0).sqrt().max(rnorm),
+        scale,
         margin: problem.margin,
         tau: problem.tau,
         solver: info,
@@ -318,7 +337,7 @@ impl Runner<'_> {
             solve_time_s: self.total_time,
             method: method.to_string(),
         };
-        let gains = recover(self.problem, &res.x, info)?;
+        let gains = recover(self.problem, &res.x, info, self.set)?;
         let rep = verify::verify_with(self.problem, &gains, &self.set.verify);
         match rep.first_violation() {
             None => Ok((gains, rep)),

@@ -10,6 +10,10 @@
 //! F = [[...12 numbers...], ...4 rows...]
 //! G = [[...4...], ...4 rows...]
 //! Q = [[...12...], ...12 rows...]
+//! [scale]
+//! g_norm = 1.0
+//! phi_range = 1.0
+//! g_scale = 8.2
 //! [solver]
 //! status = "Solved"
 //! iterations = 31
@@ -40,17 +44,51 @@ pub struct SolverInfo {
     pub method: String,
 }
 
+/// The free scale of G and the span of rho, fixed by the design's rule (docs/rfc.md, "The
+/// scale rule"). The LMIs fix G only up to a factor: (G, P) -> (c G, c P) keeps every
+/// certificate, so the design states one.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Scale {
+    /// `||G||_2` of the flown G: an output error of unit 2-norm moves `eta` by at most
+    /// `g_norm`, so `phi` by at most `K g_norm` per second (eq. (assc)).
+    pub g_norm: f64,
+    /// `phi_p - phi_n` of every robot's rho: its slope is `(U_p - U_n) / phi_range`
+    /// (eq. (assc) read literally).
+    pub phi_range: f64,
+    /// `c`: the flown G is `c` times the LMI solution's `S^-1`, and `P = c Q^-1`.
+    pub g_scale: f64,
+}
+
+impl Scale {
+    /// The rule of `scratchteam design`: `||G||_2 = 1` and `phi_p - phi_n = 1` (phi counts
+    /// each robot's thrust range; an output error of norm 1 moves phi at most at rate K).
+    pub const RULE: (f64, f64) = (1.0, 1.0);
+
+    /// The scale that brings the LMI solution's `g_lmi` to `||G||_2 = g_norm`.
+    pub fn for_solution(g_norm: f64, phi_range: f64, g_lmi: &SMatrix<f64, NU, NU>) -> Self {
+        Scale {
+            g_norm,
+            phi_range,
+            g_scale: g_norm / g_lmi.singular_values().max(),
+        }
+    }
+}
+
 /// RFC gains and the certificate they come with.
 #[derive(Debug, Clone, PartialEq)]
 pub struct GainFile {
     /// State feedback `U_f = -F xi`, F = R Q^-1 (4x12).
     pub f: SMatrix<f64, NU, NX>,
-    /// Output mixing `eta = G zeta`, G = S^-1 (4x4), eq. (out3).
+    /// Output mixing as flown, `eta = G zeta` (4x4), eq. (out3): `G = g_scale S^-1`.
     pub g: SMatrix<f64, NU, NU>,
-    /// `Q = P^-1` (12x12), the Lyapunov certificate.
+    /// The LMI solution's `Q` (12x12, normalised by `Q > I`, eq. (lmi_c4)); the flown
+    /// pair's Lyapunov matrix is `P = g_scale Q^-1`.
     pub q: SMatrix<f64, NX, NX>,
     /// Gain bound: `||F Q||_2 <= kappa`.
     pub kappa: f64,
+    /// The scale rule and the factor it gave.
+    pub scale: Scale,
     /// Strictness margin the design imposed.
     pub margin: f64,
     /// Pole region used in the design.
@@ -91,6 +129,12 @@ pub enum GainFileError {
     },
     #[error("gain file {path}: field `{field}` contains a non-finite number")]
     NonFinite { path: PathBuf, field: String },
+    #[error("gain file {path}: field `{field}` must be > 0, got {value}")]
+    NotPositive {
+        path: PathBuf,
+        field: String,
+        value: f64,
+    },
     #[error("cannot serialise gain file: {0}")]
     Serialize(#[from] toml::ser::Error),
 }
@@ -110,6 +154,7 @@ struct Raw {
     g: Vec<Vec<f64>>,
     #[serde(rename = "Q")]
     q: Vec<Vec<f64>>,
+    scale: Scale,
     solver: SolverInfo,
 }
 
@@ -164,6 +209,7 @@ impl GainFile {
             f: rows(&self.f),
             g: rows(&self.g),
             q: rows(&self.q),
+            scale: self.scale,
             solver: self.solver.clone(),
         };
         let body = toml::to_string(&raw)?;
@@ -192,11 +238,28 @@ impl GainFile {
         if raw.tau.iter().any(|t| !t.is_finite()) {
             return Err(nonfinite("tau"));
         }
+        for (field, value) in [
+            ("scale.g_norm", raw.scale.g_norm),
+            ("scale.phi_range", raw.scale.phi_range),
+            ("scale.g_scale", raw.scale.g_scale),
+        ] {
+            if !value.is_finite() {
+                return Err(nonfinite(field));
+            }
+            if value <= 0.0 {
+                return Err(GainFileError::NotPositive {
+                    path: path.to_path_buf(),
+                    field: field.into(),
+                    value,
+                });
+            }
+        }
         Ok(GainFile {
             f: from_rows::<NU, NX>(path, "F", &raw.f)?,
             g: from_rows::<NU, NU>(path, "G", &raw.g)?,
             q: from_rows::<NX, NX>(path, "Q", &raw.q)?,
             kappa: raw.kappa,
+            scale: raw.scale,
             margin: raw.margin,
             tau: raw.tau,
             solver: raw.solver,
@@ -214,6 +277,11 @@ impl GainFile {
             source: e,
         })?;
         Self::from_toml_str(&text, path)
+    }
+
+    /// The LMI solution's `G = S^-1` (the flown G without the scale factor).
+    pub fn design_g(&self) -> SMatrix<f64, NU, NU> {
+        self.g / self.scale.g_scale
     }
 
     /// Write the gain file.

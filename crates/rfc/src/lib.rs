@@ -8,10 +8,11 @@
 //! * [`packing`]: svec layout of clarabel's PSD triangle cone.
 //! * [`design`] (feature `solver`): clarabel solve, bisection fallback, diagnosis.
 //! * [`verify`]: solver-independent certificate check.
-//! * [`GainFile`]: the TOML gain file.
+//! * [`GainFile`]: the TOML gain file; [`load_certified`]: the one loader flights use.
 //!
 //! See docs/rfc.md for the derivation and the corrections to the printed equations.
 
+pub mod certified;
 mod from_team;
 pub mod gains;
 pub mod lmi;
@@ -28,7 +29,8 @@ pub mod solve;
 #[cfg(feature = "solver")]
 extern crate openblas_src as _;
 
-pub use gains::{GainFile, GainFileError, SolverInfo};
+pub use certified::{CertifiedError, CertifiedGains, load_certified};
+pub use gains::{GainFile, GainFileError, Scale, SolverInfo};
 pub use problem::{DesignProblem, NU, NX, ProblemError, Vertex};
 pub use verify::{VerifyReport, VerifySettings, verify};
 

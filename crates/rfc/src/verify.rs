@@ -18,7 +18,15 @@
 //! real-part conditions must hold strictly (`> 0`), the sector within
 //! `-eig_rtol` (eigenvalues of a non-normal matrix carry rounding of order
 //! `eps_mach ||A_cl||`; the LMI (lmi_c3) is the actual certificate).
-//! Gain: `||F Q||_2 <= kappa (1 + kappa_rtol)`.
+//! Gain: `||F Q||_2 <= kappa (1 + kappa_rtol)` with `kappa > 0`.
+//!
+//! # The scale of G
+//! The file holds the flown `G = c S^-1` and the LMI solution's `Q` (normalised by `Q > I`,
+//! the paper's choice of scale, eq. (lmi_c4)). The LMI families are checked at the LMI
+//! solution `(Q, F Q, S = c G^-1, kappa^2)`, the certificate of the flown pair at
+//! `P = c Q^-1`: both sides of the KYP matrix scale by `c`, so `(c G, c P)` is exactly as
+//! certified as `(G, P)`, with the same F, poles and kappa. The scale check confirms that
+//! the file's G follows its recorded rule `||G||_2 = g_norm`.
 
 use std::fmt;
 
@@ -33,7 +41,7 @@ use crate::problem::{DesignProblem, NU, NX};
 pub struct VerifySettings {
     /// Minimum Jacobi-scaled eigenvalue margin for strict matrix inequalities.
     pub rtol: f64,
-    /// Relative slack for `||R||_2 <= kappa`.
+    /// Relative slack for `||R||_2 <= kappa`, and for `||G||_2 = g_norm`.
     pub kappa_rtol: f64,
     /// Relative slack for the sector test on closed-loop eigenvalues.
     pub eig_rtol: f64,
@@ -56,6 +64,8 @@ pub enum CheckKind {
     Fingerprint,
     /// Vertex count and pole region in the gain file match the problem.
     Header,
+    /// `||G||_2 = g_norm`, the file's scale rule.
+    Scale,
     /// `Q - I > 0`, eq. (lmi_c4).
     QLower,
     /// `||F Q||_2 <= kappa`, eq. (lmi_c4).
@@ -81,9 +91,10 @@ pub enum CheckKind {
 }
 
 impl CheckKind {
-    pub const ALL: [CheckKind; 13] = [
+    pub const ALL: [CheckKind; 14] = [
         CheckKind::Fingerprint,
         CheckKind::Header,
+        CheckKind::Scale,
         CheckKind::QLower,
         CheckKind::GainNorm,
         CheckKind::KypClosedLoop,
@@ -101,6 +112,7 @@ impl CheckKind {
         match self {
             CheckKind::Fingerprint => "config fingerprint",
             CheckKind::Header => "vertex count / tau",
+            CheckKind::Scale => "||G||_2 = g_norm",
             CheckKind::QLower => "Q - I > 0",
             CheckKind::GainNorm => "||F Q||_2 <= kappa",
             CheckKind::KypClosedLoop => "KYP closed loop, P=Q^-1",
@@ -117,7 +129,7 @@ impl CheckKind {
 
     pub fn equation(self) -> &'static str {
         match self {
-            CheckKind::Fingerprint | CheckKind::Header => "-",
+            CheckKind::Fingerprint | CheckKind::Header | CheckKind::Scale => "-",
             CheckKind::QLower | CheckKind::GainNorm => "(lmi_c4)",
             CheckKind::KypClosedLoop => "(lmi1)",
             CheckKind::GdSym => "(lmi1-1)",
@@ -179,7 +191,7 @@ impl fmt::Display for Check {
 /// Result of [`verify`].
 #[derive(Debug, Clone, PartialEq)]
 pub struct VerifyReport {
-    /// All checks, in order: header checks, `Q > I`, per vertex, then the gain bound.
+    /// All checks, in order: header checks, the scale, `Q > I`, the gain bound, per vertex.
     pub checks: Vec<Check>,
     pub vertices: usize,
     pub settings: VerifySettings,
@@ -191,7 +203,7 @@ impl VerifyReport {
         self.checks.iter().all(|c| c.pass)
     }
 
-    /// The first failed check (header first, `Q > I`, vertices in order, then the gain bound).
+    /// The first failed check (header first, the scale, `Q > I`, the gain bound, then vertices in order).
     pub fn first_violation(&self) -> Option<&Check> {
         self.checks.iter().find(|c| !c.pass)
     }
@@ -331,11 +343,29 @@ pub fn verify_with(
         },
     ));
 
+    let c = gains.scale.g_scale;
+    let g_norm = gains.g.singular_values().max();
+    let scale_ok =
+        c > 0.0 && (g_norm - gains.scale.g_norm).abs() <= set.kappa_rtol * gains.scale.g_norm.abs();
+    checks.push(bool_check(
+        CheckKind::Scale,
+        scale_ok,
+        if scale_ok {
+            String::new()
+        } else {
+            format!(
+                "||G||_2 = {g_norm:.9}, the file's rule says g_norm = {}, g_scale = {c}",
+                gains.scale.g_norm
+            )
+        },
+    ));
+
     let q = (gains.q + gains.q.transpose()) * 0.5;
     let f = gains.f;
     let r = f * q;
-    let s = gains.g.try_inverse();
-    let p_inv = q.cholesky().map(|c| c.inverse());
+    // The LMI solution's S = (G / c)^-1 and the flown pair's P = c Q^-1 (module docs).
+    let s = gains.design_g().try_inverse();
+    let p_inv = q.cholesky().map(|ch| ch.inverse() * c);
 
     // Q - I > 0
     let (m, v) = posdef_margin(&dm(&(q - SMatrix::<f64, NX, NX>::identity())));
@@ -346,6 +376,26 @@ pub fn verify_with(
         value: v,
         pass: m > set.rtol,
         detail: String::new(),
+    });
+    // ||F Q||_2 <= kappa (1 + kappa_rtol), eq. (lmi_c4), with kappa > 0.
+    let fq = r.singular_values().max();
+    let bound = gains.kappa * (1.0 + set.kappa_rtol);
+    let gain_ok = gains.kappa > 0.0 && fq <= bound;
+    checks.push(Check {
+        kind: CheckKind::GainNorm,
+        vertex: None,
+        margin: if gains.kappa > 0.0 {
+            (bound - fq) / gains.kappa
+        } else {
+            -1.0
+        },
+        value: gains.kappa - fq,
+        pass: gain_ok,
+        detail: if gain_ok {
+            String::new()
+        } else {
+            format!("||F Q||_2 = {fq:.9}, kappa = {}", gains.kappa)
+        },
     });
     let vars = s.map(|s| Vars {
         q,

@@ -32,12 +32,17 @@ fn toy_design_is_certified_and_roundtrips() {
         out.gains.save(fixture).unwrap();
     }
 
-    // a perturbed F is rejected, naming a vertex
+    // the design wrote its scale rule, and the flown G follows it
+    assert_eq!(out.gains.scale.g_norm, 1.0);
+    assert!((out.gains.g.singular_values().max() - 1.0).abs() < 1e-9);
+
+    // a perturbed F is rejected: first by the file's kappa, and at a vertex
     let mut bad = loaded.clone();
     bad.f[(2, 5)] += 50.0 * loaded.f.norm();
     let rep = verify(&p, &bad);
     let v = rep.first_violation().expect("perturbed F must be rejected");
-    assert!(v.vertex.is_some(), "{rep}");
+    assert_eq!(v.kind, CheckKind::GainNorm, "{rep}");
+    assert!(rep.violations().any(|c| c.vertex.is_some()), "{rep}");
     println!("perturbed: {v}");
 
     // stale fingerprint

@@ -12,7 +12,7 @@ fn main() {
                 std::process::exit(1);
             }
         };
-        let g = PidGains::from_bandwidths(&scenario::controllers::pid_bandwidths(&team));
+        let g = PidGains::from_bandwidths(&control::from_team::pid_bandwidths(&team));
         println!("{path}\n");
         println!("| loop | kp | ki [1/s] | kd [s] |\n|---|---|---|---|");
         for (axis, t) in [("x", g.x), ("y", g.y), ("z", g.z)] {

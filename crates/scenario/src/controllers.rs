@@ -2,14 +2,14 @@
 //! VG-ASSC + RFC controller per robot (sec. 4), or the centralized cascade PID baseline
 //! (appendix). Every robot controller gets the same broadcast error each tick.
 
+use control::from_team::{pid_bandwidths, pid_controller, robot_controllers, thrust_limits};
 use control::{
-    AsscGains, BroadcastError, CascadePid, Measurement, PidBandwidths, PidConfig, PidGains,
-    Reference, RobotController, RobotParams, ThrustLimits,
+    BroadcastError, CascadePid, Measurement, Reference, RobotController, TeamError, TeamGains,
+    ThrustLimits,
 };
 use team::Team;
 
 use crate::file::ReferencePoint;
-use crate::gains::Gains;
 
 /// Which controller flies.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize, serde::Deserialize, Default)]
@@ -48,85 +48,14 @@ pub enum TeamController {
     },
 }
 
-/// One VG-ASSC controller per robot, each holding only its own row of F and G, its limits
-/// and gains (sec. 4.2.3, 4.3).
-pub fn robot_controllers(team: &Team, gains: &Gains) -> Result<Vec<RobotController>, String> {
-    let es = team::model::error_system(team);
-    let d = &team.config.design;
-    let u0 = team.initial_u0();
-    let h = team.config.flight.control_period;
-    team.robots
-        .iter()
-        .map(|r| {
-            let mut params = RobotParams::from_design(
-                r.quadrant,
-                &gains.f,
-                &gains.g,
-                &es.c,
-                &es.d_hat,
-                ThrustLimits {
-                    min: r.kind.min_thrust,
-                    max: r.kind.max_thrust,
-                },
-                AsscGains {
-                    k_low: d.k_low,
-                    k_high: d.k_high,
-                    slope: d.rho_slope,
-                },
-                u0,
-                h,
-            )
-            .map_err(|e| format!("robot {}: {e}", r.id))?;
-            params.u0_cutoff_hz = team.config.flight.u0_cutoff_hz;
-            RobotController::new(params).map_err(|e| format!("robot {}: {e}", r.id))
-        })
-        .collect()
-}
-
-/// The team's PID tuning (its `[pid]` section), or the control crate's defaults.
-pub fn pid_bandwidths(team: &Team) -> PidBandwidths {
-    let mut b = PidBandwidths::default();
-    if let Some(p) = &team.config.pid {
-        [b.x, b.y, b.z, b.yaw] = p.bandwidth;
-        b.separation = p.separation;
-        b.integral_ratio = p.integral_ratio;
-    }
-    b
-}
-
-/// The PID baseline with the team's nominal allocation and the given bandwidths.
-pub fn pid_controller(team: &Team, bandwidths: &PidBandwidths) -> Result<CascadePid, String> {
-    let mass = team
-        .config
-        .flight
-        .u0_design_mass
-        .unwrap_or(0.5 * (team.config.design.mass_range[0] + team.config.design.mass_range[1]));
-    CascadePid::new(PidConfig {
-        h: team.config.flight.control_period,
-        mass,
-        g: team.config.flight.g,
-        b_phi: crate::run::nominal_b_phi(team, mass),
-        robots_per_quadrant: team.counts(),
-        gains: PidGains::from_bandwidths(bandwidths),
-    })
-    .map_err(|e| e.to_string())
-}
-
 impl TeamController {
-    pub fn new(kind: ControllerKind, team: &Team, gains: &Gains) -> Result<Self, String> {
+    pub fn new(kind: ControllerKind, team: &Team, gains: &TeamGains) -> Result<Self, TeamError> {
         Ok(match kind {
             ControllerKind::Vgassc => Self::Vgassc(robot_controllers(team, gains)?),
             ControllerKind::Pid => Self::Pid {
                 pid: Box::new(pid_controller(team, &pid_bandwidths(team))?),
                 quadrants: team.robots.iter().map(|r| r.quadrant).collect(),
-                limits: team
-                    .robots
-                    .iter()
-                    .map(|r| ThrustLimits {
-                        min: r.kind.min_thrust,
-                        max: r.kind.max_thrust,
-                    })
-                    .collect(),
+                limits: team.robots.iter().map(|r| thrust_limits(&r.kind)).collect(),
                 failed: vec![false; team.robots.len()],
             },
         })

@@ -4,13 +4,11 @@
 
 pub mod controllers;
 pub mod file;
-pub mod gains;
 pub mod run;
 pub mod summary;
 pub mod sweep;
 
 pub use controllers::ControllerKind;
 pub use file::{Scenario, ScenarioError, ScenarioFile, StepAxis};
-pub use gains::Gains;
 pub use run::{Flight, Notice, RunOptions, RunResult, run};
 pub use summary::{Sample, Summary};

@@ -2,13 +2,13 @@
 //! per robot (or the centralized PID baseline), and the nonlinear plant, sampled every
 //! control period with a zero-order hold (sec. 5.1). No MAVLink, no clock.
 
-use nalgebra::{Matrix3x4, Vector2, Vector3};
+use control::{TeamError, TeamGains};
+use nalgebra::Vector3;
 use sim::{Event, Plant, PlantParams, RotorParams, SimConfig};
 use team::Team;
 
 use crate::controllers::{ControllerKind, TeamController};
 use crate::file::{EventSpec, ScenarioFile};
-use crate::gains::Gains;
 use crate::summary::{Sample, Summary, summarize};
 
 /// How a run is carried out.
@@ -46,10 +46,18 @@ pub enum RunError {
         robot: u32,
         team: String,
     },
-    #[error("scenario {scenario}: {message}")]
-    Plant { scenario: String, message: String },
+    #[error("scenario {scenario}: the plant: {source}")]
+    Plant {
+        scenario: String,
+        source: sim::params::ParamError,
+    },
+    #[error("scenario {scenario}: {source}")]
+    Event {
+        scenario: String,
+        source: sim::plant::EventError,
+    },
     #[error("controller: {0}")]
-    Controller(String),
+    Controller(#[from] TeamError),
 }
 
 /// Plant parameters of a team with the scenario's actual initial mass and COM.
@@ -73,15 +81,6 @@ pub fn plant_params(team: &Team, mass: f64, com: [f64; 2]) -> PlantParams {
             })
             .collect(),
     }
-}
-
-/// The nominal B_Phi (rows 2..4 of [1^T/m; B_Phi]) at the representative points and the
-/// nominal COM, as the PID baseline's allocation uses it.
-pub fn nominal_b_phi(team: &Team, mass: f64) -> Matrix3x4<f64> {
-    let com = Vector2::new(team.config.payload.com[0], team.config.payload.com[1]);
-    team::model::accel_map(team, mass, com)
-        .fixed_rows::<3>(1)
-        .into_owned()
 }
 
 /// A scenario being flown: the plant, the scenario's clock and its events. The caller
@@ -111,24 +110,25 @@ pub enum Notice {
 impl<'a> Flight<'a> {
     pub fn new(file: &'a ScenarioFile, team: &Team, rk4_step: f64) -> Result<Self, RunError> {
         let s = &file.scenario;
-        let plant_err = |message: String| RunError::Plant {
-            scenario: s.name.clone(),
-            message,
-        };
+
         let config = SimConfig {
             step: rk4_step,
             contact: s.contact.as_ref().map(crate::file::contact_model),
             crash_rules: true,
         };
         let mut plant =
-            Plant::with_config(plant_params(team, s.initial.mass, s.initial.com), config)
-                .map_err(|e| plant_err(e.to_string()))?;
+            Plant::with_config(plant_params(team, s.initial.mass, s.initial.com), config).map_err(
+                |source| RunError::Plant {
+                    scenario: s.name.clone(),
+                    source,
+                },
+            )?;
         let mut start = sim::BodyState::at_rest(Vector3::from(s.initial.position));
         start.attitude = nalgebra::UnitQuaternion::from_euler_angles(0.0, 0.0, s.initial.yaw);
         plant.set_state(&start);
-        // Start in equilibrium where the scenario starts airborne: every motor at the
+        // Start in equilibrium where the scenario starts airborne: every motor at its
         // initial u0 (on the ground the contact model holds the body).
-        plant.set_thrusts(&vec![team.initial_u0(); team.robots.len()]);
+        plant.set_thrusts(&team.initial_u0s());
         let h = team.config.flight.control_period;
         Ok(Self {
             file,
@@ -176,10 +176,7 @@ impl<'a> Flight<'a> {
             .position(|(time, _)| *time <= t + 0.5 * self.h)
         {
             let (_, event) = self.events.remove(index);
-            self.plant.apply(&event).map_err(|e| RunError::Plant {
-                scenario: self.file.scenario.name.clone(),
-                message: e.to_string(),
-            })?;
+            self.apply(&event)?;
             match event {
                 Event::FailRobot(j) => notices.push(Notice::Failure(j, true)),
                 Event::RestoreRobot(j) => notices.push(Notice::Failure(j, false)),
@@ -199,9 +196,9 @@ impl<'a> Flight<'a> {
 
     /// Applies a plant event now (e.g. a motor failure injected over MAVLink).
     pub fn apply(&mut self, event: &Event) -> Result<(), RunError> {
-        self.plant.apply(event).map_err(|e| RunError::Plant {
+        self.plant.apply(event).map_err(|source| RunError::Event {
             scenario: self.file.scenario.name.clone(),
-            message: e.to_string(),
+            source,
         })
     }
 
@@ -227,13 +224,12 @@ impl<'a> Flight<'a> {
 pub fn run(
     file: &ScenarioFile,
     team: &Team,
-    gains: &Gains,
+    gains: &TeamGains,
     options: &RunOptions,
     progress: &mut dyn FnMut(f64),
 ) -> Result<RunResult, RunError> {
     let mut flight = Flight::new(file, team, options.rk4_step)?;
-    let mut controller = TeamController::new(options.controller, team, gains)
-        .map_err(|e| RunError::Controller(e.to_string()))?;
+    let mut controller = TeamController::new(options.controller, team, gains)?;
     let mut samples = Vec::with_capacity((file.scenario.duration / flight.period()) as usize + 1);
     let mut thrusts = vec![0.0; team.robots.len()];
     let mut next_progress = 0.0;

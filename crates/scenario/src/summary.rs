@@ -69,6 +69,9 @@ pub struct Summary {
     pub crash_reason: Option<String>,
     /// Only for step scenarios.
     pub rise_time_s: Option<RiseTimes>,
+    /// Only for step scenarios: the largest excursion past the new reference after the
+    /// step, as a fraction of the step (0 when the response never passes it).
+    pub overshoot: Option<f64>,
     /// Largest |p - p_ref| between the first mass/COM event and the first failure [m].
     pub max_position_error_after_fluctuation_m: Option<f64>,
     /// Largest |p - p_ref| from the first failure to the end [m].
@@ -116,7 +119,7 @@ pub fn summarize(
         .reduce(f64::min);
     let end = f64::INFINITY;
     let last = samples.last();
-    let rise_time_s = s.step.map(|step| {
+    let step_response = s.step.map(|step| {
         let before = file.reference_at(step.time - 1e-9);
         let after = file.reference_at(step.time);
         let window: Vec<&Sample> = samples.iter().filter(|x| x.t >= step.time).collect();
@@ -151,8 +154,16 @@ pub fn summarize(
             StepAxis::Z => r.z = rise,
             StepAxis::Psi => r.psi = rise,
         }
-        r
+        let past = y
+            .iter()
+            .map(|v| (v - y1) * (y1 - y0).signum())
+            .fold(0.0, f64::max);
+        (r, past / (y1 - y0).abs())
     });
+    let (rise_time_s, overshoot) = match step_response {
+        Some((r, o)) => (Some(r), Some(o)),
+        None => (None, None),
+    };
     let peak_thrust_ratio = samples
         .iter()
         .flat_map(|x| {
@@ -171,6 +182,7 @@ pub fn summarize(
         crash_time_s: crash.map(|c| c.time),
         crash_reason: crash.map(|c| format!("{:?}", c.reason)),
         rise_time_s,
+        overshoot,
         max_position_error_after_fluctuation_m: fluct
             .and_then(|tc| error_between(samples, tc, failure.unwrap_or(end))),
         max_position_error_after_failure_m: failure.and_then(|tf| error_between(samples, tf, end)),

@@ -12,8 +12,8 @@ use team::Team;
 
 use crate::controllers::ControllerKind;
 use crate::file::{EventSpec, Initial, ReferencePoint, Scenario, ScenarioFile};
-use crate::gains::Gains;
 use crate::run::{RunError, RunOptions, run};
+use control::TeamGains;
 
 /// The flight every case flies: hover at (0, 0, 2) m at the middle of the mass range, u0
 /// latched at `latch`, then the case's mass and COM at `disturbance`, the failure at the
@@ -167,7 +167,7 @@ pub fn case_scenario(team_file: &Path, team: &Team, spec: &SweepSpec, case: &Cas
 pub fn run_case(
     team_file: &Path,
     team: &Team,
-    gains: &Gains,
+    gains: &TeamGains,
     spec: &SweepSpec,
     case: &Case,
 ) -> Result<CaseResult, RunError> {

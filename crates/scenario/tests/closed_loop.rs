@@ -3,34 +3,32 @@
 
 use std::path::PathBuf;
 
-use rfc::{DesignProblem, GainFile};
-use scenario::{ControllerKind, Gains, RunOptions, ScenarioFile, run};
+use control::TeamGains;
+use scenario::{ControllerKind, RunOptions, ScenarioFile, run};
 use team::Team;
 
 fn scenario_path(name: &str) -> PathBuf {
     PathBuf::from(concat!(env!("CARGO_MANIFEST_DIR"), "/../../sitl/scenarios")).join(name)
 }
 
-fn load(name: &str) -> (ScenarioFile, Team, Gains) {
+fn load(name: &str) -> (ScenarioFile, Team, TeamGains) {
     let file = ScenarioFile::load(scenario_path(name)).unwrap();
     let team = Team::load(file.team_path()).unwrap().team;
-    let gains = GainFile::load(file.gains_path()).unwrap();
-    let report = rfc::verify(&DesignProblem::for_team(&team), &gains);
-    assert!(report.first_violation().is_none(), "{report}");
-    (
-        file,
-        team,
-        Gains {
-            f: gains.f,
-            g: gains.g,
-        },
-    )
+    let g = rfc::load_certified(&team, &file.gains_path())
+        .unwrap()
+        .gains;
+    let gains = TeamGains {
+        f: g.f,
+        g: g.g,
+        phi_range: g.scale.phi_range,
+    };
+    (file, team, gains)
 }
 
 fn fly(
     file: &ScenarioFile,
     team: &Team,
-    gains: &Gains,
+    gains: &TeamGains,
     controller: ControllerKind,
 ) -> scenario::RunResult {
     let options = RunOptions {
@@ -40,20 +38,73 @@ fn fly(
     run(file, team, gains, &options, &mut |_| {}).unwrap()
 }
 
-#[test]
-fn vgassc_survives_the_rectangle_fluctuation_and_reaches_the_target() {
-    let (file, team, gains) = load("rectangle_fluctuation.toml");
+/// Issue "fly well": through the 50 s mass/COM step the excursion stays under 1 m, after the
+/// 60 s failure under 0.5 m, and the team ends on the target.
+fn flies_the_fluctuation_well(name: &str) -> scenario::Summary {
+    let (file, team, gains) = load(name);
     let s = fly(&file, &team, &gains, ControllerKind::Vgassc).summary;
     assert!(s.survived, "{s:?}");
-    assert!(s.final_position_error_m.unwrap() < 0.3, "{s:?}");
+    assert!(
+        s.max_position_error_after_fluctuation_m.unwrap() < 1.0,
+        "{s:?}"
+    );
+    assert!(s.max_position_error_after_failure_m.unwrap() < 0.5, "{s:?}");
+    assert!(s.final_position_error_m.unwrap() < 0.05, "{s:?}");
+    s
 }
 
 #[test]
-fn vgassc_survives_the_l_shape_fluctuation_and_reaches_the_target() {
-    let (file, team, gains) = load("l_shape_fluctuation.toml");
-    let s = fly(&file, &team, &gains, ControllerKind::Vgassc).summary;
-    assert!(s.survived, "{s:?}");
-    assert!(s.final_position_error_m.unwrap() < 0.3, "{s:?}");
+fn vgassc_flies_the_rectangle_fluctuation_within_a_metre() {
+    flies_the_fluctuation_well("rectangle_fluctuation.toml");
+}
+
+#[test]
+fn vgassc_flies_the_l_shape_fluctuation_within_a_metre() {
+    flies_the_fluctuation_well("l_shape_fluctuation.toml");
+}
+
+/// Table table:f: every VG-ASSC rise time within 30 % of the paper's, no overshoot past 5 %.
+#[test]
+fn vgassc_rise_times_are_within_thirty_percent_of_the_papers() {
+    let paper = [
+        ("rectangle", [2.85, 2.96, 2.27, 2.18]),
+        ("l_shape", [2.56, 2.64, 2.18, 2.17]),
+    ];
+    for (shape, times) in paper {
+        for (axis, t_paper) in ["x", "y", "z", "psi"].into_iter().zip(times) {
+            let (file, team, gains) = load(&format!("{shape}_step_{axis}.toml"));
+            let s = fly(&file, &team, &gains, ControllerKind::Vgassc).summary;
+            let r = s.rise_time_s.clone().unwrap();
+            let t = [r.x, r.y, r.z, r.psi].into_iter().flatten().next().unwrap();
+            assert!(
+                (t - t_paper).abs() <= 0.3 * t_paper,
+                "{shape} {axis}: {t:.3} s vs the paper's {t_paper} s"
+            );
+            assert!(s.overshoot.unwrap() <= 0.05, "{shape} {axis}: {s:?}");
+        }
+    }
+}
+
+/// Sec. 6: take-off from the floor, the goal 3 m away with the COM shift, a failure, and the
+/// landing on the 0.5 m platform near the goal.
+#[test]
+fn the_prototype_takes_off_and_lands_on_the_platform_near_the_goal() {
+    let (file, team, gains) = load("prototype_flight.toml");
+    let r = fly(&file, &team, &gains, ControllerKind::Vgassc);
+    assert!(r.summary.survived, "{:?}", r.summary);
+    let horizontal = |s: &scenario::Sample| {
+        ((s.position[0] - s.reference[0]).powi(2) + (s.position[1] - s.reference[1]).powi(2)).sqrt()
+    };
+    let take_off = r
+        .samples
+        .iter()
+        .filter(|s| s.t < 50.0)
+        .map(horizontal)
+        .fold(0.0, f64::max);
+    assert!(take_off < 0.1, "take-off drift {take_off} m");
+    let last = r.samples.last().unwrap();
+    assert!((last.position[2] - 0.5).abs() < 0.01, "{last:?}");
+    assert!(horizontal(last) < 0.3, "{last:?}");
 }
 
 #[test]
@@ -130,14 +181,34 @@ fn pid_rise_times_are_within_ten_percent_of_vgassc() {
     }
 }
 
-/// Sec. 5's central claim, as our runs reproduce it: through the 50 s mass/COM change
-/// the PID baseline crashes while VG-ASSC keeps flying (docs/results.md has the numbers).
+/// The committed PID baseline (4x cascade) flies both fluctuations; the same rule with a 3x
+/// cascade (the bandwidths that rule gives, pitch-rate kp = 27 w_x = 10.9 1/s) loses the
+/// rectangle at the COM step by tilt, and no robot is saturated while the pitch passes 45 deg:
+/// the pitch-rate loop, not the thrust range, is what falls short of the 1.18 N m COM torque.
 #[test]
-fn the_pid_baseline_crashes_in_the_l_shape_fluctuation_where_vgassc_flies() {
-    let (file, team, gains) = load("l_shape_fluctuation.toml");
-    let pid = fly(&file, &team, &gains, ControllerKind::Pid).summary;
-    assert!(!pid.survived, "{pid:?}");
-    assert!(pid.crash_time_s.unwrap() > 50.0, "{pid:?}");
-    let vgassc = fly(&file, &team, &gains, ControllerKind::Vgassc).summary;
-    assert!(vgassc.survived, "{vgassc:?}");
+fn the_pid_baseline_needs_its_fast_rate_loops_for_the_com_step() {
+    for name in ["rectangle_fluctuation.toml", "l_shape_fluctuation.toml"] {
+        let (file, team, gains) = load(name);
+        let s = fly(&file, &team, &gains, ControllerKind::Pid).summary;
+        assert!(s.survived, "{name}: {s:?}");
+    }
+    let (file, mut team, gains) = load("rectangle_fluctuation.toml");
+    let pid = team.config.pid.as_mut().unwrap();
+    pid.separation = 3.0;
+    pid.bandwidth = [0.4053, 0.4451, 0.7702, 0.7455];
+    let r = fly(&file, &team, &gains, ControllerKind::Pid);
+    assert!(!r.summary.survived, "{:?}", r.summary);
+    assert_eq!(r.summary.crash_reason.as_deref(), Some("Tilt"));
+    assert!((50.0..50.5).contains(&r.summary.crash_time_s.unwrap()));
+    let saturated = |s: &scenario::Sample| {
+        s.thrust
+            .iter()
+            .zip(&team.robots)
+            .any(|(u, rb)| *u <= rb.kind.min_thrust + 1e-9 || *u >= rb.kind.max_thrust - 1e-9)
+    };
+    for s in r.samples.iter().filter(|s| s.t >= 50.0) {
+        if s.euler[1].abs() < 45f64.to_radians() {
+            assert!(!saturated(s), "saturated at {} s: {:?}", s.t, s.thrust);
+        }
+    }
 }

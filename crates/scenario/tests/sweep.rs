@@ -3,9 +3,10 @@
 
 use std::path::PathBuf;
 
+use control::TeamGains;
 use rfc::GainFile;
+use scenario::ControllerKind;
 use scenario::sweep::{self, SweepSpec};
-use scenario::{ControllerKind, Gains};
 use team::Team;
 
 fn l_shape() -> (PathBuf, Team) {
@@ -39,7 +40,11 @@ fn cases_cover_the_envelope_and_shards_partition_them() {
 fn results_round_trip_through_csv_and_a_flight_is_real() {
     let (path, team) = l_shape();
     let g = GainFile::load(path.with_extension("gains.toml")).unwrap();
-    let gains = Gains { f: g.f, g: g.g };
+    let gains = TeamGains {
+        f: g.f,
+        g: g.g,
+        phi_range: g.scale.phi_range,
+    };
     let spec = SweepSpec {
         masses: 1,
         controllers: vec![ControllerKind::Vgassc],

@@ -212,9 +212,6 @@ pub struct DesignConfig {
     pub k_low: f64,
     /// High switching gain (eq. sw_gain).
     pub k_high: f64,
-    /// Slope of rho in its linear part (eq. assc); the paper leaves it circular.
-    #[serde(default = "default_rho_slope")]
-    pub rho_slope: f64,
     /// Margin eps turning each strict LMI X < 0 into X <= -eps I.
     #[serde(default = "default_lmi_margin")]
     pub lmi_margin: f64,
@@ -237,6 +234,22 @@ pub struct FlightConfig {
     /// default: the middle of the design mass range (sec. 5.1).
     #[serde(default)]
     pub u0_design_mass: Option<f64>,
+    /// How that weight is split over the robots for the initial u0.
+    #[serde(default)]
+    pub u0_split: U0Split,
+}
+
+/// The initial hover thrust u0 per robot (before the latch of sec. 5.1).
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum U0Split {
+    /// The paper's rule: the design mass's weight split equally over all robots.
+    #[default]
+    Equal,
+    /// Not the paper's rule: each robot starts at the design model's hover trim, the
+    /// quadrant thrusts with zero net torque at the nominal COM ([1^T/m; B_Phi] U = [g, 0, 0, 0]),
+    /// split equally inside each quadrant. For layouts whose equal split is not balanced.
+    HoverTrim,
 }
 
 impl Default for FlightConfig {
@@ -246,6 +259,7 @@ impl Default for FlightConfig {
             control_period: default_control_period(),
             u0_cutoff_hz: default_u0_cutoff(),
             u0_design_mass: None,
+            u0_split: U0Split::Equal,
         }
     }
 }
@@ -258,9 +272,6 @@ fn default_control_period() -> f64 {
 }
 fn default_u0_cutoff() -> f64 {
     5.0
-}
-fn default_rho_slope() -> f64 {
-    1.0
 }
 fn default_lmi_margin() -> f64 {
     1e-6

@@ -17,7 +17,7 @@ use std::path::{Path, PathBuf};
 
 use nalgebra::{Vector2, Vector3};
 
-pub use config::{FailsafeAction, FailsafeConfig, TeamConfig};
+pub use config::{FailsafeAction, FailsafeConfig, TeamConfig, U0Split};
 pub use diagnostics::{ConfigError, Diagnostic, FieldPath, Severity};
 
 /// What a team file is called in error messages.
@@ -144,10 +144,37 @@ impl Team {
         self.quadrants.each_ref().map(|q| q.robots.len())
     }
 
+    /// The mass whose weight the initial u0 carries: `flight.u0_design_mass`, else the
+    /// middle of the design mass range (sec. 5.1).
+    pub fn u0_design_mass(&self) -> f64 {
+        let [m1, m2] = self.config.design.mass_range;
+        self.config.flight.u0_design_mass.unwrap_or(0.5 * (m1 + m2))
+    }
+
     /// Initial hover thrust per robot: the design mass's weight split equally (sec. 5.1).
     pub fn initial_u0(&self) -> f64 {
-        let [m1, m2] = self.config.design.mass_range;
-        let mass = self.config.flight.u0_design_mass.unwrap_or(0.5 * (m1 + m2));
-        mass * self.config.flight.g / self.robots.len() as f64
+        self.u0_design_mass() * self.config.flight.g / self.robots.len() as f64
+    }
+
+    /// Initial u0 of every robot (in `robots` order) under `flight.u0_split`: the equal split
+    /// of [`Team::initial_u0`], or the design model's hover trim
+    /// ([`model::hover_shares`] at the u0 design mass and the nominal COM, each quadrant's
+    /// share split equally over its robots). A singular model falls back to the equal split.
+    pub fn initial_u0s(&self) -> Vec<f64> {
+        let equal = self.initial_u0();
+        let trim = match self.config.flight.u0_split {
+            U0Split::Equal => None,
+            U0Split::HoverTrim => {
+                let com = Vector2::new(self.config.payload.com[0], self.config.payload.com[1]);
+                model::hover_shares(self, self.u0_design_mass(), com)
+            }
+        };
+        self.robots
+            .iter()
+            .map(|r| match &trim {
+                Some(u) => u[r.quadrant] / self.quadrants[r.quadrant].robots.len() as f64,
+                None => equal,
+            })
+            .collect()
     }
 }

@@ -4,7 +4,7 @@
 //! phidot_e, thetadot_e, psidot_e] (eq. error), input U = per-quadrant thrust totals
 //! (eq. st4), output zeta = [x_p, y_p, z_p, psi_p] (eq. out2).
 
-use nalgebra::{SMatrix, Vector2, Vector4};
+use nalgebra::{Matrix3x4, SMatrix, Vector2, Vector4};
 
 use crate::Team;
 
@@ -119,6 +119,13 @@ pub fn accel_map(team: &Team, mass: f64, com: Vector2<f64>) -> Matrix4 {
         m[(3, i)] = q.direction * q.c_q / inertia[2];
     }
     m
+}
+
+/// The nominal B_Phi (rows 2..4 of [1^T/m; B_Phi], sec. 4.3.2) at the representative points
+/// and the nominal COM: the allocation of the PID baseline (appendix).
+pub fn nominal_b_phi(team: &Team, mass: f64) -> Matrix3x4<f64> {
+    let com = Vector2::new(team.config.payload.com[0], team.config.payload.com[1]);
+    accel_map(team, mass, com).fixed_rows::<3>(1).into_owned()
 }
 
 /// B of eq. (st4) for a given mass and COM.

@@ -422,12 +422,6 @@ fn check_fields(c: &TeamConfig, diags: &mut Vec<Diagnostic>) {
             ),
         );
     }
-    if !(d.rho_slope > 0.0 && d.rho_slope.is_finite()) {
-        err(
-            "design.rho_slope",
-            format!("must be positive, got {}", d.rho_slope),
-        );
-    }
     if !(d.lmi_margin > 0.0 && d.lmi_margin < 1.0) {
         err(
             "design.lmi_margin",

@@ -5,6 +5,7 @@
 use std::path::{Path, PathBuf};
 
 use serde::{Deserialize, Serialize};
+use team::diagnostics::{Diagnostic, FieldPath, SourceMap, field_at};
 
 /// A whole scenario file.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -57,6 +58,60 @@ pub struct ReferencePoint {
     pub position: [f64; 3],
     #[serde(default)]
     pub yaw: f64,
+}
+
+impl Scenario {
+    /// Every range and ordering error, each naming its field.
+    fn diagnostics(&self) -> Vec<Diagnostic> {
+        let mut out = Vec::new();
+        let mut error =
+            |path: FieldPath, message: String| out.push(Diagnostic::error(path, message));
+        let root = FieldPath::root();
+        if !(self.duration > 0.0 && self.duration.is_finite()) {
+            error(
+                root.key("duration"),
+                format!("must be positive, got {}", self.duration),
+            );
+        }
+        if self.initial.mass.is_nan() || self.initial.mass <= 0.0 {
+            error(
+                root.key("initial").key("mass"),
+                format!("must be positive, got {}", self.initial.mass),
+            );
+        }
+        match self.references.first() {
+            Some(r) if r.time == 0.0 => {}
+            Some(_) => error(
+                root.key("reference").index(0).key("time"),
+                "the first reference must be at time = 0".into(),
+            ),
+            None => error(
+                root.key("reference"),
+                "at least one reference (at time = 0) is needed".into(),
+            ),
+        }
+        for (k, w) in self.references.windows(2).enumerate() {
+            if w[1].time <= w[0].time {
+                error(
+                    root.key("reference").index(k + 1).key("time"),
+                    "references must be in increasing time order".into(),
+                );
+            }
+        }
+        for (k, e) in self.events.iter().enumerate() {
+            if !(e.time() >= 0.0 && e.time() <= self.duration) {
+                error(
+                    root.key("event").index(k).key("time"),
+                    format!(
+                        "must be within [0, duration = {}], got {}",
+                        self.duration,
+                        e.time()
+                    ),
+                );
+            }
+        }
+        out
+    }
 }
 
 /// One disturbance at a given time.
@@ -121,27 +176,11 @@ pub struct StepSpec {
     pub time: f64,
 }
 
-/// A scenario file that could not be used.
-#[derive(Debug, thiserror::Error)]
-pub enum ScenarioError {
-    #[error("{file}: cannot read: {source}")]
-    Read {
-        file: PathBuf,
-        source: std::io::Error,
-    },
-    #[error("{file}:{line}: {message}", line = line.map(|l| l.to_string()).unwrap_or_else(|| "?".into()))]
-    Parse {
-        file: PathBuf,
-        line: Option<usize>,
-        message: String,
-    },
-    #[error("{file}: {field}: {message}")]
-    Invalid {
-        file: PathBuf,
-        field: String,
-        message: String,
-    },
-}
+/// A scenario file that could not be used: every error found, each with its field and line
+/// (the diagnostics of team and faults files).
+pub type ScenarioError = team::ConfigError;
+
+const KIND: &str = "scenario file";
 
 /// A scenario with its file's location, so relative paths resolve.
 #[derive(Debug, Clone)]
@@ -153,71 +192,38 @@ pub struct ScenarioFile {
 impl ScenarioFile {
     pub fn load(path: impl AsRef<Path>) -> Result<Self, ScenarioError> {
         let path = path.as_ref().to_path_buf();
-        let text = std::fs::read_to_string(&path).map_err(|source| ScenarioError::Read {
-            file: path.clone(),
-            source,
-        })?;
-        let scenario: Scenario = toml::from_str(&text).map_err(|e| ScenarioError::Parse {
-            file: path.clone(),
-            line: e
-                .span()
-                .map(|s| text[..s.start].bytes().filter(|&b| b == b'\n').count() + 1),
-            message: e.message().to_string(),
-        })?;
-        let file = Self { path, scenario };
-        file.check()?;
-        Ok(file)
+        let text = team::ConfigError::read(&path, KIND)?;
+        Self::from_toml(&text, path)
     }
 
-    fn check(&self) -> Result<(), ScenarioError> {
-        let s = &self.scenario;
-        let invalid = |field: &str, message: String| ScenarioError::Invalid {
-            file: self.path.clone(),
-            field: field.to_string(),
-            message,
-        };
-        if !(s.duration > 0.0 && s.duration.is_finite()) {
-            return Err(invalid(
-                "duration",
-                format!("must be positive, got {}", s.duration),
-            ));
-        }
-        if s.initial.mass.is_nan() || s.initial.mass <= 0.0 {
-            return Err(invalid(
-                "initial.mass",
-                format!("must be positive, got {}", s.initial.mass),
-            ));
-        }
-        match s.references.first() {
-            Some(r) if r.time == 0.0 => {}
-            _ => {
-                return Err(invalid(
-                    "reference",
-                    "the first reference must be at time = 0".into(),
-                ));
+    /// Parses and checks scenario text; `path` names it in messages and anchors its
+    /// relative paths.
+    pub fn from_toml(text: &str, path: impl AsRef<Path>) -> Result<Self, ScenarioError> {
+        let path = path.as_ref().to_path_buf();
+        let map = SourceMap::new(text);
+        let scenario: Scenario = toml::from_str(text).map_err(|e| {
+            let offset = e.span().map(|s| s.start);
+            let mut d = Diagnostic::error(
+                offset.map_or_else(FieldPath::root, |o| field_at(text, o)),
+                e.message().trim().to_string(),
+            );
+            d.line = offset.map(|o| map.line_of(o));
+            team::ConfigError {
+                file: path.clone(),
+                kind: KIND,
+                diagnostics: vec![d],
             }
+        })?;
+        let mut diagnostics = scenario.diagnostics();
+        if diagnostics.is_empty() {
+            return Ok(Self { path, scenario });
         }
-        for (k, w) in s.references.windows(2).enumerate() {
-            if w[1].time <= w[0].time {
-                return Err(invalid(
-                    &format!("reference[{}].time", k + 1),
-                    "references must be in increasing time order".into(),
-                ));
-            }
-        }
-        for (k, e) in s.events.iter().enumerate() {
-            if !(e.time() >= 0.0 && e.time() <= s.duration) {
-                return Err(invalid(
-                    &format!("event[{k}].time"),
-                    format!(
-                        "must be within [0, duration = {}], got {}",
-                        s.duration,
-                        e.time()
-                    ),
-                ));
-            }
-        }
-        Ok(())
+        map.locate(&mut diagnostics);
+        Err(team::ConfigError {
+            file: path,
+            kind: KIND,
+            diagnostics,
+        })
     }
 
     /// The team config's path.
@@ -258,4 +264,67 @@ pub fn contact_model(spec: &ContactSpec) -> sim::ContactModel {
             })
             .collect(),
     )
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    const GOOD: &str = r#"name = "t"
+team = "team.toml"
+duration = 10.0
+
+[initial]
+position = [0.0, 0.0, 1.0]
+mass = 3.0
+
+[[reference]]
+time = 0.0
+position = [0.0, 0.0, 1.0]
+
+[[event]]
+kind = "mass"
+time = 5.0
+mass = 4.0
+"#;
+
+    #[test]
+    fn a_good_file_loads() {
+        let f = ScenarioFile::from_toml(GOOD, "s.toml").unwrap();
+        assert_eq!(f.scenario.events.len(), 1);
+    }
+
+    #[test]
+    fn every_error_is_reported_with_its_field_and_line() {
+        let text = GOOD
+            .replace("mass = 3.0", "mass = -3.0")
+            .replace("time = 5.0", "time = 50.0");
+        let e = ScenarioFile::from_toml(&text, "s.toml").unwrap_err();
+        let found: Vec<(String, Option<usize>)> =
+            e.errors().map(|d| (d.path.to_string(), d.line)).collect();
+        assert_eq!(
+            found,
+            vec![
+                ("initial.mass".to_string(), Some(7)),
+                ("event[0].time".to_string(), Some(15)),
+            ],
+            "{e}"
+        );
+        assert!(
+            e.to_string().contains("s.toml:15: error: event[0].time"),
+            "{e}"
+        );
+    }
+
+    #[test]
+    fn a_parse_error_names_its_line() {
+        let text = GOOD.replace("duration = 10.0", "duration = \"long\"");
+        let e = ScenarioFile::from_toml(&text, "s.toml").unwrap_err();
+        let d = e.errors().next().unwrap();
+        assert_eq!(
+            (d.path.to_string(), d.line),
+            ("duration".to_string(), Some(3)),
+            "{e}"
+        );
+    }
 }

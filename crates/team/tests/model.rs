@@ -141,3 +141,35 @@ fn fingerprint_ignores_formatting_and_non_design_fields() {
     let c = team::fingerprint::design_fingerprint(&Team::from_toml(&changed, "c").unwrap().team);
     assert_ne!(a, c);
 }
+
+/// `flight.u0_split = "hover_trim"`: the initial u0s carry the u0 design mass with zero net
+/// torque in the design model; the paper's equal split of the same weight does not on the
+/// prototype's unbalanced layout (the -6.1 N m roll of docs/control.md).
+#[test]
+fn hover_trim_u0s_balance_the_design_model_and_the_equal_split_does_not() {
+    let path = concat!(env!("CARGO_MANIFEST_DIR"), "/../../config/prototype.toml");
+    let mut team = Team::load(path).unwrap().team;
+    assert_eq!(team.config.flight.u0_split, team::U0Split::HoverTrim);
+    let com = Vector2::new(team.config.payload.com[0], team.config.payload.com[1]);
+    let m = model::accel_map(&team, team.u0_design_mass(), com);
+    let quadrant_sums = |u: &[f64], team: &Team| {
+        let mut q = nalgebra::Vector4::zeros();
+        for (r, u) in team.robots.iter().zip(u) {
+            q[r.quadrant] += u;
+        }
+        q
+    };
+    let trim = team.initial_u0s();
+    let a = m * quadrant_sums(&trim, &team);
+    let g = team.config.flight.g;
+    assert!(
+        (a - nalgebra::Vector4::new(g, 0.0, 0.0, 0.0)).norm() < 1e-9,
+        "{a}"
+    );
+
+    team.config.flight.u0_split = team::U0Split::Equal;
+    let equal = team.initial_u0s();
+    assert!(equal.iter().all(|&u| u == team.initial_u0()));
+    let roll_torque = (m * quadrant_sums(&equal, &team))[1] * team.config.payload.inertia[0];
+    assert!((roll_torque + 6.08).abs() < 0.05, "{roll_torque} N m");
+}

@@ -14,23 +14,15 @@ pub enum Error {
     /// layout, the control period, no `--mavlink`).
     #[error("{0}")]
     Refused(String),
-    #[error("loading gain file {}: {error}", path.display())]
+    /// The gain file does not load, was designed for another config, or its certificate
+    /// does not hold (the error names the file and the first violation).
+    #[error("refusing to fly with team config {}: {error}", config.display())]
     Gains {
-        path: PathBuf,
-        error: rfc::GainFileError,
-    },
-    #[error(
-        "refusing to fly: gain file {} is not certified for team config {}: first violation: {violation}",
-        gains.display(),
-        config.display()
-    )]
-    NotCertified {
-        gains: PathBuf,
         config: PathBuf,
-        violation: String,
+        error: rfc::CertifiedError,
     },
     #[error("building the robot controllers: {0}")]
-    Controllers(String),
+    Controllers(control::from_team::TeamError),
     /// A file the daemon writes or a thread it starts: `what` names it.
     #[error("{what}: {error}")]
     Io { what: String, error: std::io::Error },

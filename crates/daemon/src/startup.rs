@@ -5,7 +5,6 @@ use std::collections::BTreeSet;
 
 use control::RobotController;
 use link::MotorOutput;
-use rfc::{DesignProblem, GainFile};
 use team::Team;
 use team::thrust::ThrustCurve;
 
@@ -81,34 +80,26 @@ pub fn prepare(opts: &FlyOptions) -> Result<Setup, Error> {
     }
 
     check_output(&team, &ids, opts.output)?;
-    let gains = GainFile::load(&opts.gains).map_err(|error| Error::Gains {
-        path: opts.gains.clone(),
+    let certified = rfc::load_certified(&team, &opts.gains).map_err(|error| Error::Gains {
+        config: opts.config.clone(),
         error,
     })?;
-    let problem = DesignProblem::for_team(&team);
-    let report = rfc::verify(&problem, &gains);
-    if let Some(v) = report.first_violation() {
-        return Err(Error::NotCertified {
-            gains: opts.gains.clone(),
-            config: opts.config.clone(),
-            violation: v.to_string(),
-        });
-    }
     tracing::info!(
         "gain file {} verified against {} ({} vertices)",
         opts.gains.display(),
         opts.config.display(),
-        problem.vertices.len()
+        certified.vertices
     );
-
-    let controllers = scenario::controllers::robot_controllers(
+    let g = &certified.gains;
+    let controllers = control::from_team::robot_controllers(
         &team,
-        &scenario::Gains {
-            f: gains.f,
-            g: gains.g,
+        &control::TeamGains {
+            f: g.f,
+            g: g.g,
+            phi_range: g.scale.phi_range,
         },
     )
-    .map_err(|e| Error::Controllers(e.to_string()))?;
+    .map_err(Error::Controllers)?;
     let hosted: Vec<HostedRobot> = team
         .robots
         .iter()

@@ -99,7 +99,7 @@ pub const POLE_RATE: Bounds = bounds(1e-3, 1e4, "1/s");
 pub const SECTOR_TANGENT: Bounds = bounds(1e-3, 1000.0, "");
 /// k_low and k_high (eq. sw_gain).
 pub const SWITCHING_GAIN: Bounds = bounds(1e-3, 1e4, "");
-pub const RHO_SLOPE: Bounds = bounds(1e-3, 1e4, "");
+/// The LMIs' strictness margin (docs/rfc.md).
 pub const LMI_MARGIN: Bounds = bounds(1e-12, 0.1, "");
 
 // The PID baseline.

@@ -481,7 +481,6 @@ fn check_design(d: &DesignConfig, f: &mut Findings) {
             ),
         );
     }
-    f.within("design.rho_slope", d.rho_slope, limits::RHO_SLOPE);
     f.within("design.lmi_margin", d.lmi_margin, limits::LMI_MARGIN);
 }
 

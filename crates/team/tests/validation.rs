@@ -268,8 +268,6 @@ out_of_range! {
         "0 is outside 0.001..=1000";
     k_high: "k_high = 49.0" => "k_high = 1e308", "design.k_high", "1e308 is outside 0.001..=10000";
     k_low: "k_low = 7.0" => "k_low = 0.0", "design.k_low", "0 is outside 0.001..=10000";
-    rho_slope: "k_low = 7.0" => "k_low = 7.0\nrho_slope = 1e308", "design.rho_slope",
-        "1e308 is outside 0.001..=10000";
     lmi_margin: "k_low = 7.0" => "k_low = 7.0\nlmi_margin = 0.5", "design.lmi_margin",
         "0.5 is outside 1e-12..=0.1";
     pid_bandwidth: "[pid]" => "bandwidth = [0.3, 0.3, 1e308, 0.4]\nseparation = 3.0\nintegral_ratio = 4.0",

@@ -31,7 +31,8 @@ pub fn signing(key: Option<&std::path::Path>) -> anyhow::Result<Option<link::Sig
 
 /// A ground-station link (system 255, component 190), signed when `signing` is given.
 pub async fn connect(address: &str, signing: Option<link::SigningConfig>) -> anyhow::Result<Link> {
-    Link::connect_with(address, GCS.system, GCS.component, signing)
+    link::LinkSet::new(signing, None)
+        .open(address, GCS)
         .await
         .with_context(|| format!("connecting to {address}"))
 }

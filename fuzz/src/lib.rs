@@ -188,19 +188,14 @@ fn check_inbound(msg: &Inbound) {
             vector("LOCAL_POSITION_NED position", &s.position, MAX_POSITION_M);
             vector("LOCAL_POSITION_NED velocity", &s.velocity, MAX_SPEED_M_S);
         }
-        Inbound::Odometry(p) => {
-            vector("ODOMETRY position", &p.position, MAX_POSITION_M);
-            vector("ODOMETRY velocity", &p.velocity, rotated_speed);
-            unit("ODOMETRY attitude", &p.attitude);
-            if let Some(w) = &p.body_rates {
-                vector("ODOMETRY rates", w, MAX_RATE_RAD_S);
+        Inbound::Pose(p) => {
+            vector("pose position", &p.position, MAX_POSITION_M);
+            if let Some(v) = &p.velocity {
+                vector("pose velocity", v, rotated_speed);
             }
-        }
-        Inbound::Mocap(p) => {
-            vector("mocap position", &p.position, MAX_POSITION_M);
-            unit("mocap attitude", &p.attitude);
+            unit("pose attitude", &p.attitude);
             if let Some(w) = &p.body_rates {
-                vector("mocap rates", w, MAX_RATE_RAD_S);
+                vector("pose rates", w, MAX_RATE_RAD_S);
             }
         }
         Inbound::Reference(r) => {

@@ -120,10 +120,6 @@ pub(crate) async fn run(
         ),
         None => None,
     };
-    let record = |l: Link| match &tlog {
-        Some(t) => l.record_to(t.clone()),
-        None => l,
-    };
     let signing = match &opts.signing_key {
         Some(p) => {
             let c = link::SigningConfig::from_key_file(p, 0)
@@ -134,21 +130,18 @@ pub(crate) async fn run(
         None => None,
     };
     // One replay state for all the links; a link id per socket (two per address).
-    let sign = |socket: usize| -> anyhow::Result<Option<link::SigningConfig>> {
-        match &signing {
-            Some(c) => Ok(Some(c.with_link_id(
-                u8::try_from(socket).context("too many --mavlink links to sign")?,
-            ))),
-            None => Ok(None),
-        }
-    };
+    let mut links = link::LinkSet::new(signing, tlog);
     for (i, address) in opts.mavlink.iter().enumerate() {
-        let px4 = Arc::new(record(
-            Link::connect_with(address, PX4_SYSTEM, PX4_COMPONENT, sign(2 * i)?).await?,
-        ));
-        let mocap = Arc::new(record(
-            Link::connect_with(address, MOCAP_SYSTEM, MOCAP_COMPONENT, sign(2 * i + 1)?).await?,
-        ));
+        let px4 = Arc::new(
+            links
+                .open(address, Endpoint::new(PX4_SYSTEM, PX4_COMPONENT))
+                .await?,
+        );
+        let mocap = Arc::new(
+            links
+                .open(address, Endpoint::new(MOCAP_SYSTEM, MOCAP_COMPONENT))
+                .await?,
+        );
         // A udpin peer answers whichever socket sent to it last, so both faces listen.
         for link in [px4.clone(), mocap.clone()] {
             tasks.push(tokio::spawn(receive(i, link, tx.clone())));
@@ -660,7 +653,7 @@ impl Shim<'_> {
             encode::odometry(&PoseSample {
                 time_us: t_us,
                 position: m.position,
-                velocity: m.velocity,
+                velocity: Some(m.velocity),
                 attitude: m.attitude,
                 body_rates: Some(m.body_rates),
             })

@@ -55,7 +55,7 @@ async fn daemon(port: u16, team: Team, log: Arc<Mutex<Log>>) {
             Ok(Inbound::Imu(imu)) => {
                 log.lock().unwrap().imu.push((imu.time_us, Instant::now()));
                 let cmds = commands(&team, imu.time_us);
-                for m in link::encode::motor_message(
+                for m in link::motor_message(
                     MotorOutput::HilActuatorControls,
                     PX4,
                     true,
@@ -79,7 +79,7 @@ async fn daemon(port: u16, team: Team, log: Arc<Mutex<Log>>) {
                 let c = link::encode::command_long(PX4, Command::Arm(true)).unwrap();
                 link.send(&c).await.unwrap();
             }
-            Ok(Inbound::Odometry(p)) => {
+            Ok(Inbound::Pose(p)) => {
                 log.lock()
                     .unwrap()
                     .odometry

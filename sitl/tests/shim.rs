@@ -27,7 +27,7 @@ fn hover(team: &Team) -> Vec<(u32, f64)> {
 struct Plan {
     /// Channels it hosts and their commands; the others are sent as NaN.
     commands: Vec<(u32, f64)>,
-    /// Hosts every channel: send with `link::encode::motor_message`.
+    /// Hosts every channel: send with `link::motor_message`.
     all_channels: bool,
     handshake: bool,
     /// Stop answering once the IMU stamp reaches this [us].
@@ -51,7 +51,7 @@ struct Log {
 
 fn motor(plan: &Plan, time_us: u64) -> Vec<MavMessage> {
     if plan.all_channels {
-        link::encode::motor_message(
+        link::motor_message(
             MotorOutput::HilActuatorControls,
             PX4,
             true,
@@ -182,7 +182,7 @@ async fn daemon(port: u16, plan: Plan, log: Arc<Mutex<Log>>) {
                 l.armed_heartbeat |= hb.armed;
                 l.offboard_heartbeat |= hb.is_offboard();
             }
-            Ok(Inbound::Odometry(_)) => {
+            Ok(Inbound::Pose(_)) => {
                 assert_eq!((header.system_id, header.component_id), (200, 197));
                 log.lock().unwrap().mocap += 1;
             }

@@ -258,6 +258,14 @@ impl Core {
             Event::Command { link, cmd } => self.on_command(link, cmd).await,
             Event::Ack(a) => self.on_ack(a).await,
             Event::GcsHeartbeat { system } => self.on_gcs_heartbeat(system).await,
+            Event::PeerMoved {
+                link,
+                change,
+                moves,
+            } => {
+                let text = format!("link {link} peer moved to {} ({} moves)", change.to, moves);
+                self.status(Severity::Critical, &text).await;
+            }
             Event::BadInput {
                 link,
                 from,

@@ -10,9 +10,12 @@
 use std::time::Instant;
 
 use link::mav::MavHeader;
-use link::{AttitudeSample, Endpoint, ImuSample, Inbound, MAV_COMP_ID_AUTOPILOT1, PositionSample};
+use link::{
+    AttitudeSample, Endpoint, ImuSample, Inbound, MAV_COMP_ID_AUTOPILOT1, PoseSample,
+    PositionSample,
+};
 
-use crate::state::{Latest, Pose, Stamped};
+use crate::state::{Latest, Stamped};
 
 /// A sensor sample the estimator uses, as it goes into [`Latest`].
 #[derive(Debug, Clone, Copy)]
@@ -24,7 +27,7 @@ pub enum Sample {
     /// HIGHRES_IMU from PX4 (also the link clock's tick source).
     Imu(ImuSample),
     /// ODOMETRY (with or without velocity) or ATT_POS_MOCAP from the mocap bridge.
-    Mocap(Pose),
+    Mocap(PoseSample),
 }
 
 /// Whether `h` is the autopilot (PX4) of our own system `me`.
@@ -45,20 +48,7 @@ pub fn sensor_sample(
         Inbound::Attitude(s) if is_px4(h, me) => Some(Sample::Attitude(s)),
         Inbound::LocalPosition(s) if is_px4(h, me) => Some(Sample::LocalPosition(s)),
         Inbound::Imu(s) if is_px4(h, me) => Some(Sample::Imu(s)),
-        Inbound::Odometry(p) if h.system_id == mocap_system => Some(Sample::Mocap(Pose {
-            time_us: p.time_us,
-            position: p.position,
-            velocity: Some(p.velocity),
-            attitude: p.attitude,
-            body_rates: p.body_rates,
-        })),
-        Inbound::Mocap(p) if h.system_id == mocap_system => Some(Sample::Mocap(Pose {
-            time_us: p.time_us,
-            position: p.position,
-            velocity: None,
-            attitude: p.attitude,
-            body_rates: p.body_rates,
-        })),
+        Inbound::Pose(p) if h.system_id == mocap_system => Some(Sample::Mocap(p)),
         _ => None,
     }
 }
@@ -127,7 +117,6 @@ pub fn store_sample(
 #[cfg(test)]
 mod tests {
     use super::*;
-    use link::MocapSample;
     use nalgebra::{UnitQuaternion, Vector3};
 
     const ME: Endpoint = Endpoint::new(1, 191);
@@ -158,9 +147,10 @@ mod tests {
 
     #[test]
     fn mocap_only_from_the_mocap_system() {
-        let m = Inbound::Mocap(MocapSample {
+        let m = Inbound::Pose(PoseSample {
             time_us: 10,
             position: Vector3::new(1.0, 2.0, 3.0),
+            velocity: None,
             attitude: UnitQuaternion::identity(),
             body_rates: None,
         });

@@ -33,7 +33,7 @@ use std::sync::{Arc, Mutex};
 use std::time::{Duration, Instant};
 
 use anyhow::Context;
-use link::{Endpoint, Link, SigningConfig};
+use link::{Endpoint, LinkSet, SigningConfig};
 use tokio::sync::{broadcast, mpsc, watch};
 
 pub use clock::Tick;
@@ -107,20 +107,18 @@ pub async fn fly(
         None => None,
     };
     let signing = signing_config(&opts)?;
+    let me = Endpoint::new(opts.system_id, opts.component_id);
+    let mut set = LinkSet::new(signing.clone(), tlog.clone());
     let mut links = Vec::with_capacity(opts.mavlink.len());
     for addr in &opts.mavlink {
-        let link_id = u8::try_from(links.len()).context("more than 256 --mavlink links")?;
-        let signing = signing.as_ref().map(|c| c.with_link_id(link_id));
-        let mut l = Link::connect_with(addr, opts.system_id, opts.component_id, signing)
+        let l = set
+            .open(addr, me)
             .await
-            .with_context(|| format!("opening --mavlink {addr}"))?;
-        if let Some(t) = &tlog {
-            l = l.record_to(t.clone());
-        }
+            .with_context(|| format!("opening --mavlink {addr}"))?
+            .with_peer_rule(rx::peer_rule(me, &opts.allowed_systems));
         tracing::info!("link {}: {addr}", links.len());
         links.push(Arc::new(l));
     }
-    let me = Endpoint::new(opts.system_id, opts.component_id);
 
     let shared = Arc::new(Shared::new());
     let metrics = Arc::new(Mutex::new(Metrics::default()));
@@ -247,6 +245,7 @@ pub async fn fly(
             Outside {
                 decode_errors,
                 link_skipped_frames: skipped_frames,
+                link_peer_moves: links.iter().map(|l| l.peer_changes()).sum(),
                 rejected: shared.rejections(),
                 failsafe_events: core.failsafe_events().to_vec(),
             },

@@ -48,6 +48,9 @@ pub struct FlightReport {
     pub decode_errors: u64,
     /// Frames the links skipped (undecodable payload, signature).
     pub link_skipped_frames: u64,
+    /// Moves of a link's reply peer to another address (`link::PeerRule`; the first peer
+    /// of a link is not a move). Each is announced as a critical STATUSTEXT.
+    pub link_peer_moves: u64,
     /// Motor messages sent to PX4.
     pub motor_messages: u64,
     /// Motor messages that could not be encoded or sent.
@@ -69,7 +72,7 @@ pub struct FlightReport {
     /// Signed frames (any message) dropped because the signature did not verify.
     pub rejected_bad_signature: u64,
     /// Signed frames (any message) dropped as replays: timestamp not newer than the
-    /// stream's last one, or a new stream more than a minute old.
+    /// stream's last one, or a new stream older than `link::signing::NEW_STREAM_WINDOW`.
     pub rejected_replay: u64,
     /// Ground-station messages dropped because their system is not in `--allow-system`.
     pub rejected_system: u64,
@@ -89,6 +92,7 @@ pub struct Rejections {
 pub(crate) struct Outside {
     pub decode_errors: u64,
     pub link_skipped_frames: u64,
+    pub link_peer_moves: u64,
     pub rejected: Rejections,
     pub failsafe_events: Vec<FailsafeEvent>,
 }
@@ -161,6 +165,7 @@ impl Metrics {
         let Outside {
             decode_errors,
             link_skipped_frames,
+            link_peer_moves,
             rejected,
             failsafe_events,
         } = outside;
@@ -184,6 +189,7 @@ impl Metrics {
             fallback_ticks: self.fallback_ticks,
             decode_errors,
             link_skipped_frames,
+            link_peer_moves,
             motor_messages: self.motor_messages,
             motor_send_errors: self.motor_send_errors,
             handshakes_completed: self.handshakes_completed,

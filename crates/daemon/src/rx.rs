@@ -6,10 +6,11 @@ use std::sync::atomic::{AtomicU64, Ordering};
 use std::sync::{Arc, Mutex};
 use std::time::{Duration, Instant};
 
-use link::mav::MavHeader;
+use link::mav::{MavHeader, MavMessage, MavType};
 use link::{
     Addressed, Command, CommandAck, DecodeError, Endpoint, Heartbeat, Inbound, Link, LinkError,
-    MAV_AUTOPILOT_PX4, MAV_COMP_ID_AUTOPILOT1, MAV_TYPE_GCS, ReferenceCmd, SignatureStatus,
+    MAV_AUTOPILOT_PX4, MAV_COMP_ID_AUTOPILOT1, MAV_TYPE_GCS, PeerChange, PeerRule, PeerSender,
+    ReferenceCmd, SignatureStatus,
 };
 use tokio::sync::mpsc;
 
@@ -36,6 +37,14 @@ pub(crate) enum Event {
     /// A HEARTBEAT of a ground station from an allowed system (signed, with a key).
     GcsHeartbeat {
         system: u8,
+    },
+    /// The link's reply peer moved to another address (`link::PeerRule`): where the
+    /// motor stream (PX4 link) or the ACKs (ground-station link) go changed. Sent at most
+    /// once per second per link; `moves` counts them all.
+    PeerMoved {
+        link: usize,
+        change: PeerChange,
+        moves: u64,
     },
     /// A message failed `link::decode` (non-finite or out-of-range field): dropped. Sent
     /// at most once per second per link, with the count since the last one.
@@ -126,6 +135,24 @@ impl RateLimited {
     }
 }
 
+/// Which frames may move a daemon link's reply peer: PX4's (our system, component 1;
+/// unsigned allowed, as PX4 does not sign by default, until it has signed once on the
+/// link) and the allowed ground stations' (with a key only verified). The mocap bridge and
+/// anyone else never move it (docs/security.md).
+pub(crate) fn peer_rule(me: Endpoint, allowed_systems: &[u8]) -> PeerRule {
+    let px4 = PeerSender {
+        system: me.system,
+        component: Some(MAV_COMP_ID_AUTOPILOT1),
+        unsigned: true,
+    };
+    let gcs = allowed_systems.iter().map(|&system| PeerSender {
+        system,
+        component: None,
+        unsigned: false,
+    });
+    PeerRule::Senders(std::iter::once(px4).chain(gcs).collect())
+}
+
 pub(crate) struct Rx {
     pub index: usize,
     pub link: Arc<Link>,
@@ -149,12 +176,46 @@ enum Refusal {
     System,
 }
 
+impl Refusal {
+    const ALL: [Refusal; 4] = [
+        Refusal::Unsigned,
+        Refusal::BadSignature,
+        Refusal::Replay,
+        Refusal::System,
+    ];
+
+    fn index(self) -> usize {
+        self as usize
+    }
+
+    fn reason(self) -> &'static str {
+        match self {
+            Refusal::Unsigned => "unsigned, a signing key is set",
+            Refusal::BadSignature => "bad signature",
+            Refusal::Replay => "replayed signature timestamp",
+            Refusal::System => "system not in --allow-system",
+        }
+    }
+}
+
+/// The MAVLink name of a refused frame's message, for the log line.
+fn refused_name(msg: &MavMessage) -> &'static str {
+    match msg {
+        MavMessage::COMMAND_LONG(_) => "a COMMAND_LONG",
+        MavMessage::SET_POSITION_TARGET_LOCAL_NED(_) => "a SET_POSITION_TARGET_LOCAL_NED",
+        MavMessage::HEARTBEAT(_) => "a ground-station HEARTBEAT",
+        _ => "a signed frame",
+    }
+}
+
 impl Rx {
     pub async fn run(self) {
         let mut decode_warn = RateLimited::new(Duration::from_secs(1));
         let mut io_warn = RateLimited::new(Duration::from_secs(1));
-        let mut auth_warn = RateLimited::new(Duration::from_secs(1));
+        let mut peer_warn = RateLimited::new(Duration::from_secs(1));
+        let mut auth_warn = Refusal::ALL.map(|_| RateLimited::new(Duration::from_secs(1)));
         let mut last_repeat: Option<Instant> = None;
+        let mut peer_moves = self.link.peer_changes();
         loop {
             let (header, msg, signature) = match self.link.recv_frame().await {
                 Ok(r) => (r.header, r.message, r.signature),
@@ -171,32 +232,43 @@ impl Rx {
                 }
             };
             let received = Instant::now();
+            let moves = self.link.peer_changes();
+            if moves != peer_moves {
+                peer_moves = moves;
+                if let (Some(change), Some(_)) =
+                    (self.link.last_peer_change(), peer_warn.due(received))
+                {
+                    let ev = Event::PeerMoved {
+                        link: self.index,
+                        change,
+                        moves,
+                    };
+                    if self.events.send(ev).await.is_err() {
+                        return;
+                    }
+                }
+            }
+            // Authentication before decoding: a refused frame is counted as refused, never
+            // as a decode error, and never echoed.
+            if let Some(why) = self.refuse(&header, &msg, signature) {
+                self.count(why);
+                if let Some(n) = auth_warn[why.index()].due(received) {
+                    tracing::warn!(
+                        "link {}: dropped {} from {}/{}: {} (+{n} suppressed)",
+                        self.index,
+                        refused_name(&msg),
+                        header.system_id,
+                        header.component_id,
+                        why.reason()
+                    );
+                }
+                continue;
+            }
+            if !self.uses(&header, &msg) {
+                continue;
+            }
             match link::decode(&header, &msg) {
                 Ok(inbound) => {
-                    if let Some(why) = self.refuse(&inbound, signature) {
-                        self.count(why);
-                        if let Some(n) = auth_warn.due(received) {
-                            tracing::warn!(
-                                "link {}: dropped {} from {}/{}: {} (+{n} suppressed)",
-                                self.index,
-                                match inbound {
-                                    Inbound::Command(_) => "a COMMAND_LONG",
-                                    Inbound::Reference(_) => "a SET_POSITION_TARGET_LOCAL_NED",
-                                    Inbound::Heartbeat(_) => "a ground-station HEARTBEAT",
-                                    _ => "a signed frame",
-                                },
-                                header.system_id,
-                                header.component_id,
-                                match why {
-                                    Refusal::Unsigned => "unsigned, a signing key is set",
-                                    Refusal::BadSignature => "bad signature",
-                                    Refusal::Replay => "replayed signature timestamp",
-                                    Refusal::System => "system not in --allow-system",
-                                }
-                            );
-                        }
-                        continue;
-                    }
                     if !self
                         .route(&header, inbound, received, &mut last_repeat)
                         .await
@@ -228,32 +300,72 @@ impl Rx {
         }
     }
 
+    /// Whether the target fields of a message name us (exact id or broadcast 0).
+    fn addressed_to_me(&self, system: u8, component: u8) -> bool {
+        (system == 0 || system == self.me.system)
+            && (component == 0 || component == self.me.component)
+    }
+
     /// Frames with a bad or replayed signature are dropped whatever they carry. Ground
     /// station messages addressed to us (COMMAND_LONG, SET_POSITION_TARGET_LOCAL_NED) and
     /// ground-station heartbeats must come from an allowed system and, with a key, be
-    /// signed with it.
-    fn refuse(&self, inbound: &Inbound, signature: SignatureStatus) -> Option<Refusal> {
+    /// signed with it. Judged on the frame header and the message's addressing alone,
+    /// before any field is decoded.
+    fn refuse(
+        &self,
+        header: &MavHeader,
+        msg: &MavMessage,
+        signature: SignatureStatus,
+    ) -> Option<Refusal> {
         match signature {
             SignatureStatus::Rejected => return Some(Refusal::BadSignature),
             SignatureStatus::Replayed => return Some(Refusal::Replay),
             SignatureStatus::Unsigned | SignatureStatus::Verified | SignatureStatus::Unchecked => {}
         }
-        let from = match inbound {
-            Inbound::Command(c) if c.is_for(self.me) => c.from,
-            Inbound::Reference(r) if r.is_for(self.me) => r.from,
-            // A spoofed ground-station heartbeat would hide a link loss (docs/safety.md).
-            Inbound::Heartbeat(h) if h.mav_type == MAV_TYPE_GCS => {
-                Endpoint::new(h.system, h.component)
+        let gated = match msg {
+            MavMessage::COMMAND_LONG(d) => {
+                self.addressed_to_me(d.target_system, d.target_component)
             }
-            _ => return None,
+            MavMessage::SET_POSITION_TARGET_LOCAL_NED(d) => {
+                self.addressed_to_me(d.target_system, d.target_component)
+            }
+            // A spoofed ground-station heartbeat would hide a link loss (docs/safety.md).
+            MavMessage::HEARTBEAT(d) => d.mavtype == MavType::MAV_TYPE_GCS,
+            _ => false,
         };
-        if !self.allowed_systems.contains(&from.system) {
+        if !gated {
+            return None;
+        }
+        if !self.allowed_systems.contains(&header.system_id) {
             return Some(Refusal::System);
         }
         if self.require_signed && signature != SignatureStatus::Verified {
             return Some(Refusal::Unsigned);
         }
         None
+    }
+
+    /// Whether the daemon uses this message from this sender at all (anything else is
+    /// ignored undecoded): PX4's messages, the mocap bridge's poses, what is addressed to
+    /// us (commands, references, ACKs) and ground-station heartbeats (both past
+    /// [`Rx::refuse`]).
+    fn uses(&self, header: &MavHeader, msg: &MavMessage) -> bool {
+        let from = Endpoint::new(header.system_id, header.component_id);
+        match msg {
+            _ if inbound::is_px4(header, self.me) => true,
+            MavMessage::ODOMETRY(_) | MavMessage::ATT_POS_MOCAP(_) => {
+                from.system == self.mocap_system
+            }
+            MavMessage::COMMAND_LONG(d) => {
+                self.addressed_to_me(d.target_system, d.target_component)
+            }
+            MavMessage::SET_POSITION_TARGET_LOCAL_NED(d) => {
+                self.addressed_to_me(d.target_system, d.target_component)
+            }
+            MavMessage::COMMAND_ACK(d) => self.addressed_to_me(d.target_system, d.target_component),
+            MavMessage::HEARTBEAT(d) => d.mavtype == MavType::MAV_TYPE_GCS,
+            _ => false,
+        }
     }
 
     fn count(&self, why: Refusal) {

@@ -132,30 +132,16 @@ fn join(ids: &[u32]) -> String {
 }
 
 /// The hosted channels must fit the motor message. Channels of robots hosted elsewhere
-/// travel as NaN ("not mine", see `link::encode::motor_message`), so any subset works.
+/// travel as NaN ("not mine", see `link::motor_message`), so any subset works.
 pub fn check_output(
     team: &Team,
     hosted: &BTreeSet<u32>,
     output: MotorOutput,
 ) -> anyhow::Result<()> {
     for r in team.robots.iter().filter(|r| hosted.contains(&r.id)) {
-        match output {
-            MotorOutput::HilActuatorControls if r.channel >= 16 => bail!(
-                "robot {} is on channel {}: HIL_ACTUATOR_CONTROLS carries channels 0..15",
-                r.id,
-                r.channel
-            ),
-            MotorOutput::ActuatorControlTarget { group }
-                if u32::from(group) + r.channel / 8 > 255 =>
-            {
-                bail!(
-                    "robot {} is on channel {}: beyond actuator group 255",
-                    r.id,
-                    r.channel
-                )
-            }
-            _ => {}
-        }
+        output
+            .check_channel(r.channel)
+            .map_err(|e| anyhow!("robot {}: {e}", r.id))?;
     }
     Ok(())
 }

@@ -4,8 +4,8 @@
 use std::time::{Duration, Instant};
 
 use control::Measurement;
-use link::{AttitudeSample, ImuSample, PositionSample};
-use nalgebra::{UnitQuaternion, Vector3};
+use link::{AttitudeSample, ImuSample, PoseSample, PositionSample};
+use nalgebra::Vector3;
 
 use crate::estimator::{RateDerivative, vertical_acceleration};
 use crate::options::Clock;
@@ -17,20 +17,10 @@ pub struct Stamped<T> {
     pub received: Instant,
 }
 
-/// A mocap pose (ODOMETRY with or without velocity, or ATT_POS_MOCAP).
-#[derive(Debug, Clone, Copy)]
-pub struct Pose {
-    pub time_us: u64,
-    pub position: Vector3<f64>,
-    pub velocity: Option<Vector3<f64>>,
-    pub attitude: UnitQuaternion<f64>,
-    pub body_rates: Option<Vector3<f64>>,
-}
-
 /// Latest value of every input, with sender stamps and receive instants.
 #[derive(Debug, Clone, Default)]
 pub struct Latest {
-    pub mocap: Option<Stamped<Pose>>,
+    pub mocap: Option<Stamped<PoseSample>>,
     /// Finite-difference velocity of the last two mocap poses, for poses without velocity.
     pub mocap_fd_velocity: Option<Vector3<f64>>,
     pub local: Option<Stamped<PositionSample>>,
@@ -39,7 +29,7 @@ pub struct Latest {
 }
 
 impl Latest {
-    pub fn put_mocap(&mut self, pose: Pose, received: Instant) {
+    pub fn put_mocap(&mut self, pose: PoseSample, received: Instant) {
         if pose.velocity.is_none() {
             if let Some(prev) = &self.mocap {
                 let dt = (pose.time_us as f64 - prev.sample.time_us as f64) * 1e-6;
@@ -218,11 +208,12 @@ impl Estimator {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use nalgebra::UnitQuaternion;
 
     fn hover(now: Instant, t_us: u64) -> Latest {
         let mut l = Latest::default();
         l.put_mocap(
-            Pose {
+            PoseSample {
                 time_us: t_us,
                 position: Vector3::new(0.0, 0.0, 2.0),
                 velocity: Some(Vector3::zeros()),
@@ -300,7 +291,7 @@ mod tests {
     fn finite_difference_velocity_for_poses_without_velocity() {
         let now = Instant::now();
         let mut l = Latest::default();
-        let pose = |t: u64, x: f64| Pose {
+        let pose = |t: u64, x: f64| PoseSample {
             time_us: t,
             position: Vector3::new(x, 0.0, 1.0),
             velocity: None,

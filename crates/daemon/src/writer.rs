@@ -125,11 +125,11 @@ impl Writer {
                     (r.channel, r.curve, t)
                 })
                 .collect();
-            let commands = encode::thrust_commands(&cmds);
+            let commands = link::motor::thrust_commands(&cmds);
             let mut sent = 0u64;
             let mut errors = 0u64;
             if let Some((li, target)) = s.px4 {
-                match encode::motor_message(
+                match link::motor::motor_message(
                     self.output,
                     target,
                     s.flying,

@@ -1,386 +1,65 @@
-//! A thin async wrapper over rust-mavlink's tokio connection: MAVLink 2 only, our own
-//! sequence numbers, garbage-tolerant receive, optional MAVLink 2 signing with a
-//! per-frame verification result.
-//!
-//! Signing is done here rather than inside rust-mavlink's connection: the connection is
-//! opened without signing (so it hands over every CRC-valid frame), and this wrapper signs
-//! outgoing frames and verifies incoming ones itself (the SHA-256 signature is rust-mavlink's
-//! `calculate_signature`). That way the caller learns, per frame, whether it was unsigned,
-//! signed and verified, signed with a wrong signature, or a replay.
-//!
-//! Replay protection follows the MAVLink 2 signing spec (and the reference C library): a
-//! logical stream is (link id, system id, component id) as carried in the frame; a signed
-//! frame is accepted only if its timestamp is strictly greater than the last accepted one
-//! of its stream, and the first frame of a stream only if its timestamp is at most one
-//! minute behind our own timestamp. The state is shared by every clone of one
-//! [`SigningConfig`], i.e. by all the links of a process that use it, so a frame captured
-//! on one link cannot be replayed on another (rust-mavlink's `SigningData` keeps it per
-//! connection, which lets that through).
+//! The async MAVLink 2 [`Link`]: a transport (our UDP one, or rust-mavlink's serial/TCP
+//! connection), our own sequence numbers, garbage-tolerant receive, optional signing with a
+//! per-frame verification result ([`crate::signing`], framed by [`crate::wire`]), a reply
+//! peer pinned by identity and authentication ([`crate::peer`]), and an optional `.tlog`
+//! recorder.
 
-use std::collections::HashMap;
 use std::io;
-use std::path::Path;
+use std::net::SocketAddr;
+use std::sync::Mutex;
 use std::sync::atomic::{AtomicU8, AtomicU64, Ordering};
-use std::sync::{Arc, Mutex};
-use std::time::SystemTime;
+use std::time::{Duration, Instant};
 
 use mavlink::dialects::common::MavMessage;
-use mavlink::{
-    AsyncMavConnection, MAVLinkMessageRaw, MAVLinkV2MessageRaw, MavHeader, MavlinkReader,
-    MavlinkVersion, Message,
-};
-use thiserror::Error;
+use mavlink::{AsyncMavConnection, MAVLinkMessageRaw, MavHeader, MavlinkVersion, Message};
 
+use crate::error::LinkError;
+use crate::peer::{Observed, PeerChange, PeerRule};
+use crate::signing::{SignatureStatus, Signing, SigningConfig};
 use crate::tlog::TlogWriter;
 use crate::types::Endpoint;
 use crate::udp::{self, UdpTransport};
-
-/// A connection failure.
-#[derive(Debug, Error)]
-pub enum LinkError {
-    #[error("cannot open MAVLink address {address:?}: {source}")]
-    Connect {
-        address: String,
-        #[source]
-        source: io::Error,
-    },
-    #[error("MAVLink I/O: {0}")]
-    Io(#[from] io::Error),
-    #[error("MAVLink write: {0}")]
-    Write(String),
-    #[error("MAVLink connection closed by the peer")]
-    Closed,
-    #[error("signing key: {0}")]
-    Key(String),
-}
-
-/// MAVLink 2 signing set-up of one link. Clones share the replay-protection state (the
-/// per-stream timestamps and our own timestamp): give every link of one process a clone
-/// ([`SigningConfig::with_link_id`]) of one config.
-#[derive(Clone)]
-pub struct SigningConfig {
-    key: [u8; 32],
-    replay: Arc<Mutex<ReplayState>>,
-    /// The link id put into outgoing signatures.
-    pub link_id: u8,
-    /// Sign every outgoing frame.
-    pub sign_outgoing: bool,
-    /// Let [`Link::recv`] return unsigned frames (signed frames that fail verification are
-    /// always dropped by `recv`).
-    pub accept_unsigned: bool,
-}
-
-impl std::fmt::Debug for SigningConfig {
-    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        f.debug_struct("SigningConfig")
-            .field("key", &"<secret>")
-            .field("link_id", &self.link_id)
-            .field("sign_outgoing", &self.sign_outgoing)
-            .field("accept_unsigned", &self.accept_unsigned)
-            .finish()
-    }
-}
-
-impl SigningConfig {
-    /// Signing with `key`: sign outgoing, accept only signed and verified frames.
-    pub fn new(key: [u8; 32], link_id: u8) -> Self {
-        Self {
-            key,
-            replay: Arc::new(Mutex::new(ReplayState::default())),
-            link_id,
-            sign_outgoing: true,
-            accept_unsigned: false,
-        }
-    }
-
-    /// A clone (sharing the replay state) that signs with another link id.
-    pub fn with_link_id(&self, link_id: u8) -> Self {
-        Self {
-            link_id,
-            ..self.clone()
-        }
-    }
-
-    /// The key from 64 hexadecimal characters (surrounding white space ignored).
-    pub fn from_hex(hex: &str, link_id: u8) -> Result<Self, LinkError> {
-        let hex = hex.trim();
-        if hex.len() != 64 || !hex.is_ascii() {
-            return Err(LinkError::Key(format!(
-                "expected 64 hex characters, got {} characters",
-                hex.chars().count()
-            )));
-        }
-        let mut key = [0u8; 32];
-        for (i, byte) in key.iter_mut().enumerate() {
-            *byte = u8::from_str_radix(&hex[2 * i..2 * i + 2], 16)
-                .map_err(|_| LinkError::Key(format!("not hexadecimal at position {}", 2 * i)))?;
-        }
-        Ok(Self::new(key, link_id))
-    }
-
-    /// The key from a file holding 64 hexadecimal characters.
-    pub fn from_key_file(path: impl AsRef<Path>, link_id: u8) -> Result<Self, LinkError> {
-        let path = path.as_ref();
-        let text = std::fs::read_to_string(path)
-            .map_err(|e| LinkError::Key(format!("{}: {e}", path.display())))?;
-        Self::from_hex(&text, link_id)
-            .map_err(|e| LinkError::Key(format!("{}: {e}", path.display())))
-    }
-}
-
-/// What is known about a received frame's signature.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub enum SignatureStatus {
-    /// The frame carried no signature.
-    Unsigned,
-    /// Signed, and the signature (and its timestamp) checked out with our key.
-    Verified,
-    /// Signed, but the signature is wrong (another key, or altered).
-    Rejected,
-    /// Signed with our key, but its timestamp is not newer than the last accepted frame of
-    /// its stream (link id, system, component), or, for a stream's first frame, more than a
-    /// minute behind our timestamp: a replay.
-    Replayed,
-    /// Signed, but this link has no key to check it with.
-    Unchecked,
-}
-
-/// A received frame with its signature status.
-#[derive(Debug, Clone)]
-pub struct Received {
-    pub header: MavHeader,
-    pub message: MavMessage,
-    pub signature: SignatureStatus,
-}
-
-/// One minute in signature-timestamp units (10 us).
-const NEW_STREAM_WINDOW: u64 = 6_000_000;
-
-/// Replay-protection state shared by the links of one key.
-#[derive(Debug, Default)]
-struct ReplayState {
-    /// Our timestamp: the newest of the wall clock, what we sent (+1) and what we accepted.
-    timestamp: u64,
-    /// Last accepted timestamp per (link id, system, component).
-    streams: HashMap<(u8, u8, u8), u64>,
-}
-
-/// Now as a signature timestamp: 10 us units since 2015-01-01 00:00 UTC (0 if the clock
-/// is earlier).
-fn wall_timestamp() -> u64 {
-    let us = SystemTime::now()
-        .duration_since(SystemTime::UNIX_EPOCH)
-        .map(|d| d.as_micros())
-        .unwrap_or(0);
-    (us.saturating_sub(1_420_070_400u128 * 1_000_000) / 10) as u64
-}
-
-struct Signing(SigningConfig);
-
-impl Signing {
-    fn state(&self) -> std::sync::MutexGuard<'_, ReplayState> {
-        // Every update is a plain assignment: a poisoned lock holds consistent state.
-        self.0.replay.lock().unwrap_or_else(|p| p.into_inner())
-    }
-
-    fn sign(&self, raw: &mut MAVLinkV2MessageRaw) {
-        let mut st = self.state();
-        st.timestamp = st.timestamp.max(wall_timestamp());
-        let ts = st.timestamp.to_le_bytes();
-        raw.signature_timestamp_bytes_mut()
-            .copy_from_slice(&ts[..6]);
-        *raw.signature_link_id_mut() = self.0.link_id;
-        let mut sig = [0u8; 6];
-        raw.calculate_signature(&self.0.key, &mut sig);
-        raw.signature_value_mut().copy_from_slice(&sig);
-        st.timestamp += 1;
-    }
-
-    /// Signature first (a forged frame must not touch the state), then freshness.
-    fn verify(&self, raw: &MAVLinkV2MessageRaw) -> SignatureStatus {
-        let mut sig = [0u8; 6];
-        raw.calculate_signature(&self.0.key, &mut sig);
-        if sig[..] != raw.signature_value()[..] {
-            return SignatureStatus::Rejected;
-        }
-        let ts = raw.signature_timestamp();
-        let stream = (raw.signature_link_id(), raw.system_id(), raw.component_id());
-        let mut st = self.state();
-        st.timestamp = st.timestamp.max(wall_timestamp());
-        let fresh = match st.streams.get(&stream) {
-            Some(&last) => ts > last,
-            None => ts + NEW_STREAM_WINDOW >= st.timestamp,
-        };
-        if !fresh {
-            return SignatureStatus::Replayed;
-        }
-        st.streams.insert(stream, ts);
-        st.timestamp = st.timestamp.max(ts);
-        SignatureStatus::Verified
-    }
-}
-
-/// One message as the MAVLink 2 frame [`Link::send`] puts on the wire: signed with
-/// `signing` when it signs outgoing frames.
-fn serialize(
-    header: MavHeader,
-    msg: &MavMessage,
-    signing: Option<&Signing>,
-) -> MAVLinkV2MessageRaw {
-    let mut raw = MAVLinkV2MessageRaw::new();
-    match signing {
-        Some(s) if s.0.sign_outgoing => {
-            raw.serialize_message_for_signing(header, msg);
-            s.sign(&mut raw);
-        }
-        _ => raw.serialize_message(header, msg),
-    }
-    raw
-}
-
-/// What a link makes of one CRC-valid frame: its header, parsed message and signature
-/// status (checked with `signing`, which records an accepted timestamp). `None` (the
-/// frame is skipped) for a MAVLink 1 frame or a payload that does not parse (unknown
-/// message id, invalid enum value).
-fn receive_raw(raw: &MAVLinkMessageRaw, signing: Option<&Signing>) -> Option<Received> {
-    let MAVLinkMessageRaw::V2(raw) = raw else {
-        // The connection is set to MAVLink 2 only; be defensive all the same.
-        return None;
-    };
-    let signed = raw.incompatibility_flags() & mavlink::consts::v2::IFLAG_SIGNED != 0;
-    let signature = match (signing, signed) {
-        (_, false) => SignatureStatus::Unsigned,
-        (None, true) => SignatureStatus::Unchecked,
-        (Some(s), true) => s.verify(raw),
-    };
-    let header = MavHeader {
-        system_id: raw.system_id(),
-        component_id: raw.component_id(),
-        sequence: raw.sequence(),
-    };
-    match MavMessage::parse(MavlinkVersion::V2, raw.message_id(), raw.payload()) {
-        Ok(message) => Some(Received {
-            header,
-            message,
-            signature,
-        }),
-        Err(e) => {
-            log::debug!(
-                "skipping MAVLink message {} from {}/{}: {e}",
-                raw.message_id(),
-                header.system_id,
-                header.component_id
-            );
-            None
-        }
-    }
-}
-
-/// One message as the bytes of the MAVLink 2 frame a [`Link`] with `signing` would send
-/// (signed when `signing` signs outgoing frames; the signature timestamp advances the
-/// config's shared state as [`Link::send`] does). For tests, fuzz seeds and tools.
-pub fn frame_bytes(
-    header: MavHeader,
-    msg: &MavMessage,
-    signing: Option<&SigningConfig>,
-) -> Vec<u8> {
-    let signing = signing.map(|c| Signing(c.clone()));
-    serialize(header, msg, signing.as_ref())
-        .raw_bytes()
-        .to_vec()
-}
-
-/// The frames in a byte stream, read and checked exactly as [`Link::recv_frame`] reads
-/// them off a transport (the same rust-mavlink frame decoder, MAVLink 2 only, CRC
-/// checked, signature status from `signing`, undecodable payloads skipped), without a
-/// socket: for replaying recorded bytes, tests and the fuzz target (fuzz/).
-pub fn parse_frames<'a>(bytes: &'a [u8], signing: Option<&SigningConfig>) -> FrameParser<'a> {
-    FrameParser {
-        raw: RawFrames::new(bytes),
-        signing: signing.map(|c| Signing(c.clone())),
-        skipped: 0,
-    }
-}
-
-/// The CRC-valid MAVLink 2 frames in a byte buffer, in order (rust-mavlink's frame
-/// decoder); stretches that hold none (bad CRC, MAVLink 1, garbage) are counted. A partial
-/// frame at the end is dropped.
-pub(crate) struct RawFrames<'a> {
-    reader: MavlinkReader<&'a [u8]>,
-    skipped: u64,
-}
-
-impl<'a> RawFrames<'a> {
-    pub fn new(bytes: &'a [u8]) -> Self {
-        Self {
-            reader: MavlinkReader::new(bytes),
-            skipped: 0,
-        }
-    }
-
-    /// Stretches of bytes skipped so far.
-    pub fn skipped(&self) -> u64 {
-        self.skipped
-    }
-}
-
-impl Iterator for RawFrames<'_> {
-    type Item = MAVLinkMessageRaw;
-
-    fn next(&mut self) -> Option<MAVLinkMessageRaw> {
-        loop {
-            match self
-                .reader
-                .read_raw_message::<MavMessage>(MavlinkVersion::V2)
-            {
-                Ok(raw) => return Some(raw),
-                // The end of the bytes.
-                Err(mavlink::error::MessageReadError::Io(_)) => return None,
-                Err(e) => {
-                    log::debug!("skipping unreadable MAVLink frame: {e}");
-                    self.skipped += 1;
-                }
-            }
-        }
-    }
-}
-
-/// Iterator of [`parse_frames`]: every frame [`Link::recv_frame`] would return, in order.
-pub struct FrameParser<'a> {
-    raw: RawFrames<'a>,
-    signing: Option<Signing>,
-    /// CRC-valid frames that did not parse.
-    skipped: u64,
-}
-
-impl FrameParser<'_> {
-    /// Frames skipped so far (unreadable, MAVLink 1, undecodable payload), as
-    /// [`Link::skipped`] counts them (without the signature checks of [`Link::recv`]).
-    pub fn skipped(&self) -> u64 {
-        self.skipped + self.raw.skipped()
-    }
-}
-
-impl Iterator for FrameParser<'_> {
-    type Item = Received;
-
-    fn next(&mut self) -> Option<Received> {
-        loop {
-            let raw = self.raw.next()?;
-            match receive_raw(&raw, self.signing.as_ref()) {
-                Some(r) => return Some(r),
-                None => self.skipped += 1,
-            }
-        }
-    }
-}
+use crate::wire::{self, Received};
 
 /// What carries a link's frames.
 enum Transport {
     /// `udpin:` / `udpout:`: ours, one datagram parsed at a time (crate::udp).
-    Udp(UdpTransport),
-    /// Serial, TCP: rust-mavlink's connection.
+    Udp(Box<UdpTransport>),
+    /// Serial, TCP: rust-mavlink's connection (a fixed peer).
     Mav(Box<dyn AsyncMavConnection<MavMessage> + Sync + Send>),
+}
+
+/// A log line at most once per interval per cause, with the count of the ones left out.
+#[derive(Debug)]
+struct LogLimit {
+    last: Option<Instant>,
+    suppressed: u64,
+}
+
+/// The interval of [`LogLimit`].
+const LOG_INTERVAL: Duration = Duration::from_secs(1);
+
+impl LogLimit {
+    const fn new() -> Self {
+        Self {
+            last: None,
+            suppressed: 0,
+        }
+    }
+
+    /// `Some(left out since the last line)` when a line is due at `now`.
+    fn due(&mut self, now: Instant) -> Option<u64> {
+        match self.last {
+            Some(t) if now.saturating_duration_since(t) < LOG_INTERVAL => {
+                self.suppressed += 1;
+                None
+            }
+            _ => {
+                self.last = Some(now);
+                Some(std::mem::take(&mut self.suppressed))
+            }
+        }
+    }
 }
 
 /// An open MAVLink 2 link. All methods take `&self`, so one `Link` can be shared
@@ -396,6 +75,9 @@ pub struct Link {
     signing: Option<Signing>,
     skipped: AtomicU64,
     tlog: Option<TlogWriter>,
+    /// Rate limits of the log lines about peer moves and dropped frames.
+    peer_log: Mutex<LogLimit>,
+    drop_log: Mutex<LogLimit>,
 }
 
 impl Link {
@@ -422,7 +104,11 @@ impl Link {
             source,
         };
         let transport = match udp::parse_address(address) {
-            Some((mode, at)) => Transport::Udp(UdpTransport::open(mode, at).await.map_err(failed)?),
+            Some((mode, at)) => Transport::Udp(Box::new(
+                UdpTransport::open(mode, at, signing.is_some())
+                    .await
+                    .map_err(failed)?,
+            )),
             None => {
                 let mut conn = mavlink::connect_async::<MavMessage>(address)
                     .await
@@ -432,15 +118,16 @@ impl Link {
                 Transport::Mav(conn)
             }
         };
-        let signing = signing.map(Signing);
         Ok(Self {
             transport,
             me: Endpoint::new(system_id, component_id),
             send_order: tokio::sync::Mutex::new(()),
             sequence: AtomicU8::new(0),
-            signing,
+            signing: signing.map(Signing),
             skipped: AtomicU64::new(0),
             tlog: None,
+            peer_log: Mutex::new(LogLimit::new()),
+            drop_log: Mutex::new(LogLimit::new()),
         })
     }
 
@@ -452,6 +139,15 @@ impl Link {
         self
     }
 
+    /// Which received frames may move this link's reply peer (`udpin` only; the default
+    /// is [`PeerRule::AnySender`]: any sender, with a key only a verified frame).
+    pub fn with_peer_rule(self, rule: PeerRule) -> Self {
+        if let Transport::Udp(u) = &self.transport {
+            u.peers().set_rule(rule);
+        }
+        self
+    }
+
     /// The telemetry log this link records to, if any.
     pub fn tlog(&self) -> Option<&TlogWriter> {
         self.tlog.as_ref()
@@ -460,6 +156,49 @@ impl Link {
     /// The system/component id this link sends as.
     pub fn endpoint(&self) -> Endpoint {
         self.me
+    }
+
+    /// The local address of a UDP link (for `udpin:127.0.0.1:0`, the port it was given);
+    /// `None` for serial and TCP.
+    pub fn local_addr(&self) -> Option<SocketAddr> {
+        match &self.transport {
+            Transport::Udp(u) => u.local_addr().ok(),
+            Transport::Mav(_) => None,
+        }
+    }
+
+    /// Where [`Link::send`] sends on a UDP link: the fixed `udpout:` address, or the
+    /// `udpin` peer (`None` until a frame allowed to set it arrived).
+    pub fn peer(&self) -> Option<SocketAddr> {
+        match &self.transport {
+            Transport::Udp(u) => u.peers().current(),
+            Transport::Mav(_) => None,
+        }
+    }
+
+    /// How often the `udpin` peer moved to another address (the first peer is not a move).
+    pub fn peer_changes(&self) -> u64 {
+        match &self.transport {
+            Transport::Udp(u) => u.peers().changes(),
+            Transport::Mav(_) => 0,
+        }
+    }
+
+    /// The last move of the `udpin` peer.
+    pub fn last_peer_change(&self) -> Option<PeerChange> {
+        match &self.transport {
+            Transport::Udp(u) => u.peers().last_change(),
+            Transport::Mav(_) => None,
+        }
+    }
+
+    /// The addresses of the senders heard within `within` whose frames passed the peer
+    /// rule (authenticated, with a key), newest first; on serial and TCP, empty.
+    pub fn recent_peers(&self, within: Duration) -> Vec<SocketAddr> {
+        match &self.transport {
+            Transport::Udp(u) => u.peers().recent(Instant::now(), within),
+            Transport::Mav(_) => Vec::new(),
+        }
     }
 
     /// Whether this link has a signing key.
@@ -474,30 +213,64 @@ impl Link {
     }
 
     /// Send one message as a MAVLink 2 frame with the next sequence number, signed if
-    /// configured. Returns the bytes written: 0 on a `udpin` link that has not yet heard
-    /// from a peer (it has nowhere to send to).
+    /// configured. Returns the bytes written: 0 on a `udpin` link that has no peer yet (it
+    /// has nowhere to send to).
     pub async fn send(&self, msg: &MavMessage) -> Result<usize, LinkError> {
+        self.send_frame(msg, None).await
+    }
+
+    /// Send one message to the peer and to every sender heard within `within` that passed
+    /// the peer rule ([`Link::recent_peers`]): for what every authenticated ground station
+    /// must see ("motors off"), not only the last one. One frame (one sequence number and
+    /// signature timestamp), one datagram per address. Returns the number of addresses it
+    /// went to. On serial and TCP, the same as [`Link::send`].
+    pub async fn send_to_recent_peers(
+        &self,
+        msg: &MavMessage,
+        within: Duration,
+    ) -> Result<usize, LinkError> {
+        self.send_frame(msg, Some(within)).await
+    }
+
+    async fn send_frame(
+        &self,
+        msg: &MavMessage,
+        recent: Option<Duration>,
+    ) -> Result<usize, LinkError> {
         let _order = self.send_order.lock().await;
         let header = MavHeader {
             system_id: self.me.system,
             component_id: self.me.component,
             sequence: self.sequence.fetch_add(1, Ordering::Relaxed),
         };
-        let raw = serialize(header, msg, self.signing.as_ref());
-        let sent = match &self.transport {
-            Transport::Udp(u) => u.send(raw.raw_bytes()).await?,
-            Transport::Mav(conn) => {
+        let raw = wire::serialize(header, msg, self.signing.as_ref());
+        let bytes = raw.raw_bytes();
+        let sent = match (&self.transport, recent) {
+            (Transport::Udp(u), None) => u.send(bytes).await?,
+            (Transport::Udp(u), Some(within)) => {
+                let mut to = self.recent_peers(within);
+                if let Some(p) = u.peers().current() {
+                    if !to.contains(&p) {
+                        to.insert(0, p);
+                    }
+                }
+                for addr in &to {
+                    u.send_to(bytes, *addr).await?;
+                }
+                to.len()
+            }
+            (Transport::Mav(conn), _) => {
                 conn.send_raw(&MAVLinkMessageRaw::V2(raw))
                     .await
                     .map_err(|e| match e {
                         mavlink::error::MessageWriteError::Io(io) => LinkError::Io(io),
-                        other => LinkError::Write(other.to_string()),
+                        other => LinkError::Write(other),
                     })?
             }
         };
-        // 0 bytes: a udpin link with no peer yet, nothing went on the wire.
+        // 0: a udpin link with no peer yet, nothing went on the wire.
         if let (Some(t), true) = (&self.tlog, sent > 0) {
-            t.record(raw.raw_bytes());
+            t.record(bytes);
         }
         Ok(sent)
     }
@@ -505,7 +278,8 @@ impl Link {
     /// The next CRC-valid, decodable MAVLink 2 frame with its signature status, including
     /// frames whose signature was rejected (the caller decides). Undecodable payloads
     /// (unknown message id, invalid enum value) are logged and skipped; this never panics
-    /// on garbage input.
+    /// on garbage input. On a UDP link the frame is shown to the peer rule, which may move
+    /// the reply peer (a move is counted and logged as a warning).
     pub async fn recv_frame(&self) -> Result<Received, LinkError> {
         loop {
             let (raw, from) = match &self.transport {
@@ -516,17 +290,12 @@ impl Link {
                 Transport::Mav(conn) => (self.recv_mav(conn.as_ref()).await?, None),
             };
             if let Some(t) = &self.tlog {
-                t.record(match &raw {
-                    MAVLinkMessageRaw::V1(r) => r.raw_bytes(),
-                    MAVLinkMessageRaw::V2(r) => r.raw_bytes(),
-                });
+                t.record(wire::raw_bytes(&raw));
             }
-            match receive_raw(&raw, self.signing.as_ref()) {
+            match wire::receive_raw(&raw, self.signing.as_ref()) {
                 Some(r) => {
                     if let (Transport::Udp(u), Some(from)) = (&self.transport, from) {
-                        // The reply address follows the last valid frame, signed or not
-                        // (PX4 and the mocap bridge may not sign), never garbage.
-                        u.reply_to(from);
+                        self.observe_peer(u, from, &r);
                     }
                     return Ok(r);
                 }
@@ -534,6 +303,42 @@ impl Link {
                     self.skipped.fetch_add(1, Ordering::Relaxed);
                 }
             }
+        }
+    }
+
+    fn observe_peer(&self, u: &UdpTransport, from: SocketAddr, r: &Received) {
+        let sender = Endpoint::new(r.header.system_id, r.header.component_id);
+        let now = Instant::now();
+        let observed = u.peers().observe(from, sender, r.signature, now);
+        let at = u
+            .local_addr()
+            .map_or_else(|_| "?".to_owned(), |a| a.to_string());
+        match observed {
+            Observed::First(to) => tracing::info!(
+                "MAVLink link {at}: peer {to} ({}/{}, {:?})",
+                sender.system,
+                sender.component,
+                r.signature
+            ),
+            Observed::Moved(c) => {
+                let due = self
+                    .peer_log
+                    .lock()
+                    .unwrap_or_else(|p| p.into_inner())
+                    .due(now);
+                if let Some(n) = due {
+                    tracing::warn!(
+                        "MAVLink link {at}: peer moved from {} to {} on a frame from {}/{} ({:?}); {} moves so far (+{n} not logged)",
+                        c.from,
+                        c.to,
+                        c.sender.system,
+                        c.sender.component,
+                        c.signature,
+                        u.peers().changes()
+                    );
+                }
+            }
+            Observed::Kept | Observed::Refused => {}
         }
     }
 
@@ -553,7 +358,7 @@ impl Link {
                     });
                 }
                 Err(e) => {
-                    log::debug!("skipping unreadable MAVLink frame: {e}");
+                    tracing::debug!("skipping unreadable MAVLink frame: {e}");
                     self.skipped.fetch_add(1, Ordering::Relaxed);
                 }
             }
@@ -561,49 +366,34 @@ impl Link {
     }
 
     /// The next accepted message: like [`Link::recv_frame`], but frames with a rejected
-    /// signature or a replayed timestamp are dropped, and so are unsigned frames when signing is configured
-    /// without `accept_unsigned`.
+    /// signature or a replayed timestamp are dropped, and so are unsigned frames when
+    /// signing is configured without `accept_unsigned`.
     pub async fn recv(&self) -> Result<(MavHeader, MavMessage), LinkError> {
         loop {
             let r = self.recv_frame().await?;
             let accept = match (r.signature, &self.signing) {
                 (SignatureStatus::Rejected | SignatureStatus::Replayed, _) => false,
-                (SignatureStatus::Unsigned, Some(s)) => s.0.accept_unsigned,
+                (SignatureStatus::Unsigned, Some(s)) => s.accepts_unsigned(),
                 _ => true,
             };
             if accept {
                 return Ok((r.header, r.message));
             }
-            log::warn!(
-                "dropping {} from {}/{}: signature {:?}",
-                r.message.message_name(),
-                r.header.system_id,
-                r.header.component_id,
-                r.signature
-            );
             self.skipped.fetch_add(1, Ordering::Relaxed);
+            let due = self
+                .drop_log
+                .lock()
+                .unwrap_or_else(|p| p.into_inner())
+                .due(Instant::now());
+            if let Some(n) = due {
+                tracing::warn!(
+                    "dropping {} from {}/{}: signature {:?} (+{n} not logged)",
+                    r.message.message_name(),
+                    r.header.system_id,
+                    r.header.component_id,
+                    r.signature
+                );
+            }
         }
-    }
-}
-
-#[cfg(test)]
-mod tests {
-    use super::*;
-
-    #[test]
-    fn key_parsing() {
-        let hex = "00112233445566778899aabbccddeeff00112233445566778899AABBCCDDEEFF\n";
-        let c = SigningConfig::from_hex(hex, 3).unwrap();
-        assert_eq!(c.key[0], 0x00);
-        assert_eq!(c.key[15], 0xff);
-        assert_eq!(c.key[31], 0xff);
-        assert_eq!(c.link_id, 3);
-        assert!(c.sign_outgoing && !c.accept_unsigned);
-        assert!(!format!("{c:?}").contains("aabb"), "key stays out of Debug");
-        assert!(SigningConfig::from_hex("abcd", 0).is_err());
-        let bad = "zz".repeat(32);
-        assert!(SigningConfig::from_hex(&bad, 0).is_err());
-        let multi = "é".repeat(32);
-        assert!(SigningConfig::from_hex(&multi, 0).is_err());
     }
 }

@@ -7,7 +7,7 @@
 //!   senders use for "unknown": it decodes as absent. A partly NaN group is an error;
 //! - quaternions must have a norm within [`QUATERNION_NORM_TOLERANCE`] of 1 and are
 //!   renormalized;
-//! - frames are converted through [`crate::frames`] only.
+//! - coordinates are converted (NED/FRD -> z-up/FLU) through [`crate::ned`] only.
 //!
 //! Nothing non-finite ever comes out of [`decode`].
 
@@ -16,7 +16,7 @@ use mavlink::dialects::common::{self as mav, MavMessage};
 use nalgebra::{Quaternion, UnitQuaternion, Vector3};
 use thiserror::Error;
 
-use crate::frames;
+use crate::ned;
 use crate::types::*;
 
 /// Largest plausible |position| component [m].
@@ -182,7 +182,7 @@ pub fn decode(header: &MavHeader, msg: &MavMessage) -> Result<Inbound, DecodeErr
         MavMessage::HIGHRES_IMU(d) => highres_imu(d).map(Inbound::Imu),
         MavMessage::LOCAL_POSITION_NED(d) => local_position(d).map(Inbound::LocalPosition),
         MavMessage::ODOMETRY(d) => odometry(d),
-        MavMessage::ATT_POS_MOCAP(d) => att_pos_mocap(d).map(Inbound::Mocap),
+        MavMessage::ATT_POS_MOCAP(d) => att_pos_mocap(d).map(Inbound::Pose),
         MavMessage::SET_POSITION_TARGET_LOCAL_NED(d) => Ok(Inbound::Reference(Addressed {
             from,
             target: Endpoint::new(d.target_system, d.target_component),
@@ -268,8 +268,8 @@ fn attitude_quaternion(d: &mav::ATTITUDE_QUATERNION_DATA) -> Result<AttitudeSamp
     )?;
     Ok(AttitudeSample {
         time_us: u64::from(d.time_boot_ms) * 1000,
-        attitude: frames::quat_ned_to_world(q),
-        body_rates: frames::frd_to_flu(rates),
+        attitude: ned::quat_ned_to_world(q),
+        body_rates: ned::frd_to_flu(rates),
     })
 }
 
@@ -287,8 +287,8 @@ fn highres_imu(d: &mav::HIGHRES_IMU_DATA) -> Result<ImuSample, DecodeError> {
     )?;
     Ok(ImuSample {
         time_us: d.time_usec,
-        specific_force_body: frames::frd_to_flu(acc),
-        gyro_body: frames::frd_to_flu(gyro),
+        specific_force_body: ned::frd_to_flu(acc),
+        gyro_body: ned::frd_to_flu(gyro),
     })
 }
 
@@ -298,8 +298,8 @@ fn local_position(d: &mav::LOCAL_POSITION_NED_DATA) -> Result<PositionSample, De
     let v = vector(M, [("vx", d.vx), ("vy", d.vy), ("vz", d.vz)], MAX_SPEED_M_S)?;
     Ok(PositionSample {
         time_us: u64::from(d.time_boot_ms) * 1000,
-        position: frames::ned_to_world(p),
-        velocity: frames::ned_to_world(v),
+        position: ned::ned_to_world(p),
+        velocity: ned::ned_to_world(v),
     })
 }
 
@@ -356,38 +356,31 @@ fn odometry(d: &mav::ODOMETRY_DATA) -> Result<Inbound, DecodeError> {
         ],
         MAX_RATE_RAD_S,
     )?;
-    let attitude = frames::quat_ned_to_world(q_ned);
-    let position = frames::ned_to_world(p);
-    let body_rates = rates.map(frames::frd_to_flu);
-    Ok(match v {
-        Some(v) => Inbound::Odometry(PoseSample {
-            time_us: d.time_usec,
-            position,
-            velocity: if velocity_in_body {
-                attitude * frames::frd_to_flu(v)
+    let attitude = ned::quat_ned_to_world(q_ned);
+    Ok(Inbound::Pose(PoseSample {
+        time_us: d.time_usec,
+        position: ned::ned_to_world(p),
+        velocity: v.map(|v| {
+            if velocity_in_body {
+                attitude * ned::frd_to_flu(v)
             } else {
-                frames::ned_to_world(v)
-            },
-            attitude,
-            body_rates,
+                ned::ned_to_world(v)
+            }
         }),
-        None => Inbound::Mocap(MocapSample {
-            time_us: d.time_usec,
-            position,
-            attitude,
-            body_rates,
-        }),
-    })
+        attitude,
+        body_rates: rates.map(ned::frd_to_flu),
+    }))
 }
 
-fn att_pos_mocap(d: &mav::ATT_POS_MOCAP_DATA) -> Result<MocapSample, DecodeError> {
+fn att_pos_mocap(d: &mav::ATT_POS_MOCAP_DATA) -> Result<PoseSample, DecodeError> {
     const M: &str = "ATT_POS_MOCAP";
     let q = quaternion(M, q_fields(&d.q))?;
     let p = vector(M, [("x", d.x), ("y", d.y), ("z", d.z)], MAX_POSITION_M)?;
-    Ok(MocapSample {
+    Ok(PoseSample {
         time_us: d.time_usec,
-        position: frames::ned_to_world(p),
-        attitude: frames::quat_ned_to_world(q),
+        position: ned::ned_to_world(p),
+        velocity: None,
+        attitude: ned::quat_ned_to_world(q),
         body_rates: None,
     })
 }
@@ -425,10 +418,10 @@ fn position_target(
         None
     } else {
         let y = scalar(M, "yaw", d.yaw, MAX_YAW_RAD)?;
-        Some(wrap_pi(frames::yaw_ned_to_world(y)))
+        Some(wrap_pi(ned::yaw_ned_to_world(y)))
     };
     Ok(ReferenceCmd {
-        position: frames::ned_to_world(p),
+        position: ned::ned_to_world(p),
         yaw,
     })
 }
@@ -543,12 +536,12 @@ mod tests {
 
     #[test]
     fn odometry_converts_to_paper_frame() {
-        let Inbound::Odometry(p) = decode(&hdr(), &MavMessage::ODOMETRY(odom())).unwrap() else {
+        let Inbound::Pose(p) = decode(&hdr(), &MavMessage::ODOMETRY(odom())).unwrap() else {
             panic!("not odometry")
         };
         assert_eq!(p.time_us, 123);
         assert_eq!(p.position, Vector3::new(1.0, -2.0, 3.0));
-        assert!((p.velocity - Vector3::new(0.5, 0.0, 0.0)).norm() < 1e-7);
+        assert!((p.velocity.unwrap() - Vector3::new(0.5, 0.0, 0.0)).norm() < 1e-7);
         let r = p.body_rates.unwrap();
         assert!((r - Vector3::new(0.1, -0.2, -0.3)).norm() < 1e-7);
     }
@@ -561,12 +554,12 @@ mod tests {
         let h = std::f32::consts::FRAC_PI_4;
         d.q = [h.cos(), 0.0, 0.0, h.sin()];
         d.vx = 1.0;
-        let Inbound::Odometry(p) = decode(&hdr(), &MavMessage::ODOMETRY(d)).unwrap() else {
+        let Inbound::Pose(p) = decode(&hdr(), &MavMessage::ODOMETRY(d)).unwrap() else {
             panic!()
         };
         assert!(
-            (p.velocity - Vector3::new(0.0, -1.0, 0.0)).norm() < 1e-6,
-            "{}",
+            (p.velocity.unwrap() - Vector3::new(0.0, -1.0, 0.0)).norm() < 1e-6,
+            "{:?}",
             p.velocity
         );
         // Same velocity given in the world frame.
@@ -575,10 +568,10 @@ mod tests {
         d.q = [h.cos(), 0.0, 0.0, h.sin()];
         d.vx = 0.0;
         d.vy = 1.0;
-        let Inbound::Odometry(p) = decode(&hdr(), &MavMessage::ODOMETRY(d)).unwrap() else {
+        let Inbound::Pose(p) = decode(&hdr(), &MavMessage::ODOMETRY(d)).unwrap() else {
             panic!()
         };
-        assert!((p.velocity - Vector3::new(0.0, -1.0, 0.0)).norm() < 1e-6);
+        assert!((p.velocity.unwrap() - Vector3::new(0.0, -1.0, 0.0)).norm() < 1e-6);
     }
 
     #[test]
@@ -629,7 +622,7 @@ mod tests {
     }
 
     #[test]
-    fn odometry_without_velocity_is_a_mocap_sample() {
+    fn odometry_without_velocity_is_a_pose_without_velocity() {
         let mut d = odom();
         d.vx = f32::NAN;
         d.vy = f32::NAN;
@@ -637,9 +630,10 @@ mod tests {
         d.rollspeed = f32::NAN;
         d.pitchspeed = f32::NAN;
         d.yawspeed = f32::NAN;
-        let Inbound::Mocap(m) = decode(&hdr(), &MavMessage::ODOMETRY(d)).unwrap() else {
+        let Inbound::Pose(m) = decode(&hdr(), &MavMessage::ODOMETRY(d)).unwrap() else {
             panic!()
         };
+        assert_eq!(m.velocity, None);
         assert_eq!(m.body_rates, None);
         assert_eq!(m.position, Vector3::new(1.0, -2.0, 3.0));
     }

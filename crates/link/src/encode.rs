@@ -1,5 +1,5 @@
 //! Builders for outbound messages, from paper-frame domain values (converted through
-//! [`crate::frames`]).
+//! [`crate::ned`]).
 //!
 //! Telemetry choice: per-robot values go out as NAMED_VALUE_FLOAT (name <= 10 chars, e.g.
 //! `u3`, `phi3`), which every ground station (QGroundControl's MAVLink inspector / analyze
@@ -11,10 +11,9 @@ use std::sync::atomic::{AtomicU16, Ordering};
 use mavlink::dialects::common::{self as mav, MavMessage};
 use nalgebra::Vector3;
 use num_traits::FromPrimitive;
-use team::thrust::ThrustCurve;
 use thiserror::Error;
 
-use crate::frames;
+use crate::ned;
 use crate::types::*;
 
 /// The rate at which the daemon asks PX4 for its state streams.
@@ -281,9 +280,9 @@ pub fn statustext(sev: Severity, text: &str) -> Vec<MavMessage> {
 
 /// ATTITUDE_QUATERNION from a paper-frame attitude sample (SITL side).
 pub fn attitude_quaternion(s: &AttitudeSample) -> MavMessage {
-    let q = frames::quat_world_to_ned(s.attitude);
+    let q = ned::quat_world_to_ned(s.attitude);
     let q = q.quaternion();
-    let r = frames::flu_to_frd(s.body_rates);
+    let r = ned::flu_to_frd(s.body_rates);
     MavMessage::ATTITUDE_QUATERNION(mav::ATTITUDE_QUATERNION_DATA {
         time_boot_ms: time_boot_ms(s.time_us),
         q1: f(q.w),
@@ -299,8 +298,8 @@ pub fn attitude_quaternion(s: &AttitudeSample) -> MavMessage {
 
 /// HIGHRES_IMU from a paper-frame IMU sample (SITL side); fields_updated marks acc + gyro.
 pub fn highres_imu(s: &ImuSample) -> MavMessage {
-    let a = frames::flu_to_frd(s.specific_force_body);
-    let g = frames::flu_to_frd(s.gyro_body);
+    let a = ned::flu_to_frd(s.specific_force_body);
+    let g = ned::flu_to_frd(s.gyro_body);
     MavMessage::HIGHRES_IMU(mav::HIGHRES_IMU_DATA {
         time_usec: s.time_us,
         xacc: f(a.x),
@@ -316,8 +315,8 @@ pub fn highres_imu(s: &ImuSample) -> MavMessage {
 
 /// LOCAL_POSITION_NED from a paper-frame position sample (SITL side).
 pub fn local_position_ned(s: &PositionSample) -> MavMessage {
-    let p = frames::world_to_ned(s.position);
-    let v = frames::world_to_ned(s.velocity);
+    let p = ned::world_to_ned(s.position);
+    let v = ned::world_to_ned(s.velocity);
     MavMessage::LOCAL_POSITION_NED(mav::LOCAL_POSITION_NED_DATA {
         time_boot_ms: time_boot_ms(s.time_us),
         x: f(p.x),
@@ -330,16 +329,19 @@ pub fn local_position_ned(s: &PositionSample) -> MavMessage {
 }
 
 /// ODOMETRY as a mocap bridge sends it: frame_id MAV_FRAME_LOCAL_NED, child_frame_id
-/// MAV_FRAME_BODY_FRD, velocity in the body frame, rates body FRD (NaN when absent),
+/// MAV_FRAME_BODY_FRD, velocity in the body frame and rates body FRD (NaN when absent),
 /// covariances unknown (NaN), estimator MAV_ESTIMATOR_TYPE_MOCAP, quality 100.
 pub fn odometry(s: &PoseSample) -> MavMessage {
-    let p = frames::world_to_ned(s.position);
-    let q_ned = frames::quat_world_to_ned(s.attitude);
+    let p = ned::world_to_ned(s.position);
+    let q_ned = ned::quat_world_to_ned(s.attitude);
     let q = q_ned.quaternion();
-    let v_body = frames::flu_to_frd(s.attitude.inverse() * s.velocity);
+    let v_body = s
+        .velocity
+        .map(|v| ned::flu_to_frd(s.attitude.inverse() * v))
+        .unwrap_or(Vector3::repeat(f64::NAN));
     let r = s
         .body_rates
-        .map(frames::flu_to_frd)
+        .map(ned::flu_to_frd)
         .unwrap_or(Vector3::repeat(f64::NAN));
     MavMessage::ODOMETRY(mav::ODOMETRY_DATA {
         time_usec: s.time_us,
@@ -367,7 +369,7 @@ pub fn odometry(s: &PoseSample) -> MavMessage {
 /// other field marked ignored.
 pub fn set_position_target(target: Endpoint, time_us: u64, r: &ReferenceCmd) -> MavMessage {
     use mav::PositionTargetTypemask as T;
-    let p = frames::world_to_ned(r.position);
+    let p = ned::world_to_ned(r.position);
     let mut mask = T::POSITION_TARGET_TYPEMASK_VX_IGNORE
         | T::POSITION_TARGET_TYPEMASK_VY_IGNORE
         | T::POSITION_TARGET_TYPEMASK_VZ_IGNORE
@@ -383,7 +385,7 @@ pub fn set_position_target(target: Endpoint, time_us: u64, r: &ReferenceCmd) -> 
         x: f(p.x),
         y: f(p.y),
         z: f(p.z),
-        yaw: r.yaw.map(|y| f(frames::yaw_world_to_ned(y))).unwrap_or(0.0),
+        yaw: r.yaw.map(|y| f(ned::yaw_world_to_ned(y))).unwrap_or(0.0),
         type_mask: mask,
         target_system: target.system,
         target_component: target.component,
@@ -415,147 +417,4 @@ pub fn robot_telemetry(
         .iter()
         .map(|(key, v)| named_value(time_us, &format!("{key}{robot}"), *v))
         .collect()
-}
-
-/// Which message carries the per-motor commands to the autopilot (see docs/px4.md).
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub enum MotorOutput {
-    /// SET_ACTUATOR_CONTROL_TARGET, 8 controls per message; channel `c` goes to group
-    /// `group + c / 8`, index `c % 8`. Honoured by PX4 <= v1.13 in offboard actuator
-    /// control, or a PX4 build with a module that maps it; ignored by stock PX4 >= v1.14.
-    ActuatorControlTarget { group: u8 },
-    /// HIL_ACTUATOR_CONTROLS, channels 0..15, for HIL/SITL set-ups (and the SITL shim).
-    HilActuatorControls,
-}
-
-/// Normalized commands `(channel, command)` for thrusts in newtons, through each robot
-/// type's thrust curve: `(channel, curve, thrust_n)` -> `(channel, curve.command(thrust_n))`.
-pub fn thrust_commands(thrusts: &[(u32, ThrustCurve, f64)]) -> Vec<(u32, f64)> {
-    thrusts
-        .iter()
-        .map(|(ch, curve, t)| (*ch, curve.command(*t)))
-        .collect()
-}
-
-/// The message(s) carrying normalized motor commands in [0, 1] (values outside are clamped;
-/// a non-finite command is an error rather than a silent motor stop). Channels not listed
-/// are sent as NaN, "not this sender's": several daemons each command only the robots they
-/// host (docs/sitl.md), and PX4 treats a NaN control as disarmed. `armed` goes into
-/// HIL_ACTUATOR_CONTROLS' mode; `target` is the autopilot for SET_ACTUATOR_CONTROL_TARGET.
-pub fn motor_message(
-    kind: MotorOutput,
-    target: Endpoint,
-    armed: bool,
-    commands: &[(u32, f64)],
-    time_us: u64,
-) -> Result<Vec<MavMessage>, EncodeError> {
-    for &(channel, value) in commands {
-        if !value.is_finite() {
-            return Err(EncodeError::NonFiniteCommand { channel, value });
-        }
-    }
-    match kind {
-        MotorOutput::HilActuatorControls => {
-            let mut controls = [f32::NAN; 16];
-            for &(channel, value) in commands {
-                let slot = controls
-                    .get_mut(channel as usize)
-                    .ok_or(EncodeError::Channel {
-                        channel,
-                        reason: "HIL_ACTUATOR_CONTROLS carries channels 0..15",
-                    })?;
-                *slot = f(value.clamp(0.0, 1.0));
-            }
-            let mut mode = mav::MavModeFlag::MAV_MODE_FLAG_CUSTOM_MODE_ENABLED;
-            if armed {
-                mode |= mav::MavModeFlag::MAV_MODE_FLAG_SAFETY_ARMED;
-            }
-            Ok(vec![MavMessage::HIL_ACTUATOR_CONTROLS(
-                mav::HIL_ACTUATOR_CONTROLS_DATA {
-                    time_usec: time_us,
-                    flags: mav::HilActuatorControlsFlags::empty(),
-                    controls,
-                    mode,
-                },
-            )])
-        }
-        MotorOutput::ActuatorControlTarget { group } => {
-            // group index -> controls, in ascending group order.
-            let mut groups: Vec<(u8, [f32; 8])> = Vec::new();
-            for &(channel, value) in commands {
-                let g = u32::from(group) + channel / 8;
-                let g = u8::try_from(g).map_err(|_| EncodeError::Channel {
-                    channel,
-                    reason: "beyond actuator group 255",
-                })?;
-                let pos = match groups.iter().position(|(k, _)| *k == g) {
-                    Some(p) => p,
-                    None => {
-                        groups.push((g, [f32::NAN; 8]));
-                        groups.len() - 1
-                    }
-                };
-                groups[pos].1[(channel % 8) as usize] = f(value.clamp(0.0, 1.0));
-            }
-            groups.sort_by_key(|(g, _)| *g);
-            Ok(groups
-                .into_iter()
-                .map(|(g, controls)| {
-                    MavMessage::SET_ACTUATOR_CONTROL_TARGET(mav::SET_ACTUATOR_CONTROL_TARGET_DATA {
-                        time_usec: time_us,
-                        controls,
-                        group_mlx: g,
-                        target_system: target.system,
-                        target_component: target.component,
-                    })
-                })
-                .collect())
-        }
-    }
-}
-
-/// The inverse of [`motor_message`] for the SITL shim: every channel the message commands,
-/// as `(channel, command)` with the command clamped to [0, 1]. A non-finite control is not
-/// a command: NaN is "not this sender's" and is left out, and so is an infinity. `None` if
-/// `msg` is not the configured motor message (or is a group below the configured base
-/// group).
-pub fn decode_motor(kind: MotorOutput, msg: &MavMessage) -> Option<Vec<(u32, f64)>> {
-    let clean = |(i, v): (u32, &f32)| {
-        let v = f64::from(*v);
-        v.is_finite().then(|| (i, v.clamp(0.0, 1.0)))
-    };
-    match (kind, msg) {
-        (MotorOutput::HilActuatorControls, MavMessage::HIL_ACTUATOR_CONTROLS(d)) => Some(
-            d.controls
-                .iter()
-                .enumerate()
-                .filter_map(|(i, v)| clean((i as u32, v)))
-                .collect(),
-        ),
-        (
-            MotorOutput::ActuatorControlTarget { group },
-            MavMessage::SET_ACTUATOR_CONTROL_TARGET(d),
-        ) => {
-            let rel = d.group_mlx.checked_sub(group)?;
-            Some(
-                d.controls
-                    .iter()
-                    .enumerate()
-                    .filter_map(|(i, v)| clean((u32::from(rel) * 8 + i as u32, v)))
-                    .collect(),
-            )
-        }
-        _ => None,
-    }
-}
-
-/// The armed flag of a HIL_ACTUATOR_CONTROLS message (for the SITL shim).
-pub fn hil_armed(msg: &MavMessage) -> Option<bool> {
-    match msg {
-        MavMessage::HIL_ACTUATOR_CONTROLS(d) => Some(
-            d.mode
-                .contains(mav::MavModeFlag::MAV_MODE_FLAG_SAFETY_ARMED),
-        ),
-        _ => None,
-    }
 }

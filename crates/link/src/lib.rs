@@ -1,32 +1,48 @@
 //! The MAVLink boundary of scratchteam: PX4 / mocap / ground-station messages to and from
 //! paper-frame domain types.
 //!
-//! - [`frames`]: the only place that converts NED/FRD <-> the paper's frame;
+//! - [`ned`]: the only place that converts coordinates, NED/FRD <-> the paper's z-up frame
+//!   ("frame" in this crate always means a MAVLink wire frame);
 //! - [`types`]: domain values (no MAVLink type in them);
 //! - [`decode()`]: MAVLink message -> [`Inbound`], every float checked;
-//! - [`encode`]: outbound message builders, motor output (pluggable), telemetry;
-//! - [`connection`]: an async MAVLink 2 [`Link`] with optional signing, and the same
-//!   frame reading over a byte buffer ([`parse_frames`]);
+//! - [`encode`]: outbound message builders and telemetry; [`motor`]: the motor output;
+//! - [`wire`]: MAVLink 2 framing without a socket (message <-> frame bytes,
+//!   [`parse_frames`]); [`signing`]: the key and the replay protection;
+//! - [`connection`]: the async [`Link`], whose reply peer [`peer`] pins; [`setup`]: the
+//!   links of a process with one key and one recorder ([`LinkSet`]);
+//! - [`error`]: [`LinkError`], [`KeyError`];
 //! - [`tlog`]: `.tlog` flight records of every frame a [`Link`] sends and receives.
+//!
+//! Module imports run one way: `connection` -> `udp` -> `peer`, `wire` -> `signing` ->
+//! `error`; nothing imports `connection` but `setup`.
 //!
 //! The MAVLink dialect is rust-mavlink's `common`, re-exported as [`mav`].
 
 pub mod connection;
 pub mod decode;
 pub mod encode;
-pub mod frames;
+pub mod error;
+pub mod motor;
+pub mod ned;
+pub mod peer;
+pub mod setup;
+pub mod signing;
 pub mod tlog;
 pub mod types;
 mod udp;
+pub mod wire;
 
-pub use connection::{
-    FrameParser, Link, LinkError, Received, SignatureStatus, SigningConfig, frame_bytes,
-    parse_frames,
-};
+pub use connection::Link;
 pub use decode::{DecodeError, decode};
-pub use encode::{EncodeError, MotorOutput, decode_motor, motor_message};
+pub use encode::EncodeError;
+pub use error::{KeyError, LinkError};
+pub use motor::{MotorOutput, decode_motor, motor_message};
+pub use peer::{PeerChange, PeerRule, PeerSender};
+pub use setup::LinkSet;
+pub use signing::{SignatureStatus, SigningConfig};
 pub use tlog::TlogWriter;
 pub use types::*;
+pub use wire::{FrameParser, Received, frame_bytes, frame_bytes_signed_ago, parse_frames};
 
 /// The MAVLink `common` dialect (messages, enums) and the frame header.
 pub mod mav {

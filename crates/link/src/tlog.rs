@@ -82,7 +82,7 @@ impl TlogWriter {
                     match weak.upgrade() {
                         Some(inner) => {
                             if let Err(e) = inner.flush() {
-                                log::warn!("tlog {}: {e}", inner.path.display());
+                                tracing::warn!("tlog {}: {e}", inner.path.display());
                             }
                         }
                         None => return,
@@ -117,7 +117,7 @@ impl TlogWriter {
             }
             Err(e) => {
                 if self.inner.errors.fetch_add(1, Ordering::Relaxed) == 0 {
-                    log::warn!("tlog {}: {e}", self.inner.path.display());
+                    tracing::warn!("tlog {}: {e}", self.inner.path.display());
                 }
             }
         }

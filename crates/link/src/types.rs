@@ -40,26 +40,18 @@ impl Endpoint {
     }
 }
 
-/// Full pose from the mocap bridge (ODOMETRY). `time_us` is the sender's stamp.
+/// A pose from the mocap bridge: ODOMETRY (velocity given or marked unknown with NaN) or
+/// ATT_POS_MOCAP (no velocity). `time_us` is the sender's stamp.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct PoseSample {
     pub time_us: u64,
     /// Body reference point in the world frame [m].
     pub position: Vector3<f64>,
-    /// Velocity in the world frame [m/s].
-    pub velocity: Vector3<f64>,
+    /// Velocity in the world frame [m/s], when the sender provides it.
+    pub velocity: Option<Vector3<f64>>,
     /// Body (FLU) -> world rotation.
     pub attitude: UnitQuaternion<f64>,
     /// Body (FLU) angular rate [rad/s], when the sender provides it.
-    pub body_rates: Option<Vector3<f64>>,
-}
-
-/// Pose without velocity: ATT_POS_MOCAP, or ODOMETRY whose velocity is marked unknown (NaN).
-#[derive(Debug, Clone, Copy, PartialEq)]
-pub struct MocapSample {
-    pub time_us: u64,
-    pub position: Vector3<f64>,
-    pub attitude: UnitQuaternion<f64>,
     pub body_rates: Option<Vector3<f64>>,
 }
 
@@ -293,10 +285,8 @@ pub enum Inbound {
     Imu(ImuSample),
     /// LOCAL_POSITION_NED.
     LocalPosition(PositionSample),
-    /// ODOMETRY with velocity.
-    Odometry(PoseSample),
-    /// ATT_POS_MOCAP, or ODOMETRY without velocity.
-    Mocap(MocapSample),
+    /// ODOMETRY or ATT_POS_MOCAP.
+    Pose(PoseSample),
     /// SET_POSITION_TARGET_LOCAL_NED.
     Reference(Addressed<ReferenceCmd>),
     /// COMMAND_LONG.

@@ -3,27 +3,28 @@
 //! rust-mavlink's UDP connection reads datagrams as one byte stream and points its replies
 //! at the sender of the last datagram read, whatever it held. Two consequences on a
 //! network where anyone can send a datagram: a garbage datagram whose first bytes look like
-//! a frame header swallows the next real frame, and a single garbage datagram redirects the
-//! link's output (the motor stream to PX4) to its sender. Here a datagram is parsed on its
-//! own (a frame never spans two datagrams, as the MAVLink UDP convention has it), and the
-//! reply address of a `udpin` link only moves when the link says so: on a CRC-valid frame
-//! that parses (docs/security.md).
+//! a frame header swallows the next real frame, and a single datagram redirects the link's
+//! output (the motor stream to PX4) to its sender. Here a datagram is parsed on its own (a
+//! frame never spans two datagrams, as the MAVLink UDP convention has it), and the reply
+//! address of a `udpin` link is the link's [`crate::peer`] state: it moves only on a frame
+//! the link's [`crate::PeerRule`] lets move it (docs/security.md).
 
 use std::collections::VecDeque;
 use std::io;
 use std::net::SocketAddr;
-use std::sync::Mutex;
+use std::sync::{Mutex, MutexGuard};
 
 use mavlink::MAVLinkMessageRaw;
 use tokio::net::UdpSocket;
 
-use crate::connection::RawFrames;
+use crate::peer::Peers;
+use crate::wire::RawFrames;
 
 /// A MAVLink datagram is at most one 280-byte frame per MTU in practice; take any size.
 const MAX_DATAGRAM: usize = 65_536;
 
-/// `udpin:` listens and answers whoever sent the last accepted frame; `udpout:` sends to a
-/// fixed address (and takes frames from anyone).
+/// `udpin:` listens and answers its peer (see [`crate::peer`]); `udpout:` sends to a fixed
+/// address (and takes frames from anyone).
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub(crate) enum UdpMode {
     In,
@@ -49,20 +50,19 @@ struct Pending {
 
 pub(crate) struct UdpTransport {
     socket: UdpSocket,
-    mode: UdpMode,
-    peer: Mutex<Option<SocketAddr>>,
+    peers: Mutex<Peers>,
     pending: tokio::sync::Mutex<Pending>,
 }
 
 impl UdpTransport {
-    pub async fn open(mode: UdpMode, address: &str) -> io::Result<Self> {
+    pub async fn open(mode: UdpMode, address: &str, has_key: bool) -> io::Result<Self> {
         let target = tokio::net::lookup_host(address)
             .await?
             .next()
             .ok_or_else(|| {
                 io::Error::new(io::ErrorKind::InvalidInput, "address resolves to nothing")
             })?;
-        let (socket, peer) = match mode {
+        let (socket, fixed) = match mode {
             UdpMode::In => (UdpSocket::bind(target).await?, None),
             UdpMode::Out => {
                 let any: SocketAddr = if target.is_ipv4() {
@@ -75,8 +75,7 @@ impl UdpTransport {
         };
         Ok(Self {
             socket,
-            mode,
-            peer: Mutex::new(peer),
+            peers: Mutex::new(Peers::new(fixed, has_key)),
             pending: tokio::sync::Mutex::new(Pending {
                 buf: vec![0; MAX_DATAGRAM],
                 frames: VecDeque::new(),
@@ -85,15 +84,13 @@ impl UdpTransport {
         })
     }
 
-    fn peer(&self) -> Option<SocketAddr> {
-        *self.peer.lock().unwrap_or_else(|p| p.into_inner())
+    pub fn local_addr(&self) -> io::Result<SocketAddr> {
+        self.socket.local_addr()
     }
 
-    /// Answer `from` from now on (`udpin` only; a `udpout` link keeps its address).
-    pub fn reply_to(&self, from: SocketAddr) {
-        if self.mode == UdpMode::In {
-            *self.peer.lock().unwrap_or_else(|p| p.into_inner()) = Some(from);
-        }
+    pub fn peers(&self) -> MutexGuard<'_, Peers> {
+        // Every update of Peers leaves it consistent: a poisoned lock is still usable.
+        self.peers.lock().unwrap_or_else(|p| p.into_inner())
     }
 
     /// The next CRC-valid frame and its sender. `skipped` counts datagrams (or stretches of
@@ -120,12 +117,18 @@ impl UdpTransport {
         }
     }
 
-    /// Send one frame's bytes as one datagram; 0 when there is no one to send to yet.
+    /// Send one frame's bytes as one datagram to the peer; 0 when there is none yet.
     pub async fn send(&self, bytes: &[u8]) -> io::Result<usize> {
-        match self.peer() {
+        let peer = self.peers().current();
+        match peer {
             Some(to) => self.socket.send_to(bytes, to).await,
             None => Ok(0),
         }
+    }
+
+    /// Send one frame's bytes as one datagram to `to`.
+    pub async fn send_to(&self, bytes: &[u8], to: SocketAddr) -> io::Result<usize> {
+        self.socket.send_to(bytes, to).await
     }
 }
 
@@ -144,33 +147,17 @@ mod tests {
         crate::frame_bytes(header, &encode::heartbeat_onboard(), None)
     }
 
-    #[test]
-    fn frames_of_a_datagram_do_not_reach_into_the_next() {
-        let mut two = frame(1);
-        two.extend(frame(2));
-        let mut frames = RawFrames::new(&two);
-        assert_eq!(frames.by_ref().count(), 2);
-        assert_eq!(frames.skipped(), 0);
-        // A header announcing a long payload, cut short: nothing, and the next datagram's
-        // frame is whole (it is parsed on its own).
-        let mut cut = frame(3);
-        cut.truncate(6);
-        assert_eq!(RawFrames::new(&cut).count(), 0);
-        assert_eq!(RawFrames::new(&frame(4)).count(), 1);
-    }
-
     #[tokio::test]
-    async fn garbage_does_not_move_the_reply_address() {
-        let link = UdpTransport::open(UdpMode::In, "127.0.0.1:0")
+    async fn a_garbage_datagram_does_not_swallow_the_next_frame() {
+        let link = UdpTransport::open(UdpMode::In, "127.0.0.1:0", false)
             .await
             .unwrap();
-        let port = link.socket.local_addr().unwrap().port();
+        let port = link.local_addr().unwrap().port();
         let friend = std::net::UdpSocket::bind("127.0.0.1:0").unwrap();
         let stranger = std::net::UdpSocket::bind("127.0.0.1:0").unwrap();
         let skipped = std::sync::atomic::AtomicU64::new(0);
         friend.send_to(&frame(1), ("127.0.0.1", port)).unwrap();
         let (_, from) = link.recv_raw(&skipped).await.unwrap();
-        link.reply_to(from);
         // A datagram of garbage that starts like a frame header, then a real frame.
         stranger
             .send_to(
@@ -186,6 +173,5 @@ mod tests {
         assert_eq!(raw.sequence(), 2, "the real frame came through whole");
         assert_eq!(from2, from);
         assert!(skipped.load(std::sync::atomic::Ordering::Relaxed) >= 1);
-        assert_eq!(link.peer(), Some(friend.local_addr().unwrap()));
     }
 }

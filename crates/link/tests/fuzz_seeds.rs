@@ -89,7 +89,7 @@ fn odometry(t_us: u64, p: Vector3<f64>, vel: Vector3<f64>, q: UnitQuaternion<f64
     encode::odometry(&PoseSample {
         time_us: t_us,
         position: p,
-        velocity: vel,
+        velocity: Some(vel),
         attitude: q,
         body_rates: Some(v(0.01, -0.02, 0.03)),
     })

@@ -52,7 +52,7 @@ async fn heartbeat_odometry_and_ack() {
     let pose = PoseSample {
         time_us: 42_000_000,
         position: Vector3::new(1.0, -2.0, 0.5),
-        velocity: Vector3::new(0.1, 0.2, -0.3),
+        velocity: Some(Vector3::new(0.1, 0.2, -0.3)),
         attitude: UnitQuaternion::from_euler_angles(0.05, -0.1, 1.2),
         body_rates: Some(Vector3::new(0.0, 0.1, -0.2)),
     };
@@ -67,12 +67,12 @@ async fn heartbeat_odometry_and_ack() {
     assert_eq!(hb.px4_main_mode(), Some(3));
 
     let (_, od) = recv_decoded(&daemon).await;
-    let Inbound::Odometry(got) = od else {
+    let Inbound::Pose(got) = od else {
         panic!("{od:?}")
     };
     assert_eq!(got.time_us, pose.time_us);
     assert!((got.position - pose.position).norm() < 1e-5);
-    assert!((got.velocity - pose.velocity).norm() < 1e-5);
+    assert!((got.velocity.unwrap() - pose.velocity.unwrap()).norm() < 1e-5);
     assert!(got.attitude.angle_to(&pose.attitude) < 1e-6);
     assert!((got.body_rates.unwrap() - pose.body_rates.unwrap()).norm() < 1e-6);
 

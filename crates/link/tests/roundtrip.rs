@@ -26,18 +26,18 @@ fn odometry_round_trip() {
     let pose = PoseSample {
         time_us: 1_234_567,
         position: Vector3::new(1.0, -2.0, 3.0),
-        velocity: Vector3::new(0.3, 0.4, -0.5),
+        velocity: Some(Vector3::new(0.3, 0.4, -0.5)),
         attitude: attitude(),
         body_rates: Some(Vector3::new(0.01, -0.02, 0.03)),
     };
-    let Inbound::Odometry(back) = decode(&hdr(), &encode::odometry(&pose)).unwrap() else {
+    let Inbound::Pose(back) = decode(&hdr(), &encode::odometry(&pose)).unwrap() else {
         panic!("not odometry")
     };
     assert_eq!(back.time_us, pose.time_us);
     assert!(close(back.position, pose.position));
     assert!(
-        close(back.velocity, pose.velocity),
-        "{} vs {}",
+        close(back.velocity.unwrap(), pose.velocity.unwrap()),
+        "{:?} vs {:?}",
         back.velocity,
         pose.velocity
     );
@@ -48,7 +48,7 @@ fn odometry_round_trip() {
         body_rates: None,
         ..pose
     };
-    let Inbound::Odometry(back) = decode(&hdr(), &encode::odometry(&no_rates)).unwrap() else {
+    let Inbound::Pose(back) = decode(&hdr(), &encode::odometry(&no_rates)).unwrap() else {
         panic!()
     };
     assert_eq!(back.body_rates, None);
@@ -283,7 +283,7 @@ fn hil_actuator_controls() {
     )
     .unwrap();
     assert_eq!(msgs.len(), 1);
-    assert_eq!(encode::hil_armed(&msgs[0]), Some(true));
+    assert_eq!(link::motor::hil_armed(&msgs[0]), Some(true));
     let back = decode_motor(MotorOutput::HilActuatorControls, &msgs[0]).unwrap();
     // Unlisted channels travel as NaN ("not this sender's") and are not read back.
     assert_eq!(
@@ -351,7 +351,7 @@ fn thrust_to_commands() {
         max_thrust: 10.0,
         factor: 1.0,
     };
-    let cmds = encode::thrust_commands(&[(2, curve, 2.5), (5, curve, 50.0)]);
+    let cmds = link::motor::thrust_commands(&[(2, curve, 2.5), (5, curve, 50.0)]);
     assert_eq!(cmds.len(), 2);
     assert_eq!(cmds[0].0, 2);
     assert!((cmds[0].1 - 0.5).abs() < 1e-12);

@@ -126,7 +126,7 @@ fn state(t_us: u64) -> (PoseSample, AttitudeSample, ImuSample) {
         PoseSample {
             time_us: t_us,
             position: Vector3::new(0.0, 0.0, 2.0),
-            velocity: Vector3::zeros(),
+            velocity: Some(Vector3::zeros()),
             attitude: q,
             body_rates: None,
         },
@@ -243,7 +243,7 @@ pub async fn vehicle_with(
                             time_us: d.time_usec,
                             group: 0,
                             controls: d.controls.to_vec(),
-                            armed: encode::hil_armed(&msg),
+                            armed: link::motor::hil_armed(&msg),
                         });
                         if motor_group == 0 && output == MotorOutput::HilActuatorControls {
                             stamp_tx.send_modify(|(n, t)| {

@@ -1,4 +1,6 @@
-//! The one place that converts between PX4's frames and the paper's frame.
+//! Coordinate conversion: the one place that converts between PX4's coordinate systems
+//! (NED/FRD) and the paper's (z up). In this crate "frame" means a MAVLink wire frame
+//! (`wire`); coordinate systems live here.
 //!
 //! PX4 reports world quantities in local NED (x north, y east, z down) and body quantities
 //! in FRD (x forward, y right, z down). scratchteam works in the paper's frame: world x
@@ -13,7 +15,7 @@
 //! | Euler angles (Z-Y-X) | `(roll, pitch, yaw)` | `(roll, -pitch, -yaw)` |
 //! | quaternion `(w, x, y, z)` | `q_ned` | `(w, x, -y, -z)` |
 //!
-//! No other module of the workspace converts frames; see `docs/frames.md`.
+//! No other module of the workspace converts coordinates; see `docs/frames.md`.
 
 use nalgebra::{Quaternion, UnitQuaternion, Vector3};
 

@@ -7,15 +7,16 @@
 //! hostile-input tests call the very same functions, so what they check is the daemon's
 //! path from bytes to the controller input, not a copy of it.
 
-use std::time::Instant;
+use std::time::{Duration, Instant};
 
 use link::mav::MavHeader;
 use link::{
     AttitudeSample, Endpoint, ImuSample, Inbound, MAV_COMP_ID_AUTOPILOT1, PoseSample,
     PositionSample,
 };
+use nalgebra::UnitQuaternion;
 
-use crate::state::{Latest, Stamped};
+use crate::state::{Latest, StampClock, Stamped};
 
 /// A sensor sample the estimator uses, as it goes into [`Latest`].
 #[derive(Debug, Clone, Copy)]
@@ -63,6 +64,63 @@ fn replaces(old: Option<u64>, new: u64) -> bool {
     old.is_none_or(|old| new >= old || old - new > CLOCK_RESTART_US)
 }
 
+/// Why [`Sample::store`] did or did not store a sample.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Stored {
+    Yes,
+    /// Older than the stream's stored sample (reordered, a late duplicate).
+    Overtaken,
+    /// Stamped more than [`MAX_STAMP_LEAD_US`] ahead of the receive clock.
+    AheadOfClock,
+    /// A mocap position farther from the last one than the team can move.
+    PoseJump,
+    /// An attitude (mocap or PX4's) turned farther from the last one than the body rates
+    /// allow, or PX4's reported rates far from the gyro's.
+    AttitudeJump,
+}
+
+impl Stored {
+    /// The held and refused outcomes, for counters indexed by [`Stored::index`].
+    pub const REFUSED: [Stored; 4] = [
+        Stored::Overtaken,
+        Stored::AheadOfClock,
+        Stored::PoseJump,
+        Stored::AttitudeJump,
+    ];
+
+    /// The position in [`Stored::REFUSED`]; `None` for [`Stored::Yes`].
+    pub fn index(self) -> Option<usize> {
+        Self::REFUSED.iter().position(|s| *s == self)
+    }
+
+    pub fn reason(self) -> &'static str {
+        match self {
+            Stored::Yes => "stored",
+            Stored::Overtaken => "older than the stored sample",
+            Stored::AheadOfClock => "stamped ahead of the receive clock",
+            Stored::PoseJump => "position jump",
+            Stored::AttitudeJump => "attitude inconsistent with the body rates",
+        }
+    }
+}
+
+/// How far a sample's stamp may lead the receive clock [us] (docs/security.md): the
+/// newest IMU stamp in lockstep, otherwise the receive instant against the stream's
+/// smallest `stamp - received` (network jitter stays well below it; a sender clock 50 ppm
+/// fast needs half an hour to drift this far).
+pub const MAX_STAMP_LEAD_US: i64 = 100_000;
+/// The fastest the team's reference point moves, for the pose-jump gate [m/s].
+pub const MAX_POSE_SPEED_M_S: f64 = 10.0;
+/// Position noise allowed on top of the speed bound [m].
+pub const POSE_JUMP_M: f64 = 0.1;
+/// Rate allowed on top of the measured body rate when bounding an attitude change [rad/s].
+pub const RATE_SLACK_RAD_S: f64 = 2.0;
+/// Attitude noise allowed on top of the rate bound [rad] (about 3 deg).
+pub const ATTITUDE_JUMP_RAD: f64 = 0.05;
+/// The jump gates compare with the stored sample when it is at most this much older in
+/// sender time [us]; after a longer gap (a new stream, a restart) a sample is taken as is.
+pub const GATE_WINDOW_US: u64 = 200_000;
+
 impl Sample {
     fn time_us(&self) -> u64 {
         match self {
@@ -73,17 +131,37 @@ impl Sample {
         }
     }
 
-    /// Store into `latest`, received at `received`, unless it is older than the sample of
-    /// its stream already there (see [`CLOCK_RESTART_US`]). Returns whether it was stored.
-    pub fn store(self, latest: &mut Latest, received: Instant) -> bool {
+    /// The index of its stream in [`crate::state::StampAnchors::min_offset_us`].
+    fn stream(&self) -> usize {
+        match self {
+            Sample::Attitude(_) => 0,
+            Sample::LocalPosition(_) => 1,
+            Sample::Imu(_) => 2,
+            Sample::Mocap(_) => 3,
+        }
+    }
+
+    /// Store into `latest`, received at `received`, unless a gate holds it: older than
+    /// the sample of its stream already there (see [`CLOCK_RESTART_US`]), stamped ahead
+    /// of the receive clock ([`MAX_STAMP_LEAD_US`]), or a pose or attitude jump (see
+    /// [`MAX_POSE_SPEED_M_S`], [`RATE_SLACK_RAD_S`]). A held sample changes nothing.
+    pub fn store(self, latest: &mut Latest, received: Instant) -> Stored {
         let old = match self {
             Sample::Attitude(_) => latest.attitude.map(|s| s.sample.time_us),
             Sample::LocalPosition(_) => latest.local.map(|s| s.sample.time_us),
             Sample::Imu(_) => latest.imu.map(|s| s.sample.time_us),
             Sample::Mocap(_) => latest.mocap.map(|s| s.sample.time_us),
         };
-        if !replaces(old, self.time_us()) {
-            return false;
+        let stamp = self.time_us();
+        if !replaces(old, stamp) {
+            return Stored::Overtaken;
+        }
+        let restarted = old.is_some_and(|old| stamp < old);
+        if !self.within_lead(latest, received, restarted) {
+            return Stored::AheadOfClock;
+        }
+        if let Some(held) = self.jump(latest) {
+            return held;
         }
         match self {
             Sample::Attitude(sample) => latest.attitude = Some(Stamped { sample, received }),
@@ -91,12 +169,134 @@ impl Sample {
             Sample::Imu(sample) => latest.imu = Some(Stamped { sample, received }),
             Sample::Mocap(pose) => latest.put_mocap(pose, received),
         }
-        true
+        Stored::Yes
+    }
+
+    /// The stamp gate; records the stream's offset when the sample passes.
+    fn within_lead(&self, latest: &mut Latest, received: Instant, restarted: bool) -> bool {
+        let stamp = self.time_us() as i64;
+        let a = &mut latest.anchors;
+        match a.clock {
+            StampClock::Imu => match (self, latest.imu) {
+                (Sample::Imu(_), _) | (_, None) => true,
+                (_, Some(imu)) => stamp - imu.sample.time_us as i64 <= MAX_STAMP_LEAD_US,
+            },
+            StampClock::Receive => {
+                let epoch = *a.epoch.get_or_insert(received);
+                let rx_us = received.saturating_duration_since(epoch).as_micros() as i64;
+                let offset = stamp - rx_us;
+                let slot = &mut a.min_offset_us[self.stream()];
+                match *slot {
+                    Some(min) if !restarted => {
+                        if offset - min > MAX_STAMP_LEAD_US {
+                            return false;
+                        }
+                        *slot = Some(min.min(offset));
+                    }
+                    _ => *slot = Some(offset),
+                }
+                true
+            }
+        }
+    }
+
+    /// The jump gates, against the stored sample of the stream when it is recent.
+    fn jump(&self, latest: &Latest) -> Option<Stored> {
+        let recent = |old: u64| {
+            let new = self.time_us();
+            (new >= old && new - old <= GATE_WINDOW_US).then(|| (new - old) as f64 * 1e-6)
+        };
+        // The body rate that bounds an attitude change: the gyro's, else PX4's estimate.
+        let rate = latest
+            .imu
+            .map(|i| i.sample.gyro_body.norm())
+            .or(latest.attitude.map(|a| a.sample.body_rates.norm()))
+            .unwrap_or(0.0);
+        let turned_too_far =
+            |from: &UnitQuaternion<f64>, to: &UnitQuaternion<f64>, dt: f64, w: f64| {
+                from.angle_to(to) > (w + RATE_SLACK_RAD_S) * dt + ATTITUDE_JUMP_RAD
+            };
+        match self {
+            Sample::Mocap(p) => {
+                let old = latest.mocap?.sample;
+                let dt = recent(old.time_us)?;
+                if (p.position - old.position).norm() > MAX_POSE_SPEED_M_S * dt + POSE_JUMP_M {
+                    return Some(Stored::PoseJump);
+                }
+                let w = rate.max(p.body_rates.map_or(0.0, |w| w.norm()));
+                turned_too_far(&old.attitude, &p.attitude, dt, w).then_some(Stored::AttitudeJump)
+            }
+            Sample::Attitude(s) => {
+                // PX4's rates against the gyro of about the same time.
+                if let Some(imu) = latest.imu {
+                    let apart = s.time_us.abs_diff(imu.sample.time_us);
+                    if apart <= GATE_WINDOW_US / 4
+                        && (s.body_rates - imu.sample.gyro_body).norm() > RATE_SLACK_RAD_S
+                    {
+                        return Some(Stored::AttitudeJump);
+                    }
+                }
+                let old = latest.attitude?.sample;
+                let dt = recent(old.time_us)?;
+                let w = rate.max(s.body_rates.norm());
+                turned_too_far(&old.attitude, &s.attitude, dt, w).then_some(Stored::AttitudeJump)
+            }
+            Sample::LocalPosition(_) | Sample::Imu(_) => None,
+        }
+    }
+}
+
+/// How long PX4 must keep reporting "disarmed" on an unauthenticated frame before the
+/// daemon believes it (docs/security.md): a forged heartbeat is one frame, PX4's own
+/// disarm lasts. A verified (signed) heartbeat is believed at once.
+pub const DISARM_CONFIRM: Duration = Duration::from_millis(500);
+
+/// The armed flag of PX4's heartbeats as the decision core may act on it: "disarmed"
+/// after "armed" is held back (the heartbeat goes on as armed) until every PX4 heartbeat
+/// over [`DISARM_CONFIRM`] said so, or a verified one did.
+#[derive(Debug, Clone, Copy, Default)]
+pub struct DisarmConfirm {
+    /// What the core was last told.
+    armed: bool,
+    /// The first unconfirmed "disarmed" since the last "armed".
+    disarmed_since: Option<Instant>,
+}
+
+/// What [`DisarmConfirm::judge`] made of one heartbeat.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Armed {
+    /// Pass the heartbeat's flag on.
+    AsReported(bool),
+    /// A "disarmed" not yet confirmed: pass it on as armed.
+    Held,
+}
+
+impl DisarmConfirm {
+    pub fn judge(&mut self, armed: bool, verified: bool, now: Instant) -> Armed {
+        if armed {
+            self.armed = true;
+            self.disarmed_since = None;
+            return Armed::AsReported(true);
+        }
+        if !self.armed || verified {
+            self.armed = false;
+            self.disarmed_since = None;
+            return Armed::AsReported(false);
+        }
+        let since = *self.disarmed_since.get_or_insert(now);
+        if now.saturating_duration_since(since) >= DISARM_CONFIRM {
+            self.armed = false;
+            self.disarmed_since = None;
+            Armed::AsReported(false)
+        } else {
+            Armed::Held
+        }
     }
 }
 
 /// [`sensor_sample`] and [`Sample::store`] in one: store `inbound` into `latest` if it is a
-/// sensor sample the daemon uses from this sender; returns whether it was.
+/// sensor sample the daemon uses from this sender and no gate holds it; returns whether it
+/// was stored.
 pub fn store_sample(
     latest: &mut Latest,
     h: &MavHeader,
@@ -106,10 +306,7 @@ pub fn store_sample(
     mocap_system: u8,
 ) -> bool {
     match sensor_sample(h, inbound, me, mocap_system) {
-        Some(s) => {
-            s.store(latest, received);
-            true
-        }
+        Some(s) => s.store(latest, received) == Stored::Yes,
         None => false,
     }
 }
@@ -117,7 +314,8 @@ pub fn store_sample(
 #[cfg(test)]
 mod tests {
     use super::*;
-    use nalgebra::{UnitQuaternion, Vector3};
+    use crate::options::Clock;
+    use nalgebra::Vector3;
 
     const ME: Endpoint = Endpoint::new(1, 191);
 
@@ -182,16 +380,129 @@ mod tests {
         };
         let now = Instant::now();
         let mut l = Latest::default();
-        assert!(imu(50_000).store(&mut l, now));
-        assert!(!imu(45_000).store(&mut l, now), "reordered: dropped");
+        let later = |us: u64| now + Duration::from_micros(us);
+        assert_eq!(imu(50_000).store(&mut l, now), Stored::Yes);
+        assert_eq!(
+            imu(45_000).store(&mut l, now),
+            Stored::Overtaken,
+            "reordered"
+        );
         assert_eq!(l.imu.unwrap().sample.time_us, 50_000);
-        assert!(
+        assert_eq!(
             imu(50_000).store(&mut l, now),
+            Stored::Yes,
             "a republished stamp is taken"
         );
-        assert!(imu(3_000_000).store(&mut l, now));
+        assert_eq!(imu(3_000_000).store(&mut l, later(2_950_000)), Stored::Yes);
         // Far older: the sender restarted its clock.
-        assert!(imu(10).store(&mut l, now));
+        assert_eq!(imu(10).store(&mut l, later(3_000_000)), Stored::Yes);
         assert_eq!(l.imu.unwrap().sample.time_us, 10);
+    }
+
+    fn pose(t_us: u64, x: f64, roll: f64) -> Sample {
+        Sample::Mocap(PoseSample {
+            time_us: t_us,
+            position: Vector3::new(x, 0.0, 2.0),
+            velocity: None,
+            attitude: UnitQuaternion::from_euler_angles(roll, 0.0, 0.0),
+            body_rates: None,
+        })
+    }
+
+    #[test]
+    fn a_pose_jump_or_an_attitude_jump_is_held() {
+        let t0 = Instant::now();
+        let at = |us: u64| t0 + Duration::from_micros(us);
+        let mut l = Latest::default();
+        assert_eq!(pose(0, 0.0, 0.0).store(&mut l, at(0)), Stored::Yes);
+        assert_eq!(
+            pose(10_000, 0.05, 0.01).store(&mut l, at(10_000)),
+            Stored::Yes
+        );
+        // 1.5 m in 10 ms, and 65 deg of roll in 10 ms with no body rate.
+        assert_eq!(
+            pose(20_000, 1.55, 0.01).store(&mut l, at(20_000)),
+            Stored::PoseJump
+        );
+        assert_eq!(
+            pose(20_000, 0.1, 65f64.to_radians()).store(&mut l, at(20_000)),
+            Stored::AttitudeJump
+        );
+        assert_eq!(
+            l.mocap.unwrap().sample.time_us,
+            10_000,
+            "held: nothing changed"
+        );
+        assert_eq!(
+            pose(20_000, 0.1, 0.02).store(&mut l, at(20_000)),
+            Stored::Yes
+        );
+        // After a gap longer than the gate window the stream starts over.
+        assert_eq!(
+            pose(500_000, 3.0, 0.5).store(&mut l, at(500_000)),
+            Stored::Yes
+        );
+    }
+
+    #[test]
+    fn a_sample_stamped_ahead_of_the_receive_clock_is_refused() {
+        let t0 = Instant::now();
+        let at = |us: u64| t0 + Duration::from_micros(us);
+        let mut l = Latest::default();
+        // The sender's clock is 7 s ahead of ours: that is its offset, not a lead.
+        assert_eq!(pose(7_000_000, 0.0, 0.0).store(&mut l, at(0)), Stored::Yes);
+        assert_eq!(
+            pose(7_010_000, 0.0, 0.0).store(&mut l, at(10_000)),
+            Stored::Yes
+        );
+        // The attack: one pose 0.95 s in the future.
+        assert_eq!(
+            pose(7_970_000, 0.0, 0.0).store(&mut l, at(20_000)),
+            Stored::AheadOfClock
+        );
+        assert_eq!(
+            pose(7_030_000, 0.0, 0.0).store(&mut l, at(30_000)),
+            Stored::Yes
+        );
+
+        // Lockstep: the newest IMU stamp is the clock.
+        let mut l = Latest::new(Clock::Link);
+        let imu = Sample::Imu(ImuSample {
+            time_us: 1_000_000,
+            specific_force_body: Vector3::new(0.0, 0.0, 9.81),
+            gyro_body: Vector3::zeros(),
+        });
+        assert_eq!(imu.store(&mut l, t0), Stored::Yes);
+        assert_eq!(pose(1_005_000, 0.0, 0.0).store(&mut l, t0), Stored::Yes);
+        assert_eq!(
+            pose(1_950_000, 0.0, 0.0).store(&mut l, t0),
+            Stored::AheadOfClock
+        );
+    }
+
+    #[test]
+    fn one_unauthenticated_disarmed_heartbeat_is_not_believed() {
+        let t0 = Instant::now();
+        let at = |ms: u64| t0 + Duration::from_millis(ms);
+        let mut d = DisarmConfirm::default();
+        assert_eq!(
+            d.judge(false, false, at(0)),
+            Armed::AsReported(false),
+            "pre-flight"
+        );
+        assert_eq!(d.judge(true, false, at(100)), Armed::AsReported(true));
+        assert_eq!(
+            d.judge(false, false, at(200)),
+            Armed::Held,
+            "one forged frame"
+        );
+        assert_eq!(d.judge(true, false, at(300)), Armed::AsReported(true));
+        // PX4's own disarm: repeated over DISARM_CONFIRM.
+        assert_eq!(d.judge(false, false, at(400)), Armed::Held);
+        assert_eq!(d.judge(false, false, at(700)), Armed::Held);
+        assert_eq!(d.judge(false, false, at(900)), Armed::AsReported(false));
+        // A verified one is believed at once.
+        d.judge(true, true, at(1000));
+        assert_eq!(d.judge(false, true, at(1001)), Armed::AsReported(false));
     }
 }

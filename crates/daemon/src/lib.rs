@@ -120,7 +120,7 @@ pub async fn fly(
         links.push(Arc::new(l));
     }
 
-    let shared = Arc::new(Shared::new());
+    let shared = Arc::new(Shared::new(opts.clock));
     let metrics = Arc::new(Mutex::new(Metrics::default()));
     let (events_tx, events_rx) = mpsc::channel(1024);
     let (snap_tx, _) = broadcast::channel(64);

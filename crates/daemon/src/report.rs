@@ -76,6 +76,20 @@ pub struct FlightReport {
     pub rejected_replay: u64,
     /// Ground-station messages dropped because their system is not in `--allow-system`.
     pub rejected_system: u64,
+    /// PX4's or the mocap bridge's frames on another link than the one it was first
+    /// heard on.
+    pub rejected_link: u64,
+    /// Sensor samples not stored because a newer one of their stream was there.
+    pub overtaken_samples: u64,
+    /// Sensor samples stamped more than `daemon::inbound::MAX_STAMP_LEAD_US` ahead of
+    /// the receive clock: refused.
+    pub refused_future_stamps: u64,
+    /// Mocap poses held by the position-jump gate.
+    pub held_pose_jumps: u64,
+    /// Mocap poses or PX4 attitudes held by the attitude gate.
+    pub held_attitude_jumps: u64,
+    /// PX4 "disarmed" heartbeats not believed yet (`daemon::inbound::DISARM_CONFIRM`).
+    pub px4_disarms_held: u64,
 }
 
 /// The authentication counters of [`FlightReport`].
@@ -85,6 +99,12 @@ pub struct Rejections {
     pub bad_signature: u64,
     pub replay: u64,
     pub system: u64,
+    pub wrong_link: u64,
+    pub overtaken: u64,
+    pub ahead_of_clock: u64,
+    pub pose_jumps: u64,
+    pub attitude_jumps: u64,
+    pub disarms_held: u64,
 }
 
 /// What the report takes from outside the metrics: the receive side's counters and the
@@ -202,6 +222,12 @@ impl Metrics {
             rejected_bad_signature: rejected.bad_signature,
             rejected_replay: rejected.replay,
             rejected_system: rejected.system,
+            rejected_link: rejected.wrong_link,
+            overtaken_samples: rejected.overtaken,
+            refused_future_stamps: rejected.ahead_of_clock,
+            held_pose_jumps: rejected.pose_jumps,
+            held_attitude_jumps: rejected.attitude_jumps,
+            px4_disarms_held: rejected.disarms_held,
         }
     }
 }

@@ -2,7 +2,7 @@
 //! sensor values in the shared store, forward what needs a decision (heartbeats, commands,
 //! references, ACKs, link ticks) to the snapshot task in order.
 
-use std::sync::atomic::{AtomicU64, Ordering};
+use std::sync::atomic::{AtomicU64, AtomicUsize, Ordering};
 use std::sync::{Arc, Mutex};
 use std::time::{Duration, Instant};
 
@@ -15,7 +15,7 @@ use link::{
 use tokio::sync::mpsc;
 
 use crate::clock::Tick;
-use crate::inbound::{self, Sample};
+use crate::inbound::{self, Armed, DisarmConfirm, Sample, Stored};
 use crate::options::Clock;
 use crate::report::Rejections;
 use crate::state::Latest;
@@ -68,12 +68,24 @@ pub(crate) struct Shared {
     pub rejected_bad_signature: AtomicU64,
     pub rejected_replay: AtomicU64,
     pub rejected_system: AtomicU64,
+    /// PX4's or the mocap bridge's identity on a link other than the one it was first
+    /// heard on.
+    pub rejected_link: AtomicU64,
+    /// Sensor samples a gate of `inbound::Sample::store` held, by `Stored::index`.
+    pub held: [AtomicU64; 4],
+    /// PX4 "disarmed" heartbeats passed on as armed until confirmed.
+    pub disarms_held: AtomicU64,
+    /// The link PX4's identity (resp. the mocap bridge's) was first heard on
+    /// (`usize::MAX`: not yet).
+    pub px4_link: AtomicUsize,
+    pub mocap_link: AtomicUsize,
 }
 
 impl Shared {
-    pub fn new() -> Self {
+    /// The store's stamp gate uses the receive clock of `clock`.
+    pub fn new(clock: Clock) -> Self {
         Self {
-            latest: Mutex::new(Latest::default()),
+            latest: Mutex::new(Latest::new(clock)),
             decode_errors: AtomicU64::new(0),
             last_imu_stamp: AtomicU64::new(u64::MAX),
             link_ticks: AtomicU64::new(0),
@@ -81,6 +93,11 @@ impl Shared {
             rejected_bad_signature: AtomicU64::new(0),
             rejected_replay: AtomicU64::new(0),
             rejected_system: AtomicU64::new(0),
+            rejected_link: AtomicU64::new(0),
+            held: std::array::from_fn(|_| AtomicU64::new(0)),
+            disarms_held: AtomicU64::new(0),
+            px4_link: AtomicUsize::new(usize::MAX),
+            mocap_link: AtomicUsize::new(usize::MAX),
         }
     }
 
@@ -91,6 +108,12 @@ impl Shared {
             bad_signature: n(&self.rejected_bad_signature),
             replay: n(&self.rejected_replay),
             system: n(&self.rejected_system),
+            wrong_link: n(&self.rejected_link),
+            overtaken: n(&self.held[0]),
+            ahead_of_clock: n(&self.held[1]),
+            pose_jumps: n(&self.held[2]),
+            attitude_jumps: n(&self.held[3]),
+            disarms_held: n(&self.disarms_held),
         }
     }
 
@@ -153,6 +176,13 @@ pub(crate) fn peer_rule(me: Endpoint, allowed_systems: &[u8]) -> PeerRule {
     PeerRule::Senders(std::iter::once(px4).chain(gcs).collect())
 }
 
+/// Per-task state of [`Rx::run`] that [`Rx::route`] updates.
+struct Lanes {
+    last_repeat: Option<Instant>,
+    disarm: DisarmConfirm,
+    held_warn: RateLimited,
+}
+
 pub(crate) struct Rx {
     pub index: usize,
     pub link: Arc<Link>,
@@ -174,14 +204,17 @@ enum Refusal {
     BadSignature,
     Replay,
     System,
+    /// PX4's or the mocap bridge's identity on another link than its own.
+    WrongLink,
 }
 
 impl Refusal {
-    const ALL: [Refusal; 4] = [
+    const ALL: [Refusal; 5] = [
         Refusal::Unsigned,
         Refusal::BadSignature,
         Refusal::Replay,
         Refusal::System,
+        Refusal::WrongLink,
     ];
 
     fn index(self) -> usize {
@@ -194,6 +227,7 @@ impl Refusal {
             Refusal::BadSignature => "bad signature",
             Refusal::Replay => "replayed signature timestamp",
             Refusal::System => "system not in --allow-system",
+            Refusal::WrongLink => "PX4's or the mocap bridge's id on another link than its own",
         }
     }
 }
@@ -214,7 +248,11 @@ impl Rx {
         let mut io_warn = RateLimited::new(Duration::from_secs(1));
         let mut peer_warn = RateLimited::new(Duration::from_secs(1));
         let mut auth_warn = Refusal::ALL.map(|_| RateLimited::new(Duration::from_secs(1)));
-        let mut last_repeat: Option<Instant> = None;
+        let mut lanes = Lanes {
+            last_repeat: None,
+            disarm: DisarmConfirm::default(),
+            held_warn: RateLimited::new(Duration::from_secs(1)),
+        };
         let mut peer_moves = self.link.peer_changes();
         loop {
             let (header, msg, signature) = match self.link.recv_frame().await {
@@ -269,8 +307,9 @@ impl Rx {
             }
             match link::decode(&header, &msg) {
                 Ok(inbound) => {
+                    let verified = signature == SignatureStatus::Verified;
                     if !self
-                        .route(&header, inbound, received, &mut last_repeat)
+                        .route(&header, inbound, received, verified, &mut lanes)
                         .await
                     {
                         return;
@@ -322,6 +361,9 @@ impl Rx {
             SignatureStatus::Replayed => return Some(Refusal::Replay),
             SignatureStatus::Unsigned | SignatureStatus::Verified | SignatureStatus::Unchecked => {}
         }
+        if let Some(why) = self.bind(header, msg) {
+            return Some(why);
+        }
         let gated = match msg {
             MavMessage::COMMAND_LONG(d) => {
                 self.addressed_to_me(d.target_system, d.target_component)
@@ -343,6 +385,25 @@ impl Rx {
             return Some(Refusal::Unsigned);
         }
         None
+    }
+
+    /// Each identity on its own link: PX4's frames only on the link PX4 was first heard
+    /// on, the mocap bridge's poses only on the link they first came on (docs/security.md).
+    fn bind(&self, header: &MavHeader, msg: &MavMessage) -> Option<Refusal> {
+        let latch = if inbound::is_px4(header, self.me) {
+            &self.shared.px4_link
+        } else if header.system_id == self.mocap_system
+            && matches!(msg, MavMessage::ODOMETRY(_) | MavMessage::ATT_POS_MOCAP(_))
+        {
+            &self.shared.mocap_link
+        } else {
+            return None;
+        };
+        match latch.compare_exchange(usize::MAX, self.index, Ordering::Relaxed, Ordering::Relaxed) {
+            Ok(_) => None,
+            Err(own) if own == self.index => None,
+            Err(_) => Some(Refusal::WrongLink),
+        }
     }
 
     /// Whether the daemon uses this message from this sender at all (anything else is
@@ -374,6 +435,7 @@ impl Rx {
             Refusal::BadSignature => &self.shared.rejected_bad_signature,
             Refusal::Replay => &self.shared.rejected_replay,
             Refusal::System => &self.shared.rejected_system,
+            Refusal::WrongLink => &self.shared.rejected_link,
         };
         c.fetch_add(1, Ordering::Relaxed);
     }
@@ -384,14 +446,29 @@ impl Rx {
         h: &MavHeader,
         inbound: Inbound,
         received: Instant,
-        last_repeat: &mut Option<Instant>,
+        verified: bool,
+        lanes: &mut Lanes,
     ) -> bool {
         if let Some(sample) = inbound::sensor_sample(h, &inbound, self.me, self.mocap_system) {
-            sample.store(&mut self.shared.latest(), received);
+            let stored = sample.store(&mut self.shared.latest(), received);
+            if let Some(k) = stored.index() {
+                self.shared.held[k].fetch_add(1, Ordering::Relaxed);
+                if stored != Stored::Overtaken {
+                    if let Some(n) = lanes.held_warn.due(received) {
+                        tracing::warn!(
+                            "link {}: held a sample from {}/{}: {} (+{n} suppressed)",
+                            self.index,
+                            h.system_id,
+                            h.component_id,
+                            stored.reason()
+                        );
+                    }
+                }
+            }
             let Sample::Imu(s) = sample else {
                 return true;
             };
-            return match self.link_tick(s.time_us, received, last_repeat) {
+            return match self.link_tick(s.time_us, received, &mut lanes.last_repeat) {
                 Some(ev) => self.events.send(ev).await.is_ok(),
                 None => true,
             };
@@ -400,13 +477,25 @@ impl Rx {
             Inbound::Heartbeat(hb) if hb.mav_type == MAV_TYPE_GCS => {
                 Some(Event::GcsHeartbeat { system: hb.system })
             }
-            Inbound::Heartbeat(hb) => (hb.autopilot == MAV_AUTOPILOT_PX4
-                && hb.component == MAV_COMP_ID_AUTOPILOT1
-                && hb.system == self.me.system)
-                .then_some(Event::Px4Heartbeat {
+            Inbound::Heartbeat(mut hb)
+                if hb.autopilot == MAV_AUTOPILOT_PX4
+                    && hb.component == MAV_COMP_ID_AUTOPILOT1
+                    && hb.system == self.me.system =>
+            {
+                if lanes.disarm.judge(hb.armed, verified, received) == Armed::Held {
+                    self.shared.disarms_held.fetch_add(1, Ordering::Relaxed);
+                    tracing::warn!(
+                        "link {}: PX4 heartbeat says disarmed; not believed before {:?} of it (or a signed one)",
+                        self.index,
+                        inbound::DISARM_CONFIRM
+                    );
+                    hb.armed = true;
+                }
+                Some(Event::Px4Heartbeat {
                     link: self.index,
                     hb,
-                }),
+                })
+            }
             Inbound::Reference(r) if r.is_for(self.me) => Some(Event::Reference(r)),
             Inbound::Command(c) if c.is_for(self.me) => Some(Event::Command {
                 link: self.index,

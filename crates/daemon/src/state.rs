@@ -17,6 +17,37 @@ pub struct Stamped<T> {
     pub received: Instant,
 }
 
+/// What the stamp gate of `inbound` (a sample's stamp may not lead the receive clock)
+/// measures a stamp against.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
+pub enum StampClock {
+    /// The receive instant: per stream, the lead of `stamp - received` over its smallest
+    /// value so far (the sender's clock offset, with the longest delay seen).
+    #[default]
+    Receive,
+    /// PX4's HIGHRES_IMU stamp (lockstep, `Clock::Link`): other samples may not lead the
+    /// newest IMU stamp; the IMU is the clock.
+    Imu,
+}
+
+impl StampClock {
+    pub fn of(clock: Clock) -> Self {
+        match clock {
+            Clock::Monotonic => Self::Receive,
+            Clock::Link => Self::Imu,
+        }
+    }
+}
+
+/// Per-stream state of the stamp gate: the smallest `stamp - received` [us] seen, per
+/// [`Latest`] stream (attitude, local position, IMU, mocap), since `epoch`.
+#[derive(Debug, Clone, Copy, Default)]
+pub struct StampAnchors {
+    pub clock: StampClock,
+    pub epoch: Option<Instant>,
+    pub min_offset_us: [Option<i64>; 4],
+}
+
 /// Latest value of every input, with sender stamps and receive instants.
 #[derive(Debug, Clone, Default)]
 pub struct Latest {
@@ -26,9 +57,22 @@ pub struct Latest {
     pub local: Option<Stamped<PositionSample>>,
     pub attitude: Option<Stamped<AttitudeSample>>,
     pub imu: Option<Stamped<ImuSample>>,
+    /// The stamp gate's state.
+    pub anchors: StampAnchors,
 }
 
 impl Latest {
+    /// An empty store whose stamp gate uses the receive clock of `clock`.
+    pub fn new(clock: Clock) -> Self {
+        Self {
+            anchors: StampAnchors {
+                clock: StampClock::of(clock),
+                ..StampAnchors::default()
+            },
+            ..Self::default()
+        }
+    }
+
     pub fn put_mocap(&mut self, pose: PoseSample, received: Instant) {
         if pose.velocity.is_none() {
             if let Some(prev) = &self.mocap {

@@ -313,10 +313,11 @@ fn seeds() -> Vec<(&'static str, Vec<u8>)> {
         10,
         &imu(t, v(1000.0, -1000.0, 1000.0), v(100.0, -100.0, 100.0)),
     ));
+    // PX4's rates agree with its gyro (the daemon holds an attitude whose rates do not).
     b.extend(frame(
         PX4,
         2,
-        &attitude(t, level(), v(100.0, 100.0, -100.0)),
+        &attitude(t, level(), v(100.0, -100.0, 100.0)),
     ));
     b.extend(frame(
         PX4,
@@ -331,7 +332,7 @@ fn seeds() -> Vec<(&'static str, Vec<u8>)> {
     b.extend(frame(
         PX4,
         2,
-        &attitude(t + 1, level(), v(-100.0, -100.0, 100.0)),
+        &attitude(t + 1, level(), v(-100.0, 100.0, -100.0)),
     ));
     s.push(("stream-limits", b));
     // A reference, then the arm / offboard sequence of a ground station, between samples.

@@ -49,6 +49,16 @@ pub struct Args {
     /// repeatable (default: 255, the ground station).
     #[arg(long = "allow-system", value_name = "N")]
     allow_system: Vec<u8>,
+    /// With --signing-key, accept PX4's / the mocap bridge's frames only signed with the
+    /// key (comma-separated: px4, mocap).
+    #[arg(long, value_delimiter = ',', value_name = "px4,mocap")]
+    require_signed: Vec<SignedSource>,
+}
+
+#[derive(Clone, Copy, PartialEq, clap::ValueEnum)]
+enum SignedSource {
+    Px4,
+    Mocap,
 }
 
 #[derive(Clone, Copy, clap::ValueEnum)]
@@ -78,6 +88,10 @@ pub fn run(args: &Args) -> anyhow::Result<ExitCode> {
     if !args.allow_system.is_empty() {
         opts.allowed_systems = args.allow_system.clone();
     }
+    opts.require_signed = daemon::inbound::RequireSigned {
+        px4: args.require_signed.contains(&SignedSource::Px4),
+        mocap: args.require_signed.contains(&SignedSource::Mocap),
+    };
     let runtime = tokio::runtime::Builder::new_multi_thread()
         .worker_threads(2)
         .thread_name("scratchteam-fly")

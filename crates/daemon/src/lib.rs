@@ -107,6 +107,9 @@ pub async fn fly(
         None => None,
     };
     let signing = signing_config(&opts)?;
+    if signing.is_none() && opts.require_signed.any() {
+        anyhow::bail!("--require-signed needs a --signing-key to check the signatures with");
+    }
     let me = Endpoint::new(opts.system_id, opts.component_id);
     let mut set = LinkSet::new(signing.clone(), tlog.clone());
     let mut links = Vec::with_capacity(opts.mavlink.len());
@@ -115,7 +118,11 @@ pub async fn fly(
             .open(addr, me)
             .await
             .with_context(|| format!("opening --mavlink {addr}"))?
-            .with_peer_rule(rx::peer_rule(me, &opts.allowed_systems));
+            .with_peer_rule(rx::peer_rule(
+                me,
+                &opts.allowed_systems,
+                opts.require_signed.px4,
+            ));
         tracing::info!("link {}: {addr}", links.len());
         links.push(Arc::new(l));
     }
@@ -138,6 +145,7 @@ pub async fn fly(
             clock: opts.clock,
             require_signed: signing.is_some(),
             allowed_systems: opts.allowed_systems.clone(),
+            sources_signed: opts.require_signed,
         };
         rx_tasks.push(tokio::spawn(rx.run()));
     }

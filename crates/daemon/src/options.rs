@@ -86,6 +86,9 @@ pub struct FlyOptions {
     /// without a key); default: the ground station, 255. PX4's ACKs and heartbeats are
     /// not commands: they are accepted from PX4's own id (the daemon's system, component 1).
     pub allowed_systems: Vec<u8>,
+    /// With `signing_key`: which of PX4's and the mocap bridge's frames must be signed
+    /// (docs/security.md); without a key, a start-up error.
+    pub require_signed: crate::inbound::RequireSigned,
     /// Record every MAVLink frame of every link here (`.tlog`, docs/operations.md).
     pub tlog: Option<PathBuf>,
     /// Write the controller's internals per tick here (CSV, docs/operations.md).
@@ -118,6 +121,7 @@ impl FlyOptions {
             stats_interval: Duration::from_secs(10),
             signing_key: None,
             allowed_systems: DEFAULT_ALLOWED_SYSTEMS.to_vec(),
+            require_signed: crate::inbound::RequireSigned::default(),
             tlog: None,
             controller_csv: None,
         }

@@ -67,7 +67,8 @@ pub struct FlightReport {
     /// Commands addressed to this daemon.
     pub commands: u64,
     /// Ground-station messages (COMMAND_LONG, SET_POSITION_TARGET_LOCAL_NED) dropped
-    /// because they were unsigned while a signing key is set.
+    /// because they were unsigned while a signing key is set; with `--require-signed`,
+    /// also PX4's or the mocap bridge's unsigned frames.
     pub rejected_unsigned: u64,
     /// Signed frames (any message) dropped because the signature did not verify.
     pub rejected_bad_signature: u64,

@@ -15,7 +15,7 @@ use link::{
 use tokio::sync::mpsc;
 
 use crate::clock::Tick;
-use crate::inbound::{self, Armed, DisarmConfirm, Sample, Stored};
+use crate::inbound::{self, Armed, DisarmConfirm, RequireSigned, Sample, Stored};
 use crate::options::Clock;
 use crate::report::Rejections;
 use crate::state::Latest;
@@ -160,13 +160,14 @@ impl RateLimited {
 
 /// Which frames may move a daemon link's reply peer: PX4's (our system, component 1;
 /// unsigned allowed, as PX4 does not sign by default, until it has signed once on the
-/// link) and the allowed ground stations' (with a key only verified). The mocap bridge and
+/// link, or ever with `--require-signed px4`) and the allowed ground stations' (with a
+/// key only verified). The mocap bridge and
 /// anyone else never move it (docs/security.md).
-pub(crate) fn peer_rule(me: Endpoint, allowed_systems: &[u8]) -> PeerRule {
+pub(crate) fn peer_rule(me: Endpoint, allowed_systems: &[u8], px4_signs: bool) -> PeerRule {
     let px4 = PeerSender {
         system: me.system,
         component: Some(MAV_COMP_ID_AUTOPILOT1),
-        unsigned: true,
+        unsigned: !px4_signs,
     };
     let gcs = allowed_systems.iter().map(|&system| PeerSender {
         system,
@@ -195,6 +196,8 @@ pub(crate) struct Rx {
     pub require_signed: bool,
     /// Systems whose COMMAND_LONG / SET_POSITION_TARGET_LOCAL_NED are accepted.
     pub allowed_systems: Vec<u8>,
+    /// PX4's / the mocap bridge's frames must be verified (the links have a key).
+    pub sources_signed: RequireSigned,
 }
 
 /// Why a frame was dropped before it reached the snapshot task.
@@ -361,7 +364,7 @@ impl Rx {
             SignatureStatus::Replayed => return Some(Refusal::Replay),
             SignatureStatus::Unsigned | SignatureStatus::Verified | SignatureStatus::Unchecked => {}
         }
-        if let Some(why) = self.bind(header, msg) {
+        if let Some(why) = self.bind(header, msg, signature) {
             return Some(why);
         }
         let gated = match msg {
@@ -389,16 +392,24 @@ impl Rx {
 
     /// Each identity on its own link: PX4's frames only on the link PX4 was first heard
     /// on, the mocap bridge's poses only on the link they first came on (docs/security.md).
-    fn bind(&self, header: &MavHeader, msg: &MavMessage) -> Option<Refusal> {
-        let latch = if inbound::is_px4(header, self.me) {
-            &self.shared.px4_link
+    fn bind(
+        &self,
+        header: &MavHeader,
+        msg: &MavMessage,
+        signature: SignatureStatus,
+    ) -> Option<Refusal> {
+        let (latch, must_sign) = if inbound::is_px4(header, self.me) {
+            (&self.shared.px4_link, self.sources_signed.px4)
         } else if header.system_id == self.mocap_system
             && matches!(msg, MavMessage::ODOMETRY(_) | MavMessage::ATT_POS_MOCAP(_))
         {
-            &self.shared.mocap_link
+            (&self.shared.mocap_link, self.sources_signed.mocap)
         } else {
             return None;
         };
+        if must_sign && signature != SignatureStatus::Verified {
+            return Some(Refusal::Unsigned);
+        }
         match latch.compare_exchange(usize::MAX, self.index, Ordering::Relaxed, Ordering::Relaxed) {
             Ok(_) => None,
             Err(own) if own == self.index => None,

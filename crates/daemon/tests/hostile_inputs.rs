@@ -6,7 +6,6 @@
 
 mod common;
 
-
 use common::*;
 use link::encode::{self, VehicleType};
 use link::mav::MavHeader;

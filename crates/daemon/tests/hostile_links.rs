@@ -171,3 +171,39 @@ async fn an_unsigned_malformed_command_is_refused_before_decoding() {
         .collect();
     assert!(echoed.is_empty(), "{echoed:?}");
 }
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn with_require_signed_an_unsigned_px4_is_not_heard_and_gets_no_motors() {
+    let ports = free_ports();
+    let output = MotorOutput::HilActuatorControls;
+    let mut opts = options(ports, output, None);
+    opts.require_signed = daemon::inbound::RequireSigned {
+        px4: true,
+        mocap: true,
+    };
+    let refused = start(opts.clone()).outcome().await.unwrap_err();
+    assert!(
+        refused
+            .to_string()
+            .contains("--require-signed needs a --signing-key"),
+        "{refused:#}"
+    );
+
+    opts.signing_key = Some(write_key_file("require"));
+    let daemon = start(opts);
+    // The unsigned fake PX4 and mocap (an attacker claiming their ids looks the same).
+    let vehicle = vehicle(ports[0], ports[2], output, 0).await;
+    let mut gcs = Gcs::connect_with(ports[1], 255, Some(SigningConfig::new(test_key(), 1))).await;
+    gcs.wait_daemon().await;
+    tokio::time::sleep(Duration::from_millis(300)).await;
+    assert_ne!(
+        gcs.command(Command::Arm(true), Duration::from_secs(2))
+            .await,
+        Some(CommandResult::Accepted),
+        "no signed PX4 heard: no arming"
+    );
+    assert_eq!(vehicle.seen().motors.len(), 0, "no motor stream to it");
+    let report = daemon.stop().await;
+    assert!(report.rejected_unsigned >= 5, "{report:?}");
+    assert_eq!(report.link_peer_moves, 0);
+}

@@ -254,6 +254,8 @@ pub async fn fly(
                 decode_errors,
                 link_skipped_frames: skipped_frames,
                 link_peer_moves: links.iter().map(|l| l.peer_changes()).sum(),
+                tlog_dropped: tlog.as_ref().map_or(0, |t| t.dropped()),
+                tlog_errors: tlog.as_ref().map_or(0, |t| t.errors()),
                 rejected: shared.rejections(),
                 failsafe_events: core.failsafe_events().to_vec(),
             },

@@ -51,6 +51,10 @@ pub struct FlightReport {
     /// Moves of a link's reply peer to another address (`link::PeerRule`; the first peer
     /// of a link is not a move). Each is announced as a critical STATUSTEXT.
     pub link_peer_moves: u64,
+    /// `--tlog` records dropped because the writer was behind (slow disk, stalled pipe),
+    /// and its write errors.
+    pub tlog_dropped: u64,
+    pub tlog_errors: u64,
     /// Motor messages sent to PX4.
     pub motor_messages: u64,
     /// Motor messages that could not be encoded or sent.
@@ -114,6 +118,8 @@ pub(crate) struct Outside {
     pub decode_errors: u64,
     pub link_skipped_frames: u64,
     pub link_peer_moves: u64,
+    pub tlog_dropped: u64,
+    pub tlog_errors: u64,
     pub rejected: Rejections,
     pub failsafe_events: Vec<FailsafeEvent>,
 }
@@ -187,6 +193,8 @@ impl Metrics {
             decode_errors,
             link_skipped_frames,
             link_peer_moves,
+            tlog_dropped,
+            tlog_errors,
             rejected,
             failsafe_events,
         } = outside;
@@ -211,6 +219,8 @@ impl Metrics {
             decode_errors,
             link_skipped_frames,
             link_peer_moves,
+            tlog_dropped,
+            tlog_errors,
             motor_messages: self.motor_messages,
             motor_send_errors: self.motor_send_errors,
             handshakes_completed: self.handshakes_completed,

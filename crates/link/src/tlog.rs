@@ -4,42 +4,85 @@
 //! header, no direction flag).
 //!
 //! A [`TlogWriter`] is a cheap handle (clone it to let several [`crate::Link`]s of one
-//! process share one file). Frames go into a buffer in memory; a background thread flushes
-//! it every [`FLUSH_INTERVAL`], so a killed process loses at most the frames of the last
-//! flush interval. Dropping the last handle flushes what is left.
+//! process share one file). Recording never blocks a link: a record goes into a bounded
+//! queue ([`QUEUE_RECORDS`]) to a writer thread, and when the queue is full (the disk or
+//! the pipe is slower than the links) the record is dropped and counted
+//! ([`TlogWriter::dropped`]). The thread flushes every [`FLUSH_INTERVAL`], so a killed
+//! process loses at most the frames of the last interval; dropping the last handle
+//! flushes what is left (waiting at most [`CLOSE_TIMEOUT`]). The file is opened by the
+//! thread too, and [`TlogWriter::create`] waits at most [`OPEN_TIMEOUT`] for it: a FIFO
+//! with no reader is an error at start-up, not a silent hang. A write error is an event:
+//! logged (`tracing::error`, the first of each kind) and counted ([`TlogWriter::errors`]).
 
 use std::fs::File;
 use std::io::{self, BufWriter, Write};
 use std::path::{Path, PathBuf};
 use std::sync::atomic::{AtomicU64, Ordering};
-use std::sync::{Arc, Mutex, Weak};
+use std::sync::mpsc::{self, Receiver, RecvTimeoutError, SyncSender, TrySendError};
+use std::sync::{Arc, Mutex};
 use std::time::{Duration, SystemTime, UNIX_EPOCH};
 
-/// How often the background thread flushes the buffer to the file.
+/// How often the writer thread flushes its buffer to the file.
 pub const FLUSH_INTERVAL: Duration = Duration::from_millis(500);
+/// Records the queue to the writer thread holds; more are dropped (and counted).
+pub const QUEUE_RECORDS: usize = 4096;
+/// How long [`TlogWriter::create`] waits for the file to open.
+pub const OPEN_TIMEOUT: Duration = Duration::from_secs(2);
+/// How long a flush (and the close at the last handle's drop) waits for the thread.
+pub const CLOSE_TIMEOUT: Duration = Duration::from_secs(2);
 
-struct Inner {
-    file: Mutex<BufWriter<File>>,
+enum Job {
+    Record(u64, Vec<u8>),
+    Flush(SyncSender<io::Result<()>>),
+}
+
+struct Counters {
     path: PathBuf,
     frames: AtomicU64,
+    dropped: AtomicU64,
     errors: AtomicU64,
 }
 
-impl Inner {
-    fn lock(&self) -> std::sync::MutexGuard<'_, BufWriter<File>> {
-        self.file.lock().unwrap_or_else(|p| p.into_inner())
-    }
-
-    fn flush(&self) -> io::Result<()> {
-        let r = self.lock().flush();
-        if r.is_err() {
-            self.errors.fetch_add(1, Ordering::Relaxed);
+impl Counters {
+    fn error(&self, what: &str, e: &io::Error) {
+        if self.errors.fetch_add(1, Ordering::Relaxed) == 0 {
+            tracing::error!(
+                "tlog {}: {what}: {e} (recording goes on; errors are counted)",
+                self.path.display()
+            );
         }
-        r
     }
 }
 
-/// A shared, buffered `.tlog` file.
+struct Inner {
+    counters: Arc<Counters>,
+    jobs: Mutex<Option<SyncSender<Job>>>,
+    /// Closed by the thread when it has flushed and ended.
+    done: Mutex<Receiver<()>>,
+}
+
+impl Inner {
+    fn jobs(&self) -> Option<SyncSender<Job>> {
+        self.jobs.lock().unwrap_or_else(|p| p.into_inner()).clone()
+    }
+}
+
+impl Drop for Inner {
+    fn drop(&mut self) {
+        self.jobs.lock().unwrap_or_else(|p| p.into_inner()).take();
+        let done = self.done.lock().unwrap_or_else(|p| p.into_inner());
+        // The thread only closes the channel; a timeout means the last writes are stuck
+        // (a stalled pipe): give up on them.
+        if let Err(RecvTimeoutError::Timeout) = done.recv_timeout(CLOSE_TIMEOUT) {
+            tracing::warn!(
+                "tlog {}: the last records were not written within {CLOSE_TIMEOUT:?}",
+                self.counters.path.display()
+            );
+        }
+    }
+}
+
+/// A shared `.tlog` file, written by its own thread.
 #[derive(Clone)]
 pub struct TlogWriter {
     inner: Arc<Inner>,
@@ -48,8 +91,9 @@ pub struct TlogWriter {
 impl std::fmt::Debug for TlogWriter {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
         f.debug_struct("TlogWriter")
-            .field("path", &self.inner.path)
+            .field("path", &self.inner.counters.path)
             .field("frames", &self.frames())
+            .field("dropped", &self.dropped())
             .finish()
     }
 }
@@ -61,40 +105,97 @@ pub fn unix_time_us() -> u64 {
         .map_or(0, |d| d.as_micros() as u64)
 }
 
+/// The writer thread: open, then write records and flush every interval until the last
+/// handle is gone.
+fn run(path: PathBuf, opened: SyncSender<io::Result<()>>, jobs: Receiver<Job>, c: Arc<Counters>) {
+    let file = match File::create(&path) {
+        Ok(f) => f,
+        Err(e) => {
+            let _ = opened.send(Err(e));
+            return;
+        }
+    };
+    if opened.send(Ok(())).is_err() {
+        return; // create gave up waiting
+    }
+    let mut out = BufWriter::with_capacity(64 * 1024, file);
+    loop {
+        match jobs.recv_timeout(FLUSH_INTERVAL) {
+            Ok(Job::Record(us, frame)) => {
+                if let Err(e) = out
+                    .write_all(&us.to_be_bytes())
+                    .and_then(|_| out.write_all(&frame))
+                {
+                    c.error("write", &e);
+                }
+            }
+            Ok(Job::Flush(reply)) => {
+                let r = out.flush();
+                if let Err(e) = &r {
+                    c.error("flush", e);
+                }
+                let _ = reply.send(r);
+            }
+            Err(RecvTimeoutError::Timeout) => {
+                if let Err(e) = out.flush() {
+                    c.error("flush", &e);
+                }
+            }
+            Err(RecvTimeoutError::Disconnected) => {
+                if let Err(e) = out.flush() {
+                    c.error("flush", &e);
+                }
+                return;
+            }
+        }
+    }
+}
+
 impl TlogWriter {
-    /// Create (truncate) `path` and start the flushing thread.
+    /// Create (truncate) `path` and start the writer thread. An error names the file; a
+    /// file that does not open within [`OPEN_TIMEOUT`] (a FIFO nobody reads) is an error.
     pub fn create(path: impl AsRef<Path>) -> io::Result<Self> {
-        let path = path.as_ref();
-        let file = File::create(path)
-            .map_err(|e| io::Error::new(e.kind(), format!("{}: {e}", path.display())))?;
-        let inner = Arc::new(Inner {
-            file: Mutex::new(BufWriter::with_capacity(64 * 1024, file)),
-            path: path.to_path_buf(),
+        let path = path.as_ref().to_path_buf();
+        let named = |e: io::Error| io::Error::new(e.kind(), format!("{}: {e}", path.display()));
+        let counters = Arc::new(Counters {
+            path: path.clone(),
             frames: AtomicU64::new(0),
+            dropped: AtomicU64::new(0),
             errors: AtomicU64::new(0),
         });
-        let weak: Weak<Inner> = Arc::downgrade(&inner);
+        let (jobs_tx, jobs_rx) = mpsc::sync_channel(QUEUE_RECORDS);
+        let (opened_tx, opened_rx) = mpsc::sync_channel(1);
+        let (done_tx, done_rx) = mpsc::channel::<()>();
+        let (p, c) = (path.clone(), counters.clone());
         std::thread::Builder::new()
-            .name("tlog-flush".into())
+            .name("tlog-writer".into())
             .spawn(move || {
-                loop {
-                    std::thread::sleep(FLUSH_INTERVAL);
-                    match weak.upgrade() {
-                        Some(inner) => {
-                            if let Err(e) = inner.flush() {
-                                tracing::warn!("tlog {}: {e}", inner.path.display());
-                            }
-                        }
-                        None => return,
-                    }
-                }
-            })?;
-        Ok(Self { inner })
+                let _done = done_tx;
+                run(p, opened_tx, jobs_rx, c);
+            })
+            .map_err(named)?;
+        match opened_rx.recv_timeout(OPEN_TIMEOUT) {
+            Ok(Ok(())) => {}
+            Ok(Err(e)) => return Err(named(e)),
+            Err(_) => {
+                return Err(named(io::Error::new(
+                    io::ErrorKind::TimedOut,
+                    format!("not open after {OPEN_TIMEOUT:?} (a FIFO with no reader?)"),
+                )));
+            }
+        }
+        Ok(Self {
+            inner: Arc::new(Inner {
+                counters,
+                jobs: Mutex::new(Some(jobs_tx)),
+                done: Mutex::new(done_rx),
+            }),
+        })
     }
 
     /// The file written to.
     pub fn path(&self) -> &Path {
-        &self.inner.path
+        &self.inner.counters.path
     }
 
     /// Record one raw frame, stamped now.
@@ -102,40 +203,65 @@ impl TlogWriter {
         self.record_at(unix_time_us(), frame);
     }
 
-    /// Record one raw frame with the given UNIX time stamp [us]. A write error is counted
-    /// (see [`TlogWriter::errors`]) and logged, never returned: a recorder must not stop
-    /// the link it records.
+    /// Queue one raw frame with the given UNIX time stamp [us] for the writer thread.
+    /// Never blocks: with the queue full the record is dropped and counted
+    /// ([`TlogWriter::dropped`]).
     pub fn record_at(&self, unix_us: u64, frame: &[u8]) {
-        let r = {
-            let mut f = self.inner.lock();
-            f.write_all(&unix_us.to_be_bytes())
-                .and_then(|_| f.write_all(frame))
+        let c = &self.inner.counters;
+        let Some(jobs) = self.inner.jobs() else {
+            return;
         };
-        match r {
+        match jobs.try_send(Job::Record(unix_us, frame.to_vec())) {
             Ok(()) => {
-                self.inner.frames.fetch_add(1, Ordering::Relaxed);
+                c.frames.fetch_add(1, Ordering::Relaxed);
             }
-            Err(e) => {
-                if self.inner.errors.fetch_add(1, Ordering::Relaxed) == 0 {
-                    tracing::warn!("tlog {}: {e}", self.inner.path.display());
+            Err(TrySendError::Full(_)) => {
+                if c.dropped.fetch_add(1, Ordering::Relaxed) == 0 {
+                    tracing::error!(
+                        "tlog {}: the writer is behind, dropping records (counted)",
+                        c.path.display()
+                    );
                 }
+            }
+            Err(TrySendError::Disconnected(_)) => {
+                c.error("record", &io::Error::other("the writer thread ended"));
             }
         }
     }
 
-    /// Write the buffer to the file now.
+    /// Write what is queued and flush it, waiting at most [`CLOSE_TIMEOUT`].
     pub fn flush(&self) -> io::Result<()> {
-        self.inner.flush()
+        let Some(jobs) = self.inner.jobs() else {
+            return Ok(());
+        };
+        let (tx, rx) = mpsc::sync_channel(1);
+        jobs.try_send(Job::Flush(tx)).map_err(|e| match e {
+            TrySendError::Full(_) => {
+                io::Error::new(io::ErrorKind::WouldBlock, "the writer is behind")
+            }
+            TrySendError::Disconnected(_) => io::Error::other("the writer thread ended"),
+        })?;
+        rx.recv_timeout(CLOSE_TIMEOUT).unwrap_or_else(|_| {
+            Err(io::Error::new(
+                io::ErrorKind::TimedOut,
+                format!("not flushed within {CLOSE_TIMEOUT:?}"),
+            ))
+        })
     }
 
-    /// Frames recorded so far.
+    /// Frames queued for writing so far.
     pub fn frames(&self) -> u64 {
-        self.inner.frames.load(Ordering::Relaxed)
+        self.inner.counters.frames.load(Ordering::Relaxed)
+    }
+
+    /// Frames dropped because the writer was behind.
+    pub fn dropped(&self) -> u64 {
+        self.inner.counters.dropped.load(Ordering::Relaxed)
     }
 
     /// Write or flush errors so far.
     pub fn errors(&self) -> u64 {
-        self.inner.errors.load(Ordering::Relaxed)
+        self.inner.counters.errors.load(Ordering::Relaxed)
     }
 }
 
@@ -221,6 +347,69 @@ mod tests {
         std::thread::sleep(FLUSH_INTERVAL * 3);
         assert_eq!(std::fs::metadata(&path).unwrap().len(), 16);
         drop(w);
+        std::fs::remove_dir_all(&dir).ok();
+    }
+
+    /// A FIFO at a fresh path (the `mkfifo` tool of coreutils).
+    #[cfg(unix)]
+    fn fifo(tag: &str) -> (PathBuf, PathBuf) {
+        let dir = std::env::temp_dir().join(format!("tlog-{tag}-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let path = dir.join("t.tlog");
+        let _ = std::fs::remove_file(&path);
+        let ok = std::process::Command::new("mkfifo")
+            .arg(&path)
+            .status()
+            .unwrap()
+            .success();
+        assert!(ok, "mkfifo {}", path.display());
+        (dir, path)
+    }
+
+    #[cfg(unix)]
+    #[test]
+    fn a_stalled_reader_never_blocks_recording_and_drops_are_counted() {
+        let (dir, path) = fifo("stall");
+        // A reader that opens the pipe and then never reads.
+        let reader_path = path.clone();
+        let reader = std::thread::spawn(move || File::open(reader_path).unwrap());
+        let w = TlogWriter::create(&path).unwrap();
+        let _reader = reader.join().unwrap();
+        let frame = [0xFDu8; 280];
+        let t0 = std::time::Instant::now();
+        let n = 4 * QUEUE_RECORDS + 1000;
+        for _ in 0..n {
+            w.record(&frame);
+        }
+        let took = t0.elapsed();
+        assert!(
+            took < Duration::from_millis(500),
+            "recording blocked: {took:?}"
+        );
+        assert!(w.dropped() > 0, "the full queue drops");
+        assert_eq!(
+            w.frames() + w.dropped(),
+            n as u64,
+            "every record accounted for"
+        );
+        let t0 = std::time::Instant::now();
+        assert!(w.flush().is_err(), "a stuck flush is an error");
+        assert!(t0.elapsed() < CLOSE_TIMEOUT + Duration::from_secs(1));
+        drop(w);
+        std::fs::remove_dir_all(&dir).ok();
+    }
+
+    #[cfg(unix)]
+    #[test]
+    fn a_fifo_with_no_reader_is_an_error_at_create() {
+        let (dir, path) = fifo("noreader");
+        let t0 = std::time::Instant::now();
+        let e = TlogWriter::create(&path).unwrap_err();
+        assert_eq!(e.kind(), io::ErrorKind::TimedOut);
+        assert!(e.to_string().contains("t.tlog"), "{e}");
+        assert!(t0.elapsed() < OPEN_TIMEOUT + Duration::from_secs(1));
+        // Let the thread blocked in open go.
+        drop(File::open(&path));
         std::fs::remove_dir_all(&dir).ok();
     }
 }

@@ -10,16 +10,16 @@ use nalgebra::{UnitQuaternion, Vector3};
 
 const WAIT: Duration = Duration::from_secs(5);
 
-fn free_port() -> u16 {
-    let s = std::net::UdpSocket::bind("127.0.0.1:0").unwrap();
-    s.local_addr().unwrap().port()
+/// The port a `udpin:127.0.0.1:0` link was given.
+fn port_of(l: &Link) -> u16 {
+    l.local_addr().expect("a UDP link").port()
 }
 
 async fn pair(sign_a: Option<SigningConfig>, sign_b: Option<SigningConfig>) -> (Link, Link, u16) {
-    let port = free_port();
-    let daemon = Link::connect_with(&format!("udpin:127.0.0.1:{port}"), 1, 191, sign_a)
+    let daemon = Link::connect_with("udpin:127.0.0.1:0", 1, 191, sign_a)
         .await
         .unwrap();
+    let port = port_of(&daemon);
     let bridge = Link::connect_with(&format!("udpout:127.0.0.1:{port}"), 7, 1, sign_b)
         .await
         .unwrap();
@@ -188,15 +188,15 @@ async fn signed_frames_are_verified() {
 async fn wrong_key_and_unsigned_frames_are_dropped() {
     let mut other = key();
     other[0] ^= 1;
-    let port = free_port();
     let daemon = Link::connect_with(
-        &format!("udpin:127.0.0.1:{port}"),
+        "udpin:127.0.0.1:0",
         1,
         191,
         Some(SigningConfig::new(key(), 1)),
     )
     .await
     .unwrap();
+    let port = port_of(&daemon);
     let forger = Link::connect_with(
         &format!("udpout:127.0.0.1:{port}"),
         9,
@@ -238,10 +238,8 @@ async fn wrong_key_and_unsigned_frames_are_dropped() {
     assert_eq!(daemon.skipped(), 2);
 
     // Without a key the receiver still sees that a frame was signed.
-    let port2 = free_port();
-    let open = Link::connect(&format!("udpin:127.0.0.1:{port2}"), 1, 191)
-        .await
-        .unwrap();
+    let open = Link::connect("udpin:127.0.0.1:0", 1, 191).await.unwrap();
+    let port2 = port_of(&open);
     let signer = Link::connect_with(
         &format!("udpout:127.0.0.1:{port2}"),
         7,
@@ -266,23 +264,13 @@ async fn bad_address_is_an_error() {
 #[tokio::test(flavor = "current_thread")]
 async fn replays_are_refused_on_every_link_of_one_key() {
     let cfg = SigningConfig::new(key(), 0);
-    let (p1, p2) = (free_port(), free_port());
-    let a = Link::connect_with(
-        &format!("udpin:127.0.0.1:{p1}"),
-        1,
-        191,
-        Some(cfg.with_link_id(0)),
-    )
-    .await
-    .unwrap();
-    let b = Link::connect_with(
-        &format!("udpin:127.0.0.1:{p2}"),
-        1,
-        191,
-        Some(cfg.with_link_id(1)),
-    )
-    .await
-    .unwrap();
+    let a = Link::connect_with("udpin:127.0.0.1:0", 1, 191, Some(cfg.with_link_id(0)))
+        .await
+        .unwrap();
+    let b = Link::connect_with("udpin:127.0.0.1:0", 1, 191, Some(cfg.with_link_id(1)))
+        .await
+        .unwrap();
+    let (p1, p2) = (port_of(&a), port_of(&b));
 
     // Capture one signed frame's bytes.
     let cap = std::net::UdpSocket::bind("127.0.0.1:0").unwrap();

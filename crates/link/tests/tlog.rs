@@ -11,11 +11,6 @@ use mavlink::{MAVLinkV2MessageRaw, MavHeader, MavlinkVersion, Message};
 const WAIT: Duration = Duration::from_secs(5);
 const KEY: &str = "00112233445566778899aabbccddeeff00112233445566778899aabbccddeeff";
 
-fn free_port() -> u16 {
-    let s = std::net::UdpSocket::bind("127.0.0.1:0").unwrap();
-    s.local_addr().unwrap().port()
-}
-
 fn message_of(frame: &[u8]) -> (MavHeader, MavMessage) {
     let mut bytes = [0u8; mavlink::consts::MAX_FRAME_SIZE];
     bytes[..frame.len()].copy_from_slice(frame);
@@ -36,12 +31,12 @@ async fn two_links_record_every_frame_into_one_tlog() {
     std::fs::create_dir_all(&dir).unwrap();
     let path = dir.join("shared.tlog");
     let tlog = TlogWriter::create(&path).unwrap();
-    let port = free_port();
     let sign = || Some(SigningConfig::from_hex(KEY, 1).unwrap());
-    let a = Link::connect_with(&format!("udpin:127.0.0.1:{port}"), 1, 191, sign())
+    let a = Link::connect_with("udpin:127.0.0.1:0", 1, 191, sign())
         .await
         .unwrap()
         .record_to(tlog.clone());
+    let port = a.local_addr().unwrap().port();
     let b = Link::connect_with(&format!("udpout:127.0.0.1:{port}"), 7, 1, sign())
         .await
         .unwrap()

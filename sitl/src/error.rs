@@ -31,7 +31,7 @@ pub enum Error {
     #[error("--signing-key {}: {error}", path.display())]
     SigningKey {
         path: PathBuf,
-        error: link::LinkError,
+        error: link::KeyError,
     },
     /// A file the shim writes: `what` names it.
     #[error("{what}: {error}")]

@@ -63,7 +63,7 @@ pub(crate) fn state_messages(
         encode::odometry(&PoseSample {
             time_us: t_us,
             position: m.position,
-            velocity: m.velocity,
+            velocity: Some(m.velocity),
             attitude: m.attitude,
             body_rates: Some(m.body_rates),
         })

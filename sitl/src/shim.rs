@@ -110,10 +110,6 @@ pub(crate) async fn run(
         ),
         None => None,
     };
-    let record = |l: Link| match &tlog {
-        Some(t) => l.record_to(t.clone()),
-        None => l,
-    };
     let signing = match &opts.signing_key {
         Some(p) => {
             let c =
@@ -127,29 +123,21 @@ pub(crate) async fn run(
         None => None,
     };
     // One replay state for all the links; a link id per socket (two per address).
-    let sign = |socket: usize| -> Result<Option<link::SigningConfig>, Error> {
-        match &signing {
-            Some(c) => Ok(Some(c.with_link_id(u8::try_from(socket).map_err(
-                |_| Error::Refused("too many --mavlink links to sign".into()),
-            )?))),
-            None => Ok(None),
-        }
-    };
-    let connect = |address: &String, system, component, signing| {
+    let mut links = link::LinkSet::new(signing, tlog);
+    let failed = |address: &String| {
         let address = address.clone();
-        async move {
-            Link::connect_with(&address, system, component, signing)
-                .await
-                .map_err(|error| Error::Link { address, error })
-        }
+        move |error| Error::Link { address, error }
     };
     for (i, address) in opts.mavlink.iter().enumerate() {
-        let px4 = Arc::new(record(
-            connect(address, PX4_SYSTEM, PX4_COMPONENT, sign(2 * i)?).await?,
-        ));
-        let mocap = Arc::new(record(
-            connect(address, MOCAP_SYSTEM, MOCAP_COMPONENT, sign(2 * i + 1)?).await?,
-        ));
+        let px4 = links
+            .open(address, Endpoint::new(PX4_SYSTEM, PX4_COMPONENT))
+            .await
+            .map_err(failed(address))?;
+        let mocap = links
+            .open(address, Endpoint::new(MOCAP_SYSTEM, MOCAP_COMPONENT))
+            .await
+            .map_err(failed(address))?;
+        let (px4, mocap) = (Arc::new(px4), Arc::new(mocap));
         // A udpin peer answers whichever socket sent to it last, so both faces listen.
         for link in [px4.clone(), mocap.clone()] {
             tasks.push(tokio::spawn(receive(i, link, tx.clone())));

@@ -63,6 +63,10 @@ pub struct Args {
     /// The longest a stop signal in flight may fly the descent before the motors are cut [s].
     #[arg(long, value_name = "SECONDS", default_value_t = daemon::DEFAULT_STOP_DESCENT_MAX.as_secs_f64(), value_parser = stop_descent_max)]
     stop_descent_max: f64,
+    /// With --signing-key, accept PX4's / the mocap bridge's frames only signed with the
+    /// key (comma-separated: px4, mocap).
+    #[arg(long, value_delimiter = ',', value_name = "px4,mocap")]
+    require_signed: Vec<SignedSource>,
 }
 
 fn stop_descent_max(s: &str) -> Result<f64, String> {
@@ -72,6 +76,12 @@ fn stop_descent_max(s: &str) -> Result<f64, String> {
     } else {
         Err(format!("{v} is not a time in 0..=600 s"))
     }
+}
+
+#[derive(Clone, Copy, PartialEq, clap::ValueEnum)]
+enum SignedSource {
+    Px4,
+    Mocap,
 }
 
 #[derive(Clone, Copy, clap::ValueEnum)]
@@ -104,6 +114,10 @@ pub fn run(args: &Args) -> anyhow::Result<ExitCode> {
     if !args.allow_system.is_empty() {
         opts.allowed_systems = args.allow_system.clone();
     }
+    opts.require_signed = daemon::inbound::RequireSigned {
+        px4: args.require_signed.contains(&SignedSource::Px4),
+        mocap: args.require_signed.contains(&SignedSource::Mocap),
+    };
     let runtime = tokio::runtime::Builder::new_multi_thread()
         .worker_threads(2)
         .thread_name("scratchteam-fly")

@@ -62,6 +62,13 @@ pub(crate) enum Input<'a> {
     GcsHeartbeat {
         system: u8,
     },
+    /// The reply peer of `link` moved to `to` (`moves` in all since the link opened): where
+    /// the motor stream or the ACKs go changed.
+    PeerMoved {
+        link: usize,
+        to: std::net::SocketAddr,
+        moves: u64,
+    },
     /// A message failed `link::decode` on `link` (`suppressed` more since the last one).
     Malformed {
         link: usize,
@@ -253,6 +260,10 @@ impl Core {
                 Input::Command { link, cmd } => self.on_command(link, cmd, now),
                 Input::Ack(a) => self.on_ack(a, now),
                 Input::GcsHeartbeat { system } => self.on_gcs_heartbeat(system, now),
+                Input::PeerMoved { link, to, moves } => self.alert(
+                    Severity::Critical,
+                    format!("link {link} peer moved to {to} ({moves} moves)"),
+                ),
                 Input::Malformed {
                     link,
                     from,

@@ -34,7 +34,7 @@ pub enum Error {
     #[error("--signing-key {}: {error}", path.display())]
     SigningKey {
         path: PathBuf,
-        error: link::LinkError,
+        error: link::KeyError,
     },
     #[error("writing the summary {}: {error}", path.display())]
     Summary {

@@ -35,7 +35,7 @@ mod writer;
 use std::sync::{Arc, Mutex};
 use std::time::{Duration, Instant};
 
-use link::{Endpoint, Link, SigningConfig};
+use link::{Endpoint, LinkSet, SigningConfig};
 use tokio::sync::{broadcast, mpsc, watch};
 
 pub use clock::Tick;
@@ -120,26 +120,32 @@ pub async fn fly(
         None => None,
     };
     let signing = signing_config(&opts)?;
+    if signing.is_none() && opts.require_signed.any() {
+        return Err(Error::Refused(
+            "--require-signed needs a --signing-key to check the signatures with".into(),
+        ));
+    }
+    let me = Endpoint::new(opts.system_id, opts.component_id);
+    let mut set = LinkSet::new(signing.clone(), tlog.clone());
     let mut links = Vec::with_capacity(opts.mavlink.len());
     for addr in &opts.mavlink {
-        let link_id = u8::try_from(links.len())
-            .map_err(|_| Error::Refused("more than 256 --mavlink links".into()))?;
-        let signing = signing.as_ref().map(|c| c.with_link_id(link_id));
-        let mut l = Link::connect_with(addr, opts.system_id, opts.component_id, signing)
+        let l = set
+            .open(addr, me)
             .await
             .map_err(|error| Error::Link {
                 address: addr.clone(),
                 error,
-            })?;
-        if let Some(t) = &tlog {
-            l = l.record_to(t.clone());
-        }
+            })?
+            .with_peer_rule(rx::peer_rule(
+                me,
+                &opts.allowed_systems,
+                opts.require_signed.px4,
+            ));
         tracing::info!("link {}: {addr}", links.len());
         links.push(Arc::new(l));
     }
-    let me = Endpoint::new(opts.system_id, opts.component_id);
 
-    let shared = Arc::new(Shared::new());
+    let shared = Arc::new(Shared::new(opts.clock));
     let metrics = Arc::new(Mutex::new(Metrics::default()));
     let (events_tx, events_rx) = mpsc::channel(1024);
     let (snap_tx, _) = broadcast::channel(64);
@@ -157,6 +163,7 @@ pub async fn fly(
             clock: opts.clock,
             require_signed: signing.is_some(),
             allowed_systems: opts.allowed_systems.clone(),
+            sources_signed: opts.require_signed,
         };
         rx_tasks.push(tokio::spawn(rx.run()));
     }
@@ -272,6 +279,9 @@ pub async fn fly(
             Outside {
                 decode_errors,
                 link_skipped_frames: skipped_frames,
+                link_peer_moves: links.iter().map(|l| l.peer_changes()).sum(),
+                tlog_dropped: tlog.as_ref().map_or(0, |t| t.dropped()),
+                tlog_errors: tlog.as_ref().map_or(0, |t| t.errors()),
                 rejected: shared.rejections(),
                 failsafe_events: shell.core.failsafe_events().to_vec(),
             },

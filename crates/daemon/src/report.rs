@@ -48,6 +48,13 @@ pub struct FlightReport {
     pub decode_errors: u64,
     /// Frames the links skipped (undecodable payload, signature).
     pub link_skipped_frames: u64,
+    /// Moves of a link's reply peer to another address (`link::PeerRule`; the first peer
+    /// of a link is not a move). Each is announced as a critical STATUSTEXT.
+    pub link_peer_moves: u64,
+    /// `--tlog` records dropped because the writer was behind (slow disk, stalled pipe),
+    /// and its write errors.
+    pub tlog_dropped: u64,
+    pub tlog_errors: u64,
     /// Motor messages sent to PX4.
     pub motor_messages: u64,
     /// Motor messages that could not be encoded or sent.
@@ -64,15 +71,30 @@ pub struct FlightReport {
     /// Commands addressed to this daemon.
     pub commands: u64,
     /// Ground-station messages (COMMAND_LONG, SET_POSITION_TARGET_LOCAL_NED) dropped
-    /// because they were unsigned while a signing key is set.
+    /// because they were unsigned while a signing key is set; with `--require-signed`,
+    /// also PX4's or the mocap bridge's unsigned frames.
     pub rejected_unsigned: u64,
     /// Signed frames (any message) dropped because the signature did not verify.
     pub rejected_bad_signature: u64,
     /// Signed frames (any message) dropped as replays: timestamp not newer than the
-    /// stream's last one, or a new stream more than a minute old.
+    /// stream's last one, or a new stream older than `link::signing::NEW_STREAM_WINDOW`.
     pub rejected_replay: u64,
     /// Ground-station messages dropped because their system is not in `--allow-system`.
     pub rejected_system: u64,
+    /// PX4's or the mocap bridge's frames on another link than the one it was first
+    /// heard on.
+    pub rejected_link: u64,
+    /// Sensor samples not stored because a newer one of their stream was there.
+    pub overtaken_samples: u64,
+    /// Sensor samples stamped more than `daemon::inbound::MAX_STAMP_LEAD_US` ahead of
+    /// the receive clock: refused.
+    pub refused_future_stamps: u64,
+    /// Mocap poses held by the position-jump gate.
+    pub held_pose_jumps: u64,
+    /// Mocap poses or PX4 attitudes held by the attitude gate.
+    pub held_attitude_jumps: u64,
+    /// PX4 "disarmed" heartbeats not believed yet (`daemon::inbound::DISARM_CONFIRM`).
+    pub px4_disarms_held: u64,
 }
 
 /// The authentication counters of [`FlightReport`].
@@ -82,6 +104,12 @@ pub struct Rejections {
     pub bad_signature: u64,
     pub replay: u64,
     pub system: u64,
+    pub wrong_link: u64,
+    pub overtaken: u64,
+    pub ahead_of_clock: u64,
+    pub pose_jumps: u64,
+    pub attitude_jumps: u64,
+    pub disarms_held: u64,
 }
 
 /// What the report takes from outside the metrics: the receive side's counters and the
@@ -89,6 +117,9 @@ pub struct Rejections {
 pub(crate) struct Outside {
     pub decode_errors: u64,
     pub link_skipped_frames: u64,
+    pub link_peer_moves: u64,
+    pub tlog_dropped: u64,
+    pub tlog_errors: u64,
     pub rejected: Rejections,
     pub failsafe_events: Vec<FailsafeEvent>,
 }
@@ -161,6 +192,9 @@ impl Metrics {
         let Outside {
             decode_errors,
             link_skipped_frames,
+            link_peer_moves,
+            tlog_dropped,
+            tlog_errors,
             rejected,
             failsafe_events,
         } = outside;
@@ -184,6 +218,9 @@ impl Metrics {
             fallback_ticks: self.fallback_ticks,
             decode_errors,
             link_skipped_frames,
+            link_peer_moves,
+            tlog_dropped,
+            tlog_errors,
             motor_messages: self.motor_messages,
             motor_send_errors: self.motor_send_errors,
             handshakes_completed: self.handshakes_completed,
@@ -196,6 +233,12 @@ impl Metrics {
             rejected_bad_signature: rejected.bad_signature,
             rejected_replay: rejected.replay,
             rejected_system: rejected.system,
+            rejected_link: rejected.wrong_link,
+            overtaken_samples: rejected.overtaken,
+            refused_future_stamps: rejected.ahead_of_clock,
+            held_pose_jumps: rejected.pose_jumps,
+            held_attitude_jumps: rejected.attitude_jumps,
+            px4_disarms_held: rejected.disarms_held,
         }
     }
 }

@@ -2,19 +2,20 @@
 //! sensor values in the shared store, forward what needs a decision (heartbeats, commands,
 //! references, ACKs, link ticks) to the snapshot task in order.
 
-use std::sync::atomic::{AtomicU64, Ordering};
+use std::sync::atomic::{AtomicU64, AtomicUsize, Ordering};
 use std::sync::{Arc, Mutex};
 use std::time::{Duration, Instant};
 
-use link::mav::MavHeader;
+use link::mav::{MavHeader, MavMessage, MavType};
 use link::{
     Addressed, Command, CommandAck, DecodeError, Endpoint, Heartbeat, Inbound, Link, LinkError,
-    MAV_AUTOPILOT_PX4, MAV_COMP_ID_AUTOPILOT1, MAV_TYPE_GCS, ReferenceCmd, SignatureStatus,
+    MAV_AUTOPILOT_PX4, MAV_COMP_ID_AUTOPILOT1, MAV_TYPE_GCS, PeerChange, PeerRule, PeerSender,
+    ReferenceCmd, SignatureStatus,
 };
 use tokio::sync::mpsc;
 
 use crate::clock::Tick;
-use crate::inbound::{self, Sample};
+use crate::inbound::{self, Armed, DisarmConfirm, RequireSigned, Sample, Stored};
 use crate::options::Clock;
 use crate::report::Rejections;
 use crate::state::Latest;
@@ -36,6 +37,14 @@ pub(crate) enum Event {
     /// A HEARTBEAT of a ground station from an allowed system (signed, with a key).
     GcsHeartbeat {
         system: u8,
+    },
+    /// The link's reply peer moved to another address (`link::PeerRule`): where the
+    /// motor stream (PX4 link) or the ACKs (ground-station link) go changed. Sent at most
+    /// once per second per link; `moves` counts them all.
+    PeerMoved {
+        link: usize,
+        change: PeerChange,
+        moves: u64,
     },
     /// A message failed `link::decode` (non-finite or out-of-range field): dropped. Sent
     /// at most once per second per link, with the count since the last one.
@@ -59,12 +68,24 @@ pub(crate) struct Shared {
     pub rejected_bad_signature: AtomicU64,
     pub rejected_replay: AtomicU64,
     pub rejected_system: AtomicU64,
+    /// PX4's or the mocap bridge's identity on a link other than the one it was first
+    /// heard on.
+    pub rejected_link: AtomicU64,
+    /// Sensor samples a gate of `inbound::Sample::store` held, by `Stored::index`.
+    pub held: [AtomicU64; 4],
+    /// PX4 "disarmed" heartbeats passed on as armed until confirmed.
+    pub disarms_held: AtomicU64,
+    /// The link PX4's identity (resp. the mocap bridge's) was first heard on
+    /// (`usize::MAX`: not yet).
+    pub px4_link: AtomicUsize,
+    pub mocap_link: AtomicUsize,
 }
 
 impl Shared {
-    pub fn new() -> Self {
+    /// The store's stamp gate uses the receive clock of `clock`.
+    pub fn new(clock: Clock) -> Self {
         Self {
-            latest: Mutex::new(Latest::default()),
+            latest: Mutex::new(Latest::new(clock)),
             decode_errors: AtomicU64::new(0),
             last_imu_stamp: AtomicU64::new(u64::MAX),
             link_ticks: AtomicU64::new(0),
@@ -72,6 +93,11 @@ impl Shared {
             rejected_bad_signature: AtomicU64::new(0),
             rejected_replay: AtomicU64::new(0),
             rejected_system: AtomicU64::new(0),
+            rejected_link: AtomicU64::new(0),
+            held: std::array::from_fn(|_| AtomicU64::new(0)),
+            disarms_held: AtomicU64::new(0),
+            px4_link: AtomicUsize::new(usize::MAX),
+            mocap_link: AtomicUsize::new(usize::MAX),
         }
     }
 
@@ -82,6 +108,12 @@ impl Shared {
             bad_signature: n(&self.rejected_bad_signature),
             replay: n(&self.rejected_replay),
             system: n(&self.rejected_system),
+            wrong_link: n(&self.rejected_link),
+            overtaken: n(&self.held[0]),
+            ahead_of_clock: n(&self.held[1]),
+            pose_jumps: n(&self.held[2]),
+            attitude_jumps: n(&self.held[3]),
+            disarms_held: n(&self.disarms_held),
         }
     }
 
@@ -126,6 +158,32 @@ impl RateLimited {
     }
 }
 
+/// Which frames may move a daemon link's reply peer: PX4's (our system, component 1;
+/// unsigned allowed, as PX4 does not sign by default, until it has signed once on the
+/// link, or ever with `--require-signed px4`) and the allowed ground stations' (with a
+/// key only verified). The mocap bridge and
+/// anyone else never move it (docs/security.md).
+pub(crate) fn peer_rule(me: Endpoint, allowed_systems: &[u8], px4_signs: bool) -> PeerRule {
+    let px4 = PeerSender {
+        system: me.system,
+        component: Some(MAV_COMP_ID_AUTOPILOT1),
+        unsigned: !px4_signs,
+    };
+    let gcs = allowed_systems.iter().map(|&system| PeerSender {
+        system,
+        component: None,
+        unsigned: false,
+    });
+    PeerRule::Senders(std::iter::once(px4).chain(gcs).collect())
+}
+
+/// Per-task state of [`Rx::run`] that [`Rx::route`] updates.
+struct Lanes {
+    last_repeat: Option<Instant>,
+    disarm: DisarmConfirm,
+    held_warn: RateLimited,
+}
+
 pub(crate) struct Rx {
     pub index: usize,
     pub link: Arc<Link>,
@@ -138,6 +196,8 @@ pub(crate) struct Rx {
     pub require_signed: bool,
     /// Systems whose COMMAND_LONG / SET_POSITION_TARGET_LOCAL_NED are accepted.
     pub allowed_systems: Vec<u8>,
+    /// PX4's / the mocap bridge's frames must be verified (the links have a key).
+    pub sources_signed: RequireSigned,
 }
 
 /// Why a frame was dropped before it reached the snapshot task.
@@ -147,14 +207,56 @@ enum Refusal {
     BadSignature,
     Replay,
     System,
+    /// PX4's or the mocap bridge's identity on another link than its own.
+    WrongLink,
+}
+
+impl Refusal {
+    const ALL: [Refusal; 5] = [
+        Refusal::Unsigned,
+        Refusal::BadSignature,
+        Refusal::Replay,
+        Refusal::System,
+        Refusal::WrongLink,
+    ];
+
+    fn index(self) -> usize {
+        self as usize
+    }
+
+    fn reason(self) -> &'static str {
+        match self {
+            Refusal::Unsigned => "unsigned, a signing key is set",
+            Refusal::BadSignature => "bad signature",
+            Refusal::Replay => "replayed signature timestamp",
+            Refusal::System => "system not in --allow-system",
+            Refusal::WrongLink => "PX4's or the mocap bridge's id on another link than its own",
+        }
+    }
+}
+
+/// The MAVLink name of a refused frame's message, for the log line.
+fn refused_name(msg: &MavMessage) -> &'static str {
+    match msg {
+        MavMessage::COMMAND_LONG(_) => "a COMMAND_LONG",
+        MavMessage::SET_POSITION_TARGET_LOCAL_NED(_) => "a SET_POSITION_TARGET_LOCAL_NED",
+        MavMessage::HEARTBEAT(_) => "a ground-station HEARTBEAT",
+        _ => "a signed frame",
+    }
 }
 
 impl Rx {
     pub async fn run(self) {
         let mut decode_warn = RateLimited::new(Duration::from_secs(1));
         let mut io_warn = RateLimited::new(Duration::from_secs(1));
-        let mut auth_warn = RateLimited::new(Duration::from_secs(1));
-        let mut last_repeat: Option<Instant> = None;
+        let mut peer_warn = RateLimited::new(Duration::from_secs(1));
+        let mut auth_warn = Refusal::ALL.map(|_| RateLimited::new(Duration::from_secs(1)));
+        let mut lanes = Lanes {
+            last_repeat: None,
+            disarm: DisarmConfirm::default(),
+            held_warn: RateLimited::new(Duration::from_secs(1)),
+        };
+        let mut peer_moves = self.link.peer_changes();
         loop {
             let (header, msg, signature) = match self.link.recv_frame().await {
                 Ok(r) => (r.header, r.message, r.signature),
@@ -171,34 +273,46 @@ impl Rx {
                 }
             };
             let received = Instant::now();
+            let moves = self.link.peer_changes();
+            if moves != peer_moves {
+                peer_moves = moves;
+                if let (Some(change), Some(_)) =
+                    (self.link.last_peer_change(), peer_warn.due(received))
+                {
+                    let ev = Event::PeerMoved {
+                        link: self.index,
+                        change,
+                        moves,
+                    };
+                    if self.events.send(ev).await.is_err() {
+                        return;
+                    }
+                }
+            }
+            // Authentication before decoding: a refused frame is counted as refused, never
+            // as a decode error, and never echoed.
+            if let Some(why) = self.refuse(&header, &msg, signature) {
+                self.count(why);
+                if let Some(n) = auth_warn[why.index()].due(received) {
+                    tracing::warn!(
+                        "link {}: dropped {} from {}/{}: {} (+{n} suppressed)",
+                        self.index,
+                        refused_name(&msg),
+                        header.system_id,
+                        header.component_id,
+                        why.reason()
+                    );
+                }
+                continue;
+            }
+            if !self.uses(&header, &msg) {
+                continue;
+            }
             match link::decode(&header, &msg) {
                 Ok(inbound) => {
-                    if let Some(why) = self.refuse(&inbound, signature) {
-                        self.count(why);
-                        if let Some(n) = auth_warn.due(received) {
-                            tracing::warn!(
-                                "link {}: dropped {} from {}/{}: {} (+{n} suppressed)",
-                                self.index,
-                                match inbound {
-                                    Inbound::Command(_) => "a COMMAND_LONG",
-                                    Inbound::Reference(_) => "a SET_POSITION_TARGET_LOCAL_NED",
-                                    Inbound::Heartbeat(_) => "a ground-station HEARTBEAT",
-                                    _ => "a signed frame",
-                                },
-                                header.system_id,
-                                header.component_id,
-                                match why {
-                                    Refusal::Unsigned => "unsigned, a signing key is set",
-                                    Refusal::BadSignature => "bad signature",
-                                    Refusal::Replay => "replayed signature timestamp",
-                                    Refusal::System => "system not in --allow-system",
-                                }
-                            );
-                        }
-                        continue;
-                    }
+                    let verified = signature == SignatureStatus::Verified;
                     if !self
-                        .route(&header, inbound, received, &mut last_repeat)
+                        .route(&header, inbound, received, verified, &mut lanes)
                         .await
                     {
                         return;
@@ -228,26 +342,46 @@ impl Rx {
         }
     }
 
+    /// Whether the target fields of a message name us (exact id or broadcast 0).
+    fn addressed_to_me(&self, system: u8, component: u8) -> bool {
+        (system == 0 || system == self.me.system)
+            && (component == 0 || component == self.me.component)
+    }
+
     /// Frames with a bad or replayed signature are dropped whatever they carry. Ground
     /// station messages addressed to us (COMMAND_LONG, SET_POSITION_TARGET_LOCAL_NED) and
     /// ground-station heartbeats must come from an allowed system and, with a key, be
-    /// signed with it.
-    fn refuse(&self, inbound: &Inbound, signature: SignatureStatus) -> Option<Refusal> {
+    /// signed with it. Judged on the frame header and the message's addressing alone,
+    /// before any field is decoded.
+    fn refuse(
+        &self,
+        header: &MavHeader,
+        msg: &MavMessage,
+        signature: SignatureStatus,
+    ) -> Option<Refusal> {
         match signature {
             SignatureStatus::Rejected => return Some(Refusal::BadSignature),
             SignatureStatus::Replayed => return Some(Refusal::Replay),
             SignatureStatus::Unsigned | SignatureStatus::Verified | SignatureStatus::Unchecked => {}
         }
-        let from = match inbound {
-            Inbound::Command(c) if c.is_for(self.me) => c.from,
-            Inbound::Reference(r) if r.is_for(self.me) => r.from,
-            // A spoofed ground-station heartbeat would hide a link loss (docs/safety.md).
-            Inbound::Heartbeat(h) if h.mav_type == MAV_TYPE_GCS => {
-                Endpoint::new(h.system, h.component)
+        if let Some(why) = self.bind(header, msg, signature) {
+            return Some(why);
+        }
+        let gated = match msg {
+            MavMessage::COMMAND_LONG(d) => {
+                self.addressed_to_me(d.target_system, d.target_component)
             }
-            _ => return None,
+            MavMessage::SET_POSITION_TARGET_LOCAL_NED(d) => {
+                self.addressed_to_me(d.target_system, d.target_component)
+            }
+            // A spoofed ground-station heartbeat would hide a link loss (docs/safety.md).
+            MavMessage::HEARTBEAT(d) => d.mavtype == MavType::MAV_TYPE_GCS,
+            _ => false,
         };
-        if !self.allowed_systems.contains(&from.system) {
+        if !gated {
+            return None;
+        }
+        if !self.allowed_systems.contains(&header.system_id) {
             return Some(Refusal::System);
         }
         if self.require_signed && signature != SignatureStatus::Verified {
@@ -256,12 +390,63 @@ impl Rx {
         None
     }
 
+    /// Each identity on its own link: PX4's frames only on the link PX4 was first heard
+    /// on, the mocap bridge's poses only on the link they first came on (docs/security.md).
+    fn bind(
+        &self,
+        header: &MavHeader,
+        msg: &MavMessage,
+        signature: SignatureStatus,
+    ) -> Option<Refusal> {
+        let (latch, must_sign) = if inbound::is_px4(header, self.me) {
+            (&self.shared.px4_link, self.sources_signed.px4)
+        } else if header.system_id == self.mocap_system
+            && matches!(msg, MavMessage::ODOMETRY(_) | MavMessage::ATT_POS_MOCAP(_))
+        {
+            (&self.shared.mocap_link, self.sources_signed.mocap)
+        } else {
+            return None;
+        };
+        if must_sign && signature != SignatureStatus::Verified {
+            return Some(Refusal::Unsigned);
+        }
+        match latch.compare_exchange(usize::MAX, self.index, Ordering::Relaxed, Ordering::Relaxed) {
+            Ok(_) => None,
+            Err(own) if own == self.index => None,
+            Err(_) => Some(Refusal::WrongLink),
+        }
+    }
+
+    /// Whether the daemon uses this message from this sender at all (anything else is
+    /// ignored undecoded): PX4's messages, the mocap bridge's poses, what is addressed to
+    /// us (commands, references, ACKs) and ground-station heartbeats (both past
+    /// [`Rx::refuse`]).
+    fn uses(&self, header: &MavHeader, msg: &MavMessage) -> bool {
+        let from = Endpoint::new(header.system_id, header.component_id);
+        match msg {
+            _ if inbound::is_px4(header, self.me) => true,
+            MavMessage::ODOMETRY(_) | MavMessage::ATT_POS_MOCAP(_) => {
+                from.system == self.mocap_system
+            }
+            MavMessage::COMMAND_LONG(d) => {
+                self.addressed_to_me(d.target_system, d.target_component)
+            }
+            MavMessage::SET_POSITION_TARGET_LOCAL_NED(d) => {
+                self.addressed_to_me(d.target_system, d.target_component)
+            }
+            MavMessage::COMMAND_ACK(d) => self.addressed_to_me(d.target_system, d.target_component),
+            MavMessage::HEARTBEAT(d) => d.mavtype == MavType::MAV_TYPE_GCS,
+            _ => false,
+        }
+    }
+
     fn count(&self, why: Refusal) {
         let c = match why {
             Refusal::Unsigned => &self.shared.rejected_unsigned,
             Refusal::BadSignature => &self.shared.rejected_bad_signature,
             Refusal::Replay => &self.shared.rejected_replay,
             Refusal::System => &self.shared.rejected_system,
+            Refusal::WrongLink => &self.shared.rejected_link,
         };
         c.fetch_add(1, Ordering::Relaxed);
     }
@@ -272,14 +457,29 @@ impl Rx {
         h: &MavHeader,
         inbound: Inbound,
         received: Instant,
-        last_repeat: &mut Option<Instant>,
+        verified: bool,
+        lanes: &mut Lanes,
     ) -> bool {
         if let Some(sample) = inbound::sensor_sample(h, &inbound, self.me, self.mocap_system) {
-            sample.store(&mut self.shared.latest(), received);
+            let stored = sample.store(&mut self.shared.latest(), received);
+            if let Some(k) = stored.index() {
+                self.shared.held[k].fetch_add(1, Ordering::Relaxed);
+                if stored != Stored::Overtaken {
+                    if let Some(n) = lanes.held_warn.due(received) {
+                        tracing::warn!(
+                            "link {}: held a sample from {}/{}: {} (+{n} suppressed)",
+                            self.index,
+                            h.system_id,
+                            h.component_id,
+                            stored.reason()
+                        );
+                    }
+                }
+            }
             let Sample::Imu(s) = sample else {
                 return true;
             };
-            return match self.link_tick(s.time_us, received, last_repeat) {
+            return match self.link_tick(s.time_us, received, &mut lanes.last_repeat) {
                 Some(ev) => self.events.send(ev).await.is_ok(),
                 None => true,
             };
@@ -288,13 +488,25 @@ impl Rx {
             Inbound::Heartbeat(hb) if hb.mav_type == MAV_TYPE_GCS => {
                 Some(Event::GcsHeartbeat { system: hb.system })
             }
-            Inbound::Heartbeat(hb) => (hb.autopilot == MAV_AUTOPILOT_PX4
-                && hb.component == MAV_COMP_ID_AUTOPILOT1
-                && hb.system == self.me.system)
-                .then_some(Event::Px4Heartbeat {
+            Inbound::Heartbeat(mut hb)
+                if hb.autopilot == MAV_AUTOPILOT_PX4
+                    && hb.component == MAV_COMP_ID_AUTOPILOT1
+                    && hb.system == self.me.system =>
+            {
+                if lanes.disarm.judge(hb.armed, verified, received) == Armed::Held {
+                    self.shared.disarms_held.fetch_add(1, Ordering::Relaxed);
+                    tracing::warn!(
+                        "link {}: PX4 heartbeat says disarmed; not believed before {:?} of it (or a signed one)",
+                        self.index,
+                        inbound::DISARM_CONFIRM
+                    );
+                    hb.armed = true;
+                }
+                Some(Event::Px4Heartbeat {
                     link: self.index,
                     hb,
-                }),
+                })
+            }
             Inbound::Reference(r) if r.is_for(self.me) => Some(Event::Reference(r)),
             Inbound::Command(c) if c.is_for(self.me) => Some(Event::Command {
                 link: self.index,

@@ -16,6 +16,10 @@ use crate::report::Metrics;
 use crate::robot::{RobotCmd, Snapshot};
 use crate::rx::{Event, Shared};
 
+/// How recently a sender must have passed a link's peer rule to get the alerts: five
+/// ground-station heartbeats.
+const ALERT_PEERS_WITHIN: Duration = Duration::from_secs(5);
+
 /// The housekeeping beat.
 const HOUSEKEEPING: Duration = Duration::from_millis(20);
 
@@ -101,6 +105,15 @@ impl Shell {
             Event::Command { link, cmd } => Input::Command { link, cmd },
             Event::Ack(a) => Input::Ack(a),
             Event::GcsHeartbeat { system } => Input::GcsHeartbeat { system },
+            Event::PeerMoved {
+                link,
+                change,
+                moves,
+            } => Input::PeerMoved {
+                link,
+                to: change.to,
+                moves,
+            },
             Event::BadInput {
                 link,
                 from,
@@ -151,11 +164,8 @@ impl Shell {
                     Ok(m) => self.send(link, &m).await,
                     Err(e) => tracing::warn!("cannot ACK command {command}: {e}"),
                 },
-                // Until the links can name their recently authenticated peers, an alert
-                // goes where every STATUSTEXT goes: each link's current peer.
-                Output::Status { severity, text } | Output::Alert { severity, text } => {
-                    self.status(severity, &text).await;
-                }
+                Output::Status { severity, text } => self.status(severity, &text).await,
+                Output::Alert { severity, text } => self.alert(severity, &text).await,
                 Output::Snapshot(s) => {
                     let last = s.last;
                     if let Some(tx) = &self.snapshots {
@@ -190,6 +200,20 @@ impl Shell {
     async fn send(&self, link: usize, msg: &link::mav::MavMessage) {
         if let Err(e) = self.links[link].send(msg).await {
             tracing::warn!("link {link}: send failed: {e}");
+        }
+    }
+
+    /// STATUSTEXT on every link, to each link's peer and to every sender that passed the
+    /// link's peer rule within [`ALERT_PEERS_WITHIN`]: every authenticated ground station
+    /// heard recently sees "motors off", not only the last one that spoke.
+    async fn alert(&self, sev: Severity, text: &str) {
+        tracing::info!("STATUSTEXT {sev:?} (to every recent peer): {text}");
+        for m in encode::statustext(sev, text) {
+            for (k, link) in self.links.iter().enumerate() {
+                if let Err(e) = link.send_to_recent_peers(&m, ALERT_PEERS_WITHIN).await {
+                    tracing::warn!("link {k}: send failed: {e}");
+                }
+            }
         }
     }
 

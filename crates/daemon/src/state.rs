@@ -4,8 +4,8 @@
 use std::time::{Duration, Instant};
 
 use control::Measurement;
-use link::{AttitudeSample, ImuSample, PositionSample};
-use nalgebra::{UnitQuaternion, Vector3};
+use link::{AttitudeSample, ImuSample, PoseSample, PositionSample};
+use nalgebra::Vector3;
 
 use crate::estimator::{RateDerivative, vertical_acceleration};
 use crate::options::Clock;
@@ -17,29 +17,63 @@ pub struct Stamped<T> {
     pub received: Instant,
 }
 
-/// A mocap pose (ODOMETRY with or without velocity, or ATT_POS_MOCAP).
-#[derive(Debug, Clone, Copy)]
-pub struct Pose {
-    pub time_us: u64,
-    pub position: Vector3<f64>,
-    pub velocity: Option<Vector3<f64>>,
-    pub attitude: UnitQuaternion<f64>,
-    pub body_rates: Option<Vector3<f64>>,
+/// What the stamp gate of `inbound` (a sample's stamp may not lead the receive clock)
+/// measures a stamp against.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
+pub enum StampClock {
+    /// The receive instant: per stream, the lead of `stamp - received` over its smallest
+    /// value so far (the sender's clock offset, with the longest delay seen).
+    #[default]
+    Receive,
+    /// PX4's HIGHRES_IMU stamp (lockstep, `Clock::Link`): other samples may not lead the
+    /// newest IMU stamp; the IMU is the clock.
+    Imu,
+}
+
+impl StampClock {
+    pub fn of(clock: Clock) -> Self {
+        match clock {
+            Clock::Monotonic => Self::Receive,
+            Clock::Link => Self::Imu,
+        }
+    }
+}
+
+/// Per-stream state of the stamp gate: the smallest `stamp - received` [us] seen, per
+/// [`Latest`] stream (attitude, local position, IMU, mocap), since `epoch`.
+#[derive(Debug, Clone, Copy, Default)]
+pub struct StampAnchors {
+    pub clock: StampClock,
+    pub epoch: Option<Instant>,
+    pub min_offset_us: [Option<i64>; 4],
 }
 
 /// Latest value of every input, with sender stamps and receive instants.
 #[derive(Debug, Clone, Default)]
 pub struct Latest {
-    pub mocap: Option<Stamped<Pose>>,
+    pub mocap: Option<Stamped<PoseSample>>,
     /// Finite-difference velocity of the last two mocap poses, for poses without velocity.
     pub mocap_fd_velocity: Option<Vector3<f64>>,
     pub local: Option<Stamped<PositionSample>>,
     pub attitude: Option<Stamped<AttitudeSample>>,
     pub imu: Option<Stamped<ImuSample>>,
+    /// The stamp gate's state.
+    pub anchors: StampAnchors,
 }
 
 impl Latest {
-    pub fn put_mocap(&mut self, pose: Pose, received: Instant) {
+    /// An empty store whose stamp gate uses the receive clock of `clock`.
+    pub fn new(clock: Clock) -> Self {
+        Self {
+            anchors: StampAnchors {
+                clock: StampClock::of(clock),
+                ..StampAnchors::default()
+            },
+            ..Self::default()
+        }
+    }
+
+    pub fn put_mocap(&mut self, pose: PoseSample, received: Instant) {
         if pose.velocity.is_none() {
             if let Some(prev) = &self.mocap {
                 let dt = (pose.time_us as f64 - prev.sample.time_us as f64) * 1e-6;
@@ -218,11 +252,12 @@ impl Estimator {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use nalgebra::UnitQuaternion;
 
     fn hover(now: Instant, t_us: u64) -> Latest {
         let mut l = Latest::default();
         l.put_mocap(
-            Pose {
+            PoseSample {
                 time_us: t_us,
                 position: Vector3::new(0.0, 0.0, 2.0),
                 velocity: Some(Vector3::zeros()),
@@ -300,7 +335,7 @@ mod tests {
     fn finite_difference_velocity_for_poses_without_velocity() {
         let now = Instant::now();
         let mut l = Latest::default();
-        let pose = |t: u64, x: f64| Pose {
+        let pose = |t: u64, x: f64| PoseSample {
             time_us: t,
             position: Vector3::new(x, 0.0, 1.0),
             velocity: None,

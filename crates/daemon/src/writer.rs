@@ -264,9 +264,9 @@ impl Writer {
         let Some((li, target)) = s.px4 else {
             return (0, 0);
         };
-        let commands = encode::thrust_commands(cmds);
+        let commands = link::motor::thrust_commands(cmds);
         let (mut sent, mut errors) = (0, 0);
-        match encode::motor_message(self.output, target, s.flying, &commands, s.tick.time_us) {
+        match link::motor::motor_message(self.output, target, s.flying, &commands, s.tick.time_us) {
             Ok(msgs) => {
                 for m in &msgs {
                     match self.links[li].send(m).await {

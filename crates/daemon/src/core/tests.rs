@@ -2,7 +2,7 @@
 //! test, and the outputs are inspected as values.
 
 use super::*;
-use crate::state::Pose;
+use link::PoseSample;
 use nalgebra::{UnitQuaternion, Vector3};
 use team::FailsafeConfig;
 
@@ -98,7 +98,7 @@ impl Bench {
         let now = self.now();
         let mut latest = Latest::default();
         latest.put_mocap(
-            Pose {
+            PoseSample {
                 time_us: self.now_ms * 1000,
                 position: Vector3::new(0.0, 0.0, self.z),
                 velocity: Some(Vector3::zeros()),

@@ -114,7 +114,7 @@ pub fn run(args: &Args) -> anyhow::Result<ExitCode> {
     if !args.allow_system.is_empty() {
         opts.allowed_systems = args.allow_system.clone();
     }
-    opts.require_signed = daemon::inbound::RequireSigned {
+    opts.require_signed = daemon::RequireSigned {
         px4: args.require_signed.contains(&SignedSource::Px4),
         mocap: args.require_signed.contains(&SignedSource::Mocap),
     };

@@ -18,21 +18,6 @@ use nalgebra::UnitQuaternion;
 
 use crate::state::{Latest, StampClock, Stamped};
 
-/// Which sources must sign their frames when the daemon has a key (`--require-signed`).
-#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
-pub struct RequireSigned {
-    /// PX4's frames (our system, component 1).
-    pub px4: bool,
-    /// The mocap bridge's poses.
-    pub mocap: bool,
-}
-
-impl RequireSigned {
-    pub fn any(self) -> bool {
-        self.px4 || self.mocap
-    }
-}
-
 /// A sensor sample the estimator uses, as it goes into [`Latest`].
 #[derive(Debug, Clone, Copy)]
 pub enum Sample {

@@ -44,7 +44,7 @@ pub use error::Error;
 pub use hist::Stats;
 pub use options::{
     Clock, DEFAULT_ALLOWED_SYSTEMS, DEFAULT_MAVLINK, DEFAULT_STOP_DESCENT_MAX, FlyOptions,
-    HandshakeOptions,
+    HandshakeOptions, RequireSigned,
 };
 pub use report::{FlightReport, Rejections};
 pub use startup::{Setup, prepare};

@@ -88,7 +88,7 @@ pub struct FlyOptions {
     pub allowed_systems: Vec<u8>,
     /// With `signing_key`: which of PX4's and the mocap bridge's frames must be signed
     /// (docs/security.md); without a key, a start-up error.
-    pub require_signed: crate::inbound::RequireSigned,
+    pub require_signed: RequireSigned,
     /// Record every MAVLink frame of every link here (`.tlog`, docs/operations.md).
     pub tlog: Option<PathBuf>,
     /// Write the controller's internals per tick here (CSV, docs/operations.md).
@@ -128,10 +128,25 @@ impl FlyOptions {
             stats_interval: Duration::from_secs(10),
             signing_key: None,
             allowed_systems: DEFAULT_ALLOWED_SYSTEMS.to_vec(),
-            require_signed: crate::inbound::RequireSigned::default(),
+            require_signed: RequireSigned::default(),
             tlog: None,
             controller_csv: None,
             stop_descent_max: DEFAULT_STOP_DESCENT_MAX,
         }
+    }
+}
+
+/// Which sources must sign their frames when the daemon has a key (`--require-signed`).
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
+pub struct RequireSigned {
+    /// PX4's frames (our system, component 1).
+    pub px4: bool,
+    /// The mocap bridge's poses.
+    pub mocap: bool,
+}
+
+impl RequireSigned {
+    pub fn any(self) -> bool {
+        self.px4 || self.mocap
     }
 }

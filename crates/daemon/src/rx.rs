@@ -15,8 +15,9 @@ use link::{
 use tokio::sync::mpsc;
 
 use crate::clock::Tick;
-use crate::inbound::{self, Armed, DisarmConfirm, RequireSigned, Sample, Stored};
+use crate::inbound::{self, Armed, DisarmConfirm, Sample, Stored};
 use crate::options::Clock;
+use crate::options::RequireSigned;
 use crate::report::Rejections;
 use crate::state::Latest;
 

@@ -177,7 +177,7 @@ async fn with_require_signed_an_unsigned_px4_is_not_heard_and_gets_no_motors() {
     let ports = free_ports();
     let output = MotorOutput::HilActuatorControls;
     let mut opts = options(ports, output, None);
-    opts.require_signed = daemon::inbound::RequireSigned {
+    opts.require_signed = daemon::RequireSigned {
         px4: true,
         mocap: true,
     };

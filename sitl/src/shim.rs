@@ -420,10 +420,20 @@ impl Shim<'_> {
     /// received for every robot channel (whether the `motors` faults then pass it, delay
     /// it or drop it), the vehicle stops flying, or the timeout (a missed step). `t_us` is
     /// the newest HIGHRES_IMU stamp sent this step: the step's own without imu faults.
+    ///
+    /// Step 0 carries the frozen t = 0 stamp again, which a daemon that rate-limits its
+    /// answers to repeated stamps may not answer if it came soon after the last frozen
+    /// republication (their gap shrinks when either process runs late): while waiting for
+    /// it, the t = 0 state is republished every [`FROZEN_REPUBLISH`], as in the frozen phase.
     async fn wait_for_step(&mut self, t_us: u64) {
         let deadline = Instant::now() + self.opts.lockstep_timeout;
+        let mut republish = (t_us == 0).then(|| Instant::now() + FROZEN_REPUBLISH);
         self.waiting_for = Some(t_us);
         loop {
+            if let Some(at) = republish.filter(|&at| Instant::now() >= at) {
+                self.publish().await;
+                republish = Some(at + FROZEN_REPUBLISH);
+            }
             if self.heard.complete_since(t_us) {
                 break;
             }

@@ -119,6 +119,8 @@ pub async fn fly(
         ),
         None => None,
     };
+    // The writer owns the record; its counters are read from this handle at the end.
+    let record_file = record.as_ref().map(record::ControllerCsv::file);
     let signing = signing_config(&opts)?;
     if signing.is_none() && opts.require_signed.any() {
         return Err(Error::Refused(
@@ -282,6 +284,8 @@ pub async fn fly(
                 link_peer_moves: links.iter().map(|l| l.peer_changes()).sum(),
                 tlog_dropped: tlog.as_ref().map_or(0, |t| t.dropped()),
                 tlog_errors: tlog.as_ref().map_or(0, |t| t.errors()),
+                controller_csv_dropped: record_file.as_ref().map_or(0, |f| f.dropped()),
+                controller_csv_errors: record_file.as_ref().map_or(0, |f| f.errors()),
                 rejected: shared.rejections(),
                 failsafe_events: shell.core.failsafe_events().to_vec(),
             },

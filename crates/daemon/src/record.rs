@@ -1,7 +1,8 @@
 //! The controller record (`--controller-csv`): one CSV row per flying tick with the
-//! reference, the broadcast error and every hosted robot's internals. Written by the
-//! actuator writer (never by a robot task) through a buffer flushed once a second, so a
-//! killed daemon loses at most the last second.
+//! reference, the broadcast error and every hosted robot's internals. The actuator writer
+//! (never a robot task) formats the row and hands it to a [`link::RecordFile`]: its own
+//! thread writes and flushes it (every 0.5 s, so a killed daemon loses at most that), and a
+//! slow or stalled disk drops rows (counted) instead of stalling the tick.
 //!
 //! Columns (docs/operations.md): `t` (tick time, s), `x_ref y_ref z_ref yaw_ref` (paper
 //! frame, m and rad), the error `e_x e_y e_z e_xdot e_ydot e_zdot e_phi e_theta e_psi
@@ -10,17 +11,14 @@
 //! `eta_<id> phi_<id> k_<id> u_f_<id> u_s_<id> u_<id> failed_<id>` (N for the thrusts,
 //! failed 0/1 as forced at the actuator).
 
-use std::fs::File;
-use std::io::{self, BufWriter, Write};
-use std::path::{Path, PathBuf};
-use std::time::{Duration, Instant};
+use std::fmt::Write as _;
+use std::io;
+use std::path::Path;
 
 use control::RobotStep;
+use link::RecordFile;
 
 use crate::robot::Snapshot;
-
-/// Flush interval of the record.
-pub(crate) const FLUSH_INTERVAL: Duration = Duration::from_secs(1);
 
 /// Error columns, in the order of `xi` then the accelerations.
 pub const ERROR_COLUMNS: [&str; 16] = [
@@ -61,35 +59,26 @@ pub fn header(ids: &[u32]) -> String {
 }
 
 pub(crate) struct ControllerCsv {
-    out: BufWriter<File>,
-    path: PathBuf,
-    last_flush: Instant,
-    rows: u64,
-    failed: bool,
+    file: RecordFile,
+    /// The row being formatted (kept to reuse its capacity).
+    line: String,
 }
 
 impl ControllerCsv {
+    /// Creates the file and writes the header. An error names the file; a FIFO with no
+    /// reader is an error after [`link::record_file::OPEN_TIMEOUT`].
     pub fn create(path: &Path, ids: &[u32]) -> io::Result<Self> {
-        let file = File::create(path)
-            .map_err(|e| io::Error::new(e.kind(), format!("{}: {e}", path.display())))?;
-        let mut out = BufWriter::with_capacity(64 * 1024, file);
-        writeln!(out, "{}", header(ids))?;
-        out.flush()?;
+        let file = RecordFile::create(path, "controller record")?;
+        file.write(format!("{}\n", header(ids)).into_bytes());
         Ok(Self {
-            out,
-            path: path.to_path_buf(),
-            last_flush: Instant::now(),
-            rows: 0,
-            failed: false,
+            file,
+            line: String::with_capacity(1024),
         })
     }
 
     /// One row for a flying tick (`s.error` set); ticks without an error are skipped.
-    /// `steps` are the robots' newest results, in hosted order.
+    /// `steps` are the robots' newest results, in hosted order. Never blocks.
     pub fn row(&mut self, s: &Snapshot, steps: &[Option<RobotStep>]) {
-        if self.failed {
-            return;
-        }
         let Some(e) = s.error.as_ref() else {
             return;
         };
@@ -100,70 +89,51 @@ impl ControllerCsv {
             r.map_or(f64::NAN, |r| r.position.z),
             r.map_or(f64::NAN, |r| r.yaw),
         ];
-        let res = (|| -> io::Result<()> {
-            let o = &mut self.out;
-            write!(o, "{}", s.tick.time_us as f64 * 1e-6)?;
-            for v in r {
-                write!(o, ",{v}")?;
-            }
-            for v in e.xi.iter() {
-                write!(o, ",{v}")?;
-            }
-            write!(
-                o,
-                ",{},{},{},{}",
-                e.zddot_e, e.phiddot_e.x, e.phiddot_e.y, e.phiddot_e.z
-            )?;
-            for (k, st) in steps.iter().enumerate() {
-                let failed = s.failed & (1 << k) != 0 || st.is_some_and(|st| st.failed);
-                match st {
-                    Some(st) => write!(
-                        o,
-                        ",{},{},{},{},{},{}",
-                        st.eta, st.phi, st.k, st.u_f, st.u_s, st.u
-                    )?,
-                    None => write!(o, ",NaN,NaN,NaN,NaN,NaN,NaN")?,
-                }
-                write!(o, ",{}", u8::from(failed))?;
-            }
-            writeln!(o)
-        })();
-        match res {
-            Ok(()) => self.rows += 1,
-            Err(e) => self.fail(e),
+        let o = &mut self.line;
+        o.clear();
+        // Writing into a String cannot fail.
+        let _ = write!(o, "{}", s.tick.time_us as f64 * 1e-6);
+        for v in r.iter().chain(e.xi.iter()) {
+            let _ = write!(o, ",{v}");
         }
-    }
-
-    /// Flush if the last flush is [`FLUSH_INTERVAL`] old (call every tick).
-    pub fn flush_due(&mut self, now: Instant) {
-        if !self.failed && now.duration_since(self.last_flush) >= FLUSH_INTERVAL {
-            self.last_flush = now;
-            if let Err(e) = self.out.flush() {
-                self.fail(e);
-            }
-        }
-    }
-
-    pub fn finish(&mut self) {
-        if self.failed {
-            return;
-        }
-        match self.out.flush() {
-            Ok(()) => tracing::info!(
-                "controller record: {} rows in {}",
-                self.rows,
-                self.path.display()
-            ),
-            Err(e) => self.fail(e),
-        }
-    }
-
-    fn fail(&mut self, e: io::Error) {
-        self.failed = true;
-        tracing::error!(
-            "controller record {}: {e}; no more rows are written",
-            self.path.display()
+        let _ = write!(
+            o,
+            ",{},{},{},{}",
+            e.zddot_e, e.phiddot_e.x, e.phiddot_e.y, e.phiddot_e.z
         );
+        for (k, st) in steps.iter().enumerate() {
+            let failed = s.failed & (1 << k) != 0 || st.is_some_and(|st| st.failed);
+            let _ = match st {
+                Some(st) => write!(
+                    o,
+                    ",{},{},{},{},{},{}",
+                    st.eta, st.phi, st.k, st.u_f, st.u_s, st.u
+                ),
+                None => write!(o, ",NaN,NaN,NaN,NaN,NaN,NaN"),
+            };
+            let _ = write!(o, ",{}", u8::from(failed));
+        }
+        o.push('\n');
+        self.file.write(o.as_bytes().to_vec());
+    }
+
+    /// A handle on the file (its counters: rows, drops, errors).
+    pub fn file(&self) -> RecordFile {
+        self.file.clone()
+    }
+
+    /// Writes what is queued; says how many rows went where.
+    pub fn finish(&mut self) {
+        let path = self.file.path().display();
+        match self.file.flush() {
+            Ok(()) => tracing::info!(
+                "controller record: {} rows in {path} ({} dropped, {} errors)",
+                self.file.records().saturating_sub(1),
+                self.file.dropped(),
+                self.file.errors()
+            ),
+            Err(e) => tracing::error!("controller record {path}: {e}"),
+        }
     }
 }
 

@@ -55,6 +55,9 @@ pub struct FlightReport {
     /// and its write errors.
     pub tlog_dropped: u64,
     pub tlog_errors: u64,
+    /// `--controller-csv` rows dropped because the writer was behind, and its write errors.
+    pub controller_csv_dropped: u64,
+    pub controller_csv_errors: u64,
     /// Motor messages sent to PX4.
     pub motor_messages: u64,
     /// Motor messages that could not be encoded or sent.
@@ -120,6 +123,8 @@ pub(crate) struct Outside {
     pub link_peer_moves: u64,
     pub tlog_dropped: u64,
     pub tlog_errors: u64,
+    pub controller_csv_dropped: u64,
+    pub controller_csv_errors: u64,
     pub rejected: Rejections,
     pub failsafe_events: Vec<FailsafeEvent>,
 }
@@ -195,6 +200,8 @@ impl Metrics {
             link_peer_moves,
             tlog_dropped,
             tlog_errors,
+            controller_csv_dropped,
+            controller_csv_errors,
             rejected,
             failsafe_events,
         } = outside;
@@ -221,6 +228,8 @@ impl Metrics {
             link_peer_moves,
             tlog_dropped,
             tlog_errors,
+            controller_csv_dropped,
+            controller_csv_errors,
             motor_messages: self.motor_messages,
             motor_send_errors: self.motor_send_errors,
             handshakes_completed: self.handshakes_completed,

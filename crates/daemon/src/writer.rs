@@ -212,7 +212,6 @@ impl Writer {
                 if s.flying {
                     r.row(&s, gather.steps());
                 }
-                r.flush_due(done);
             }
             if s.last {
                 break;

@@ -1,6 +1,7 @@
 //! Recording never stops a flight (docs/security.md, docs/operations.md): a `--tlog` on a
 //! FIFO whose reader stalls does not freeze the links (issue item 8), and a FIFO with no
-//! reader is a start-up error naming it rather than a silent hang (item 10).
+//! reader, as `--tlog` or as `--controller-csv`, is a start-up error naming it rather than a
+//! silent hang (item 10).
 
 #![cfg(unix)]
 
@@ -13,9 +14,13 @@ use common::*;
 use link::MotorOutput;
 
 fn fifo(tag: &str) -> PathBuf {
+    fifo_named(tag, "flight.tlog")
+}
+
+fn fifo_named(tag: &str, name: &str) -> PathBuf {
     let dir = std::env::temp_dir().join(format!("daemon-fifo-{tag}-{}", std::process::id()));
     std::fs::create_dir_all(&dir).unwrap();
-    let path = dir.join("flight.tlog");
+    let path = dir.join(name);
     let _ = std::fs::remove_file(&path);
     assert!(
         std::process::Command::new("mkfifo")
@@ -35,6 +40,16 @@ async fn a_tlog_fifo_without_a_reader_is_a_start_up_error() {
     let e = start(opts).outcome().await.unwrap_err();
     assert!(format!("{e:#}").contains("flight.tlog"), "{e:#}");
     // Release the writer thread blocked in open.
+    drop(std::fs::File::open(&path));
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_controller_csv_fifo_without_a_reader_is_a_start_up_error() {
+    let path = fifo_named("csv-noreader", "controller.csv");
+    let mut opts = options(free_ports(), MotorOutput::HilActuatorControls, None);
+    opts.controller_csv = Some(path.clone());
+    let e = start(opts).outcome().await.unwrap_err();
+    assert!(format!("{e:#}").contains("controller.csv"), "{e:#}");
     drop(std::fs::File::open(&path));
 }
 

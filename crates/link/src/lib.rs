@@ -11,6 +11,7 @@
 //! - [`connection`]: the async [`Link`], whose reply peer [`peer`] pins; [`setup`]: the
 //!   links of a process with one key and one recorder ([`LinkSet`]);
 //! - [`error`]: [`LinkError`], [`KeyError`];
+//! - [`record_file`]: a file written by its own thread through a bounded queue;
 //! - [`tlog`]: `.tlog` flight records of every frame a [`Link`] sends and receives.
 //!
 //! Module imports run one way: `connection` -> `udp` -> `peer`, `wire` -> `signing` ->
@@ -25,6 +26,7 @@ pub mod error;
 pub mod motor;
 pub mod ned;
 pub mod peer;
+pub mod record_file;
 pub mod setup;
 pub mod signing;
 pub mod tlog;
@@ -38,6 +40,7 @@ pub use encode::EncodeError;
 pub use error::{KeyError, LinkError};
 pub use motor::{MotorOutput, decode_motor, motor_message};
 pub use peer::{PeerChange, PeerRule, PeerSender};
+pub use record_file::RecordFile;
 pub use setup::LinkSet;
 pub use signing::{SignatureStatus, SigningConfig};
 pub use tlog::TlogWriter;

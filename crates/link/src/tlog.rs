@@ -4,98 +4,22 @@
 //! header, no direction flag).
 //!
 //! A [`TlogWriter`] is a cheap handle (clone it to let several [`crate::Link`]s of one
-//! process share one file). Recording never blocks a link: a record goes into a bounded
-//! queue ([`QUEUE_RECORDS`]) to a writer thread, and when the queue is full (the disk or
-//! the pipe is slower than the links) the record is dropped and counted
-//! ([`TlogWriter::dropped`]). The thread flushes every [`FLUSH_INTERVAL`], so a killed
-//! process loses at most the frames of the last interval; dropping the last handle
-//! flushes what is left (waiting at most [`CLOSE_TIMEOUT`]). The file is opened by the
-//! thread too, and [`TlogWriter::create`] waits at most [`OPEN_TIMEOUT`] for it: a FIFO
-//! with no reader is an error at start-up, not a silent hang. A write error is an event:
-//! logged (`tracing::error`, the first of each kind) and counted ([`TlogWriter::errors`]).
+//! process share one file). Recording never blocks a link: the file is a
+//! [`crate::RecordFile`], written by its own thread through a bounded queue; a record
+//! that does not fit is dropped and counted ([`TlogWriter::dropped`]), a write error is
+//! logged and counted ([`TlogWriter::errors`]), and a FIFO with no reader is an error at
+//! start-up.
 
-use std::fs::File;
-use std::io::{self, BufWriter, Write};
-use std::path::{Path, PathBuf};
-use std::sync::atomic::{AtomicU64, Ordering};
-use std::sync::mpsc::{self, Receiver, RecvTimeoutError, SyncSender, TrySendError};
-use std::sync::{Arc, Mutex};
-use std::time::{Duration, SystemTime, UNIX_EPOCH};
+use std::io;
+use std::path::Path;
+use std::time::{SystemTime, UNIX_EPOCH};
 
-/// How often the writer thread flushes its buffer to the file.
-pub const FLUSH_INTERVAL: Duration = Duration::from_millis(500);
-/// Records the queue to the writer thread holds; more are dropped (and counted).
-pub const QUEUE_RECORDS: usize = 4096;
-/// How long [`TlogWriter::create`] waits for the file to open.
-pub const OPEN_TIMEOUT: Duration = Duration::from_secs(2);
-/// How long a flush (and the close at the last handle's drop) waits for the thread.
-pub const CLOSE_TIMEOUT: Duration = Duration::from_secs(2);
+use crate::record_file::RecordFile;
 
-enum Job {
-    Record(u64, Vec<u8>),
-    Flush(SyncSender<io::Result<()>>),
-}
-
-struct Counters {
-    path: PathBuf,
-    frames: AtomicU64,
-    dropped: AtomicU64,
-    errors: AtomicU64,
-}
-
-impl Counters {
-    fn error(&self, what: &str, e: &io::Error) {
-        if self.errors.fetch_add(1, Ordering::Relaxed) == 0 {
-            tracing::error!(
-                "tlog {}: {what}: {e} (recording goes on; errors are counted)",
-                self.path.display()
-            );
-        }
-    }
-}
-
-struct Inner {
-    counters: Arc<Counters>,
-    jobs: Mutex<Option<SyncSender<Job>>>,
-    /// Closed by the thread when it has flushed and ended.
-    done: Mutex<Receiver<()>>,
-}
-
-impl Inner {
-    fn jobs(&self) -> Option<SyncSender<Job>> {
-        self.jobs.lock().unwrap_or_else(|p| p.into_inner()).clone()
-    }
-}
-
-impl Drop for Inner {
-    fn drop(&mut self) {
-        self.jobs.lock().unwrap_or_else(|p| p.into_inner()).take();
-        let done = self.done.lock().unwrap_or_else(|p| p.into_inner());
-        // The thread only closes the channel; a timeout means the last writes are stuck
-        // (a stalled pipe): give up on them.
-        if let Err(RecvTimeoutError::Timeout) = done.recv_timeout(CLOSE_TIMEOUT) {
-            tracing::warn!(
-                "tlog {}: the last records were not written within {CLOSE_TIMEOUT:?}",
-                self.counters.path.display()
-            );
-        }
-    }
-}
-
-/// A shared `.tlog` file, written by its own thread.
-#[derive(Clone)]
+/// A shared `.tlog` file, written by its own thread ([`RecordFile`]).
+#[derive(Clone, Debug)]
 pub struct TlogWriter {
-    inner: Arc<Inner>,
-}
-
-impl std::fmt::Debug for TlogWriter {
-    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        f.debug_struct("TlogWriter")
-            .field("path", &self.inner.counters.path)
-            .field("frames", &self.frames())
-            .field("dropped", &self.dropped())
-            .finish()
-    }
+    file: RecordFile,
 }
 
 /// Microseconds since the UNIX epoch, now.
@@ -105,97 +29,19 @@ pub fn unix_time_us() -> u64 {
         .map_or(0, |d| d.as_micros() as u64)
 }
 
-/// The writer thread: open, then write records and flush every interval until the last
-/// handle is gone.
-fn run(path: PathBuf, opened: SyncSender<io::Result<()>>, jobs: Receiver<Job>, c: Arc<Counters>) {
-    let file = match File::create(&path) {
-        Ok(f) => f,
-        Err(e) => {
-            let _ = opened.send(Err(e));
-            return;
-        }
-    };
-    if opened.send(Ok(())).is_err() {
-        return; // create gave up waiting
-    }
-    let mut out = BufWriter::with_capacity(64 * 1024, file);
-    loop {
-        match jobs.recv_timeout(FLUSH_INTERVAL) {
-            Ok(Job::Record(us, frame)) => {
-                if let Err(e) = out
-                    .write_all(&us.to_be_bytes())
-                    .and_then(|_| out.write_all(&frame))
-                {
-                    c.error("write", &e);
-                }
-            }
-            Ok(Job::Flush(reply)) => {
-                let r = out.flush();
-                if let Err(e) = &r {
-                    c.error("flush", e);
-                }
-                let _ = reply.send(r);
-            }
-            Err(RecvTimeoutError::Timeout) => {
-                if let Err(e) = out.flush() {
-                    c.error("flush", &e);
-                }
-            }
-            Err(RecvTimeoutError::Disconnected) => {
-                if let Err(e) = out.flush() {
-                    c.error("flush", &e);
-                }
-                return;
-            }
-        }
-    }
-}
-
 impl TlogWriter {
     /// Create (truncate) `path` and start the writer thread. An error names the file; a
-    /// file that does not open within [`OPEN_TIMEOUT`] (a FIFO nobody reads) is an error.
+    /// file that does not open within [`crate::record_file::OPEN_TIMEOUT`] (a FIFO nobody
+    /// reads) is an error.
     pub fn create(path: impl AsRef<Path>) -> io::Result<Self> {
-        let path = path.as_ref().to_path_buf();
-        let named = |e: io::Error| io::Error::new(e.kind(), format!("{}: {e}", path.display()));
-        let counters = Arc::new(Counters {
-            path: path.clone(),
-            frames: AtomicU64::new(0),
-            dropped: AtomicU64::new(0),
-            errors: AtomicU64::new(0),
-        });
-        let (jobs_tx, jobs_rx) = mpsc::sync_channel(QUEUE_RECORDS);
-        let (opened_tx, opened_rx) = mpsc::sync_channel(1);
-        let (done_tx, done_rx) = mpsc::channel::<()>();
-        let (p, c) = (path.clone(), counters.clone());
-        std::thread::Builder::new()
-            .name("tlog-writer".into())
-            .spawn(move || {
-                let _done = done_tx;
-                run(p, opened_tx, jobs_rx, c);
-            })
-            .map_err(named)?;
-        match opened_rx.recv_timeout(OPEN_TIMEOUT) {
-            Ok(Ok(())) => {}
-            Ok(Err(e)) => return Err(named(e)),
-            Err(_) => {
-                return Err(named(io::Error::new(
-                    io::ErrorKind::TimedOut,
-                    format!("not open after {OPEN_TIMEOUT:?} (a FIFO with no reader?)"),
-                )));
-            }
-        }
         Ok(Self {
-            inner: Arc::new(Inner {
-                counters,
-                jobs: Mutex::new(Some(jobs_tx)),
-                done: Mutex::new(done_rx),
-            }),
+            file: RecordFile::create(path, "tlog")?,
         })
     }
 
     /// The file written to.
     pub fn path(&self) -> &Path {
-        &self.inner.counters.path
+        self.file.path()
     }
 
     /// Record one raw frame, stamped now.
@@ -207,61 +53,31 @@ impl TlogWriter {
     /// Never blocks: with the queue full the record is dropped and counted
     /// ([`TlogWriter::dropped`]).
     pub fn record_at(&self, unix_us: u64, frame: &[u8]) {
-        let c = &self.inner.counters;
-        let Some(jobs) = self.inner.jobs() else {
-            return;
-        };
-        match jobs.try_send(Job::Record(unix_us, frame.to_vec())) {
-            Ok(()) => {
-                c.frames.fetch_add(1, Ordering::Relaxed);
-            }
-            Err(TrySendError::Full(_)) => {
-                if c.dropped.fetch_add(1, Ordering::Relaxed) == 0 {
-                    tracing::error!(
-                        "tlog {}: the writer is behind, dropping records (counted)",
-                        c.path.display()
-                    );
-                }
-            }
-            Err(TrySendError::Disconnected(_)) => {
-                c.error("record", &io::Error::other("the writer thread ended"));
-            }
-        }
+        let mut record = Vec::with_capacity(8 + frame.len());
+        record.extend_from_slice(&unix_us.to_be_bytes());
+        record.extend_from_slice(frame);
+        self.file.write(record);
     }
 
-    /// Write what is queued and flush it, waiting at most [`CLOSE_TIMEOUT`].
+    /// Write what is queued and flush it, waiting at most
+    /// [`crate::record_file::CLOSE_TIMEOUT`].
     pub fn flush(&self) -> io::Result<()> {
-        let Some(jobs) = self.inner.jobs() else {
-            return Ok(());
-        };
-        let (tx, rx) = mpsc::sync_channel(1);
-        jobs.try_send(Job::Flush(tx)).map_err(|e| match e {
-            TrySendError::Full(_) => {
-                io::Error::new(io::ErrorKind::WouldBlock, "the writer is behind")
-            }
-            TrySendError::Disconnected(_) => io::Error::other("the writer thread ended"),
-        })?;
-        rx.recv_timeout(CLOSE_TIMEOUT).unwrap_or_else(|_| {
-            Err(io::Error::new(
-                io::ErrorKind::TimedOut,
-                format!("not flushed within {CLOSE_TIMEOUT:?}"),
-            ))
-        })
+        self.file.flush()
     }
 
     /// Frames queued for writing so far.
     pub fn frames(&self) -> u64 {
-        self.inner.counters.frames.load(Ordering::Relaxed)
+        self.file.records()
     }
 
     /// Frames dropped because the writer was behind.
     pub fn dropped(&self) -> u64 {
-        self.inner.counters.dropped.load(Ordering::Relaxed)
+        self.file.dropped()
     }
 
     /// Write or flush errors so far.
     pub fn errors(&self) -> u64 {
-        self.inner.counters.errors.load(Ordering::Relaxed)
+        self.file.errors()
     }
 }
 
@@ -310,6 +126,10 @@ pub fn parse(bytes: &[u8]) -> Vec<TlogRecord> {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::record_file::{CLOSE_TIMEOUT, FLUSH_INTERVAL, OPEN_TIMEOUT, QUEUE_RECORDS};
+    use std::fs::File;
+    use std::path::PathBuf;
+    use std::time::Duration;
 
     #[test]
     fn records_are_stamped_frames_and_shared_handles_share_a_file() {

@@ -1,0 +1,254 @@
+//! A file written by its own thread: recording never blocks the caller. A record (a byte
+//! string) goes into a bounded queue ([`QUEUE_RECORDS`]) to the writer thread, and when the
+//! queue is full (the disk or the pipe is slower than the caller) it is dropped and counted
+//! ([`RecordFile::dropped`]). The thread flushes every [`FLUSH_INTERVAL`], so a killed
+//! process loses at most the records of the last interval; dropping the last handle
+//! flushes what is left (waiting at most [`CLOSE_TIMEOUT`]). The file is opened by the
+//! thread too, and [`RecordFile::create`] waits at most [`OPEN_TIMEOUT`] for it: a FIFO
+//! with no reader is an error at start-up, not a silent hang. A write error is an event:
+//! logged (`tracing::error`, the first one) and counted ([`RecordFile::errors`]).
+//!
+//! The `.tlog` ([`crate::TlogWriter`]) and the daemon's controller record are such files.
+
+use std::fs::File;
+use std::io::{self, BufWriter, Write};
+use std::path::{Path, PathBuf};
+use std::sync::atomic::{AtomicU64, Ordering};
+use std::sync::mpsc::{self, Receiver, RecvTimeoutError, SyncSender, TrySendError};
+use std::sync::{Arc, Mutex};
+use std::time::Duration;
+
+/// How often the writer thread flushes its buffer to the file.
+pub const FLUSH_INTERVAL: Duration = Duration::from_millis(500);
+/// Records the queue to the writer thread holds; more are dropped (and counted).
+pub const QUEUE_RECORDS: usize = 4096;
+/// How long [`RecordFile::create`] waits for the file to open.
+pub const OPEN_TIMEOUT: Duration = Duration::from_secs(2);
+/// How long a flush (and the close at the last handle's drop) waits for the thread.
+pub const CLOSE_TIMEOUT: Duration = Duration::from_secs(2);
+
+enum Job {
+    Record(Vec<u8>),
+    Flush(SyncSender<io::Result<()>>),
+}
+
+struct Counters {
+    /// What the file is, for the log lines ("tlog", "controller record").
+    what: &'static str,
+    path: PathBuf,
+    records: AtomicU64,
+    dropped: AtomicU64,
+    errors: AtomicU64,
+}
+
+impl Counters {
+    fn error(&self, op: &str, e: &io::Error) {
+        if self.errors.fetch_add(1, Ordering::Relaxed) == 0 {
+            tracing::error!(
+                "{} {}: {op}: {e} (recording goes on; errors are counted)",
+                self.what,
+                self.path.display()
+            );
+        }
+    }
+}
+
+struct Inner {
+    counters: Arc<Counters>,
+    jobs: Mutex<Option<SyncSender<Job>>>,
+    /// Closed by the thread when it has flushed and ended.
+    done: Mutex<Receiver<()>>,
+}
+
+impl Inner {
+    fn jobs(&self) -> Option<SyncSender<Job>> {
+        self.jobs.lock().unwrap_or_else(|p| p.into_inner()).clone()
+    }
+}
+
+impl Drop for Inner {
+    fn drop(&mut self) {
+        self.jobs.lock().unwrap_or_else(|p| p.into_inner()).take();
+        let done = self.done.lock().unwrap_or_else(|p| p.into_inner());
+        // The thread only closes the channel; a timeout means the last writes are stuck
+        // (a stalled pipe): give up on them.
+        if let Err(RecvTimeoutError::Timeout) = done.recv_timeout(CLOSE_TIMEOUT) {
+            tracing::warn!(
+                "{} {}: the last records were not written within {CLOSE_TIMEOUT:?}",
+                self.counters.what,
+                self.counters.path.display()
+            );
+        }
+    }
+}
+
+/// A file written by its own thread; a cheap handle (clones share the file).
+#[derive(Clone)]
+pub struct RecordFile {
+    inner: Arc<Inner>,
+}
+
+impl std::fmt::Debug for RecordFile {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("RecordFile")
+            .field("what", &self.inner.counters.what)
+            .field("path", &self.inner.counters.path)
+            .field("records", &self.records())
+            .field("dropped", &self.dropped())
+            .finish()
+    }
+}
+
+/// The writer thread: open, then write records and flush every interval until the last
+/// handle is gone.
+fn run(path: PathBuf, opened: SyncSender<io::Result<()>>, jobs: Receiver<Job>, c: Arc<Counters>) {
+    let file = match File::create(&path) {
+        Ok(f) => f,
+        Err(e) => {
+            let _ = opened.send(Err(e));
+            return;
+        }
+    };
+    if opened.send(Ok(())).is_err() {
+        return; // create gave up waiting
+    }
+    let mut out = BufWriter::with_capacity(64 * 1024, file);
+    loop {
+        match jobs.recv_timeout(FLUSH_INTERVAL) {
+            Ok(Job::Record(bytes)) => {
+                if let Err(e) = out.write_all(&bytes) {
+                    c.error("write", &e);
+                }
+            }
+            Ok(Job::Flush(reply)) => {
+                let r = out.flush();
+                if let Err(e) = &r {
+                    c.error("flush", e);
+                }
+                let _ = reply.send(r);
+            }
+            Err(RecvTimeoutError::Timeout) => {
+                if let Err(e) = out.flush() {
+                    c.error("flush", &e);
+                }
+            }
+            Err(RecvTimeoutError::Disconnected) => {
+                if let Err(e) = out.flush() {
+                    c.error("flush", &e);
+                }
+                return;
+            }
+        }
+    }
+}
+
+impl RecordFile {
+    /// Create (truncate) `path` and start the writer thread; `what` names the file in log
+    /// lines. An error names the file; a file that does not open within [`OPEN_TIMEOUT`]
+    /// (a FIFO nobody reads) is an error.
+    pub fn create(path: impl AsRef<Path>, what: &'static str) -> io::Result<Self> {
+        let path = path.as_ref().to_path_buf();
+        let named = |e: io::Error| io::Error::new(e.kind(), format!("{}: {e}", path.display()));
+        let counters = Arc::new(Counters {
+            what,
+            path: path.clone(),
+            records: AtomicU64::new(0),
+            dropped: AtomicU64::new(0),
+            errors: AtomicU64::new(0),
+        });
+        let (jobs_tx, jobs_rx) = mpsc::sync_channel(QUEUE_RECORDS);
+        let (opened_tx, opened_rx) = mpsc::sync_channel(1);
+        let (done_tx, done_rx) = mpsc::channel::<()>();
+        let (p, c) = (path.clone(), counters.clone());
+        std::thread::Builder::new()
+            .name(format!("{what} writer"))
+            .spawn(move || {
+                let _done = done_tx;
+                run(p, opened_tx, jobs_rx, c);
+            })
+            .map_err(named)?;
+        match opened_rx.recv_timeout(OPEN_TIMEOUT) {
+            Ok(Ok(())) => {}
+            Ok(Err(e)) => return Err(named(e)),
+            Err(_) => {
+                return Err(named(io::Error::new(
+                    io::ErrorKind::TimedOut,
+                    format!("not open after {OPEN_TIMEOUT:?} (a FIFO with no reader?)"),
+                )));
+            }
+        }
+        Ok(Self {
+            inner: Arc::new(Inner {
+                counters,
+                jobs: Mutex::new(Some(jobs_tx)),
+                done: Mutex::new(done_rx),
+            }),
+        })
+    }
+
+    /// The file written to.
+    pub fn path(&self) -> &Path {
+        &self.inner.counters.path
+    }
+
+    /// Queue one record for the writer thread. Never blocks: with the queue full the
+    /// record is dropped and counted ([`RecordFile::dropped`]).
+    pub fn write(&self, record: Vec<u8>) {
+        let c = &self.inner.counters;
+        let Some(jobs) = self.inner.jobs() else {
+            return;
+        };
+        match jobs.try_send(Job::Record(record)) {
+            Ok(()) => {
+                c.records.fetch_add(1, Ordering::Relaxed);
+            }
+            Err(TrySendError::Full(_)) => {
+                if c.dropped.fetch_add(1, Ordering::Relaxed) == 0 {
+                    tracing::error!(
+                        "{} {}: the writer is behind, dropping records (counted)",
+                        c.what,
+                        c.path.display()
+                    );
+                }
+            }
+            Err(TrySendError::Disconnected(_)) => {
+                c.error("record", &io::Error::other("the writer thread ended"));
+            }
+        }
+    }
+
+    /// Write what is queued and flush it, waiting at most [`CLOSE_TIMEOUT`].
+    pub fn flush(&self) -> io::Result<()> {
+        let Some(jobs) = self.inner.jobs() else {
+            return Ok(());
+        };
+        let (tx, rx) = mpsc::sync_channel(1);
+        jobs.try_send(Job::Flush(tx)).map_err(|e| match e {
+            TrySendError::Full(_) => {
+                io::Error::new(io::ErrorKind::WouldBlock, "the writer is behind")
+            }
+            TrySendError::Disconnected(_) => io::Error::other("the writer thread ended"),
+        })?;
+        rx.recv_timeout(CLOSE_TIMEOUT).unwrap_or_else(|_| {
+            Err(io::Error::new(
+                io::ErrorKind::TimedOut,
+                format!("not flushed within {CLOSE_TIMEOUT:?}"),
+            ))
+        })
+    }
+
+    /// Records queued for writing so far.
+    pub fn records(&self) -> u64 {
+        self.inner.counters.records.load(Ordering::Relaxed)
+    }
+
+    /// Records dropped because the writer was behind.
+    pub fn dropped(&self) -> u64 {
+        self.inner.counters.dropped.load(Ordering::Relaxed)
+    }
+
+    /// Write or flush errors so far.
+    pub fn errors(&self) -> u64 {
+        self.inner.counters.errors.load(Ordering::Relaxed)
+    }
+}

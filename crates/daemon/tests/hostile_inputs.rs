@@ -15,6 +15,9 @@ use tokio::net::UdpSocket;
 
 /// Robot 3 is on channel 2 in config/l_shape.toml.
 const CHANNEL: usize = 2;
+/// How far ahead of the last step the forged poses are stamped [us]: 10 steps, within the
+/// daemon's 0.1 s bound on stamps ahead of PX4's newest IMU.
+const LEAD_US: u64 = 50_000;
 
 fn header(system_id: u8, component_id: u8) -> MavHeader {
     MavHeader {
@@ -58,14 +61,16 @@ async fn forged_disarm_and_implausible_poses_do_not_bring_the_team_down() {
     .unwrap();
 
     // Poses claiming the mocap bridge, on the link the real poses come on (lockstep: the
-    // PX4 port), stamped like the real ones: 65 deg of roll, 1.5 m off, 0.95 s ahead.
+    // PX4 port), stamped a few steps ahead of the real ones (inside the 0.1 s bound, so
+    // that the real pose of the next step cannot overtake them however fast the shim
+    // steps): 65 deg of roll, 1.5 m off, then 0.95 s ahead.
     for k in 0..3u64 {
-        let t = vehicle.last_motor(0).unwrap().time_us + 5_000;
+        let t = vehicle.last_motor(0).unwrap().time_us + LEAD_US;
         let level = Vector3::new(0.0, 0.0, 2.0);
         let frames = [
             pose(t, level, 65.0),
             pose(t, Vector3::new(1.5, 0.0, 2.0), 0.0),
-            pose(t + 950_000, level, 0.0),
+            pose(t + 950_000 - LEAD_US, level, 0.0),
         ];
         s.send_to(&frames[k as usize], ("127.0.0.1", ports[0]))
             .await

@@ -174,21 +174,24 @@ impl Sample {
 
     /// The stamp gate; records the stream's offset when the sample passes.
     fn within_lead(&self, latest: &mut Latest, received: Instant, restarted: bool) -> bool {
-        let stamp = self.time_us() as i64;
+        // i128: stamps are any u64 a sender claims; their differences must not overflow.
+        let stamp = i128::from(self.time_us());
         let a = &mut latest.anchors;
         match a.clock {
             StampClock::Imu => match (self, latest.imu) {
                 (Sample::Imu(_), _) | (_, None) => true,
-                (_, Some(imu)) => stamp - imu.sample.time_us as i64 <= MAX_STAMP_LEAD_US,
+                (_, Some(imu)) => {
+                    stamp - i128::from(imu.sample.time_us) <= i128::from(MAX_STAMP_LEAD_US)
+                }
             },
             StampClock::Receive => {
                 let epoch = *a.epoch.get_or_insert(received);
-                let rx_us = received.saturating_duration_since(epoch).as_micros() as i64;
+                let rx_us = received.saturating_duration_since(epoch).as_micros() as i128;
                 let offset = stamp - rx_us;
                 let slot = &mut a.min_offset_us[self.stream()];
                 match *slot {
                     Some(min) if !restarted => {
-                        if offset - min > MAX_STAMP_LEAD_US {
+                        if offset - min > i128::from(MAX_STAMP_LEAD_US) {
                             return false;
                         }
                         *slot = Some(min.min(offset));
@@ -397,6 +400,37 @@ mod tests {
         // Far older: the sender restarted its clock.
         assert_eq!(imu(10).store(&mut l, later(3_000_000)), Stored::Yes);
         assert_eq!(l.imu.unwrap().sample.time_us, 10);
+    }
+
+    #[test]
+    fn stamps_at_the_ends_of_u64_do_not_overflow_the_stamp_gate() {
+        // The fuzz target's finding: stamps near u64::MAX and near 0 on one stream.
+        let now = Instant::now();
+        for clock in [Clock::Monotonic, Clock::Link] {
+            let mut l = Latest::new(clock);
+            for t in [u64::MAX, 0, u64::MAX - 1, 1, u64::MAX / 2 + 1, u64::MAX] {
+                let _ = pose(t, 0.0, 0.0).store(&mut l, now);
+                let _ = Sample::Imu(ImuSample {
+                    time_us: t,
+                    specific_force_body: Vector3::new(0.0, 0.0, 9.81),
+                    gyro_body: Vector3::zeros(),
+                })
+                .store(&mut l, now);
+            }
+        }
+        // A stamp at the top of u64 is far ahead of PX4's newest IMU, not behind it (as a
+        // cast to i64 would have it: -1).
+        let mut l = Latest::new(Clock::Link);
+        let imu = Sample::Imu(ImuSample {
+            time_us: 1_000,
+            specific_force_body: Vector3::new(0.0, 0.0, 9.81),
+            gyro_body: Vector3::zeros(),
+        });
+        assert_eq!(imu.store(&mut l, now), Stored::Yes);
+        assert_eq!(
+            pose(u64::MAX, 0.0, 0.0).store(&mut l, now),
+            Stored::AheadOfClock
+        );
     }
 
     fn pose(t_us: u64, x: f64, roll: f64) -> Sample {

@@ -45,7 +45,7 @@ impl StampClock {
 pub struct StampAnchors {
     pub clock: StampClock,
     pub epoch: Option<Instant>,
-    pub min_offset_us: [Option<i64>; 4],
+    pub min_offset_us: [Option<i128>; 4],
 }
 
 /// Latest value of every input, with sender stamps and receive instants.

@@ -265,3 +265,23 @@ fn dev_zero_as_the_faults_file_is_refused_at_the_cap() {
         "{stderr}"
     );
 }
+
+#[test]
+fn dev_zero_as_the_scenario_or_the_gain_file_is_refused_at_the_cap() {
+    let cap = "it is longer than 1048576 bytes, the cap for a config file";
+    let stderr = refused(scratchteam().args(["sim", "/dev/zero"]));
+    assert!(
+        stderr.contains("/dev/zero") && stderr.contains(cap),
+        "{stderr}"
+    );
+    let stderr = refused(
+        scratchteam()
+            .arg("verify")
+            .arg(root().join("config/l_shape.toml"))
+            .arg("/dev/zero"),
+    );
+    assert!(
+        stderr.contains("/dev/zero") && stderr.contains(cap),
+        "{stderr}"
+    );
+}

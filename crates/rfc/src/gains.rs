@@ -269,13 +269,17 @@ impl GainFile {
         })
     }
 
-    /// Read and check a gain file.
+    /// Read and check a gain file (at most [`team::limits::MAX_FILE_BYTES`], like every
+    /// config file: `/dev/zero` is refused, not read until memory runs out).
     pub fn load(path: impl AsRef<Path>) -> Result<Self, GainFileError> {
         let path = path.as_ref();
-        let text = std::fs::read_to_string(path).map_err(|e| GainFileError::Read {
-            path: path.to_path_buf(),
-            source: e,
-        })?;
+        let text =
+            team::diagnostics::read_capped(path, team::limits::MAX_FILE_BYTES).map_err(|e| {
+                GainFileError::Read {
+                    path: path.to_path_buf(),
+                    source: e,
+                }
+            })?;
         Self::from_toml_str(&text, path)
     }
 

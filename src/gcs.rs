@@ -161,7 +161,8 @@ pub async fn fly(file: &ScenarioFile, shim: Link, daemons: Vec<Link>) -> anyhow:
     // descent (docs/safety.md), which is not what the scenario flies.
     let result = match result {
         Ok(log) => {
-            until_end(&mut sim, duration).await;
+            // An error here is the shim's stream ending or stopping: the flight is over.
+            let _ = wait_until(&mut sim, duration).await;
             Ok(log)
         }
         Err(e) => Err(e),
@@ -174,18 +175,6 @@ pub async fn fly(file: &ScenarioFile, shim: Link, daemons: Vec<Link>) -> anyhow:
 
 /// How often the ground station reports the flight time on stderr.
 const PROGRESS_EVERY: Duration = Duration::from_secs(5);
-
-/// Waits until the shim's clock reaches `end` or its stream ends (the shim stops at the
-/// scenario's duration, or at a crash).
-async fn until_end(sim: &mut tokio::sync::watch::Receiver<f64>, end: f64) {
-    while *sim.borrow_and_update() < end {
-        match tokio::time::timeout(Duration::from_secs(10), sim.changed()).await {
-            Ok(Ok(())) => {}
-            // The shim stopped sending: the flight is over.
-            Ok(Err(_)) | Err(_) => return,
-        }
-    }
-}
 
 async fn script(
     file: &ScenarioFile,

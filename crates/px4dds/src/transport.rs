@@ -77,9 +77,20 @@ impl<'de> Decode<'de, Payload> for RawDecoder {
     }
 }
 
+/// Which side of PX4's topics a participant is on.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Role {
+    /// The companion computer (the daemon): writes `/fmu/in`, reads `/fmu/out`.
+    Companion,
+    /// A stand-in for PX4 and its agent (the SITL shim): writes `/fmu/out` with PX4's
+    /// writer QoS (BEST_EFFORT, TRANSIENT_LOCAL), reads `/fmu/in`.
+    Px4,
+}
+
 /// Where and how to join the DDS domain.
 #[derive(Debug, Clone, PartialEq)]
 pub struct DdsConfig {
+    pub role: Role,
     /// DDS domain id (ROS_DOMAIN_ID; the agent's default is 0).
     pub domain: u16,
     /// PX4's UXRCE_DDS_NS namespace, if any.
@@ -87,7 +98,7 @@ pub struct DdsConfig {
     pub release: Release,
     /// Interfaces to use for discovery and multicast (e.g. 127.0.0.1 only); all when empty.
     pub only_networks: Vec<IpAddr>,
-    /// `/fmu/out` topics to read.
+    /// Topics to read (`/fmu/out` for the companion, `/fmu/in` for PX4's side).
     pub read: Vec<Px4Topic>,
 }
 
@@ -97,6 +108,7 @@ impl DdsConfig {
     /// message_format_response.
     pub fn gate(domain: u16, namespace: Option<String>, release: Release) -> Self {
         Self {
+            role: Role::Companion,
             domain,
             namespace,
             release,
@@ -106,6 +118,23 @@ impl DdsConfig {
                 Px4Topic::VehicleControlMode,
                 Px4Topic::VehicleCommandAck,
                 Px4Topic::MessageFormatResponse,
+            ],
+        }
+    }
+
+    /// PX4's side of the gate: it writes vehicle_status, vehicle_control_mode,
+    /// vehicle_command_ack and reads the daemon's four `/fmu/in` topics.
+    pub fn px4_side(domain: u16, namespace: Option<String>, release: Release) -> Self {
+        Self {
+            role: Role::Px4,
+            domain,
+            namespace,
+            release,
+            only_networks: Vec::new(),
+            read: vec![
+                Px4Topic::ActuatorMotors,
+                Px4Topic::OffboardControlMode,
+                Px4Topic::VehicleCommand,
             ],
         }
     }
@@ -119,7 +148,7 @@ pub enum TransportError {
     Write { topic: String, detail: String },
     #[error("DDS: reading {topic}: {detail}")]
     Read { topic: String, detail: String },
-    #[error("{0} is an /fmu/out topic; the daemon does not write it")]
+    #[error("{0} is not written by this participant (the other side writes it)")]
     NotWritable(Px4Topic),
     #[error("{0} is not read by this participant (add it to DdsConfig::read)")]
     NotRead(Px4Topic),
@@ -132,12 +161,21 @@ pub enum TransportError {
 pub const READER_DEPTH: i32 = 16;
 
 /// PX4's reader QoS (BEST_EFFORT, VOLATILE, KEEP_LAST `depth`), which every endpoint
-/// here uses (see the module doc).
+/// of the companion uses (see the module doc).
 pub fn px4_qos(depth: i32) -> QosPolicies {
     QosPolicyBuilder::new()
         .reliability(Reliability::BestEffort)
         .durability(Durability::Volatile)
         .history(History::KeepLast { depth })
+        .build()
+}
+
+/// PX4's writer QoS (BEST_EFFORT, TRANSIENT_LOCAL, KEEP_LAST 1), for [`Role::Px4`].
+pub fn px4_writer_qos() -> QosPolicies {
+    QosPolicyBuilder::new()
+        .reliability(Reliability::BestEffort)
+        .durability(Durability::TransientLocal)
+        .history(History::KeepLast { depth: 1 })
         .build()
 }
 
@@ -169,6 +207,10 @@ impl Px4Dds {
         let participant = builder.build().map_err(create("participant"))?;
         let qos = px4_qos(1);
         let reader_qos = px4_qos(READER_DEPTH);
+        let (writes, writer_qos) = match config.role {
+            Role::Companion => (Direction::In, None),
+            Role::Px4 => (Direction::Out, Some(px4_writer_qos())),
+        };
         let publisher = participant
             .create_publisher(&qos)
             .map_err(create("publisher"))?;
@@ -186,19 +228,19 @@ impl Px4Dds {
         let mut writers = HashMap::new();
         for t in Px4Topic::ALL
             .into_iter()
-            .filter(|t| t.direction() == Direction::In)
+            .filter(|t| t.direction() == writes)
         {
             let w = publisher
-                .create_datawriter_no_key::<Payload, RawCdr>(&topic(t)?, None)
+                .create_datawriter_no_key::<Payload, RawCdr>(&topic(t)?, writer_qos.clone())
                 .map_err(create(&format!("writer {t}")))?;
             writers.insert(t, w);
         }
         let mut readers = Vec::new();
         for &t in &config.read {
-            if t.direction() == Direction::In {
+            if t.direction() == writes {
                 return Err(TransportError::Create {
                     what: format!("reader {t}"),
-                    detail: "an /fmu/in topic".into(),
+                    detail: "a topic this side writes".into(),
                 });
             }
             let r = subscriber
@@ -225,8 +267,8 @@ impl Px4Dds {
         topic.topic_name(self.release, self.namespace.as_deref())
     }
 
-    /// Publishes one sample (header + CDR, as [`crate::wire`] makes them) on an
-    /// `/fmu/in` topic.
+    /// Publishes one sample (header + CDR, as [`crate::wire`] makes them) on a topic
+    /// this side writes.
     pub fn publish(&self, topic: Px4Topic, sample: &[u8]) -> Result<(), TransportError> {
         let writer = self
             .writers
@@ -322,8 +364,8 @@ impl Px4Dds {
     /// decode is an error naming the message: a layout mismatch must not pass silently.
     pub fn poll(&mut self) -> Result<Vec<Input<'static>>, TransportError> {
         let mut inputs = Vec::new();
-        let heartbeat = &self.writers[&Px4Topic::OffboardControlMode];
-        while let Some(status) = heartbeat.try_recv_status() {
+        let heartbeat = self.writers.get(&Px4Topic::OffboardControlMode);
+        while let Some(status) = heartbeat.and_then(|h| h.try_recv_status()) {
             if let DataWriterStatus::PublicationMatched { current, .. } = status {
                 let was = self.heartbeat_readers > 0;
                 self.heartbeat_readers = current.count();

@@ -142,7 +142,37 @@ fn decode_payload<T: DeserializeOwned>(
 /// ActuatorMotors: `control[i]` drives PX4's output function `Motor i+1`, in [-1, 1]
 /// (0 = minimum, NaN = stopped). Same layout in every supported release.
 pub fn actuator_motors(release: Release, control: &[f32; 12]) -> Vec<u8> {
-    with_release!(release, m => encode(&m::ActuatorMotors { control: *control, ..Default::default() }))
+    actuator_motors_sampled(release, control, 0)
+}
+
+/// ActuatorMotors with `timestamp_sample`: the time [µs] of the sensor sample the
+/// controls answer (PX4 reads it for its control latency; the SITL shim's lockstep
+/// matches it to the step it published).
+pub fn actuator_motors_sampled(
+    release: Release,
+    control: &[f32; 12],
+    timestamp_sample: u64,
+) -> Vec<u8> {
+    with_release!(release, m => encode(&m::ActuatorMotors { control: *control, timestamp_sample, ..Default::default() }))
+}
+
+/// ActuatorMotors decoded: `(timestamp_sample, control)`.
+pub fn decode_actuator_motors(
+    release: Release,
+    sample: &[u8],
+) -> Result<(u64, [f32; 12]), WireError> {
+    with_release!(release, m => {
+        let s: m::ActuatorMotors = decode(release, "ActuatorMotors", sample)?;
+        Ok((s.timestamp_sample, s.control))
+    })
+}
+
+/// OffboardControlMode decoded: whether `direct_actuator` is set.
+pub fn decode_offboard_direct_actuator(release: Release, sample: &[u8]) -> Result<bool, WireError> {
+    with_release!(release, m => {
+        let s: m::OffboardControlMode = decode(release, "OffboardControlMode", sample)?;
+        Ok(s.direct_actuator)
+    })
 }
 
 /// OffboardControlMode with only `direct_actuator` set: the offboard heartbeat.
@@ -294,4 +324,128 @@ pub fn decode_message_format_response(
             message_hash: s.message_hash,
         })
     })
+}
+
+// ---- PX4's side: what a stand-in for PX4 (the SITL shim's DDS face) writes and reads ----
+
+/// VehicleCommand decoded (the fields a stand-in for PX4 acts on).
+pub fn decode_vehicle_command(release: Release, sample: &[u8]) -> Result<Command, WireError> {
+    with_release!(release, m => {
+        let s: m::VehicleCommand = decode(release, "VehicleCommand", sample)?;
+        Ok(Command {
+            command: s.command,
+            param1: s.param1,
+            param2: s.param2,
+            target_system: s.target_system,
+            target_component: s.target_component,
+            source_system: s.source_system,
+            source_component: s.source_component,
+            from_external: s.from_external,
+        })
+    })
+}
+
+/// vehicle_status with these values, every other field 0.
+pub fn vehicle_status(release: Release, s: &Status) -> Vec<u8> {
+    with_release!(release, m => encode(&m::VehicleStatus {
+        timestamp: s.timestamp_us,
+        nav_state: s.nav_state,
+        arming_state: s.arming_state,
+        failsafe: s.failsafe,
+        ..Default::default()
+    }))
+}
+
+/// vehicle_control_mode with these values, every other flag false.
+pub fn vehicle_control_mode(release: Release, c: &ControlMode) -> Vec<u8> {
+    with_release!(release, m => encode(&m::VehicleControlMode {
+        timestamp: c.timestamp_us,
+        flag_armed: c.armed,
+        flag_control_offboard_enabled: c.offboard_enabled,
+        flag_control_allocation_enabled: c.allocation_enabled,
+        ..Default::default()
+    }))
+}
+
+/// vehicle_command_ack with these values (`from_external` false: PX4's own answer).
+pub fn vehicle_command_ack(release: Release, a: &Ack) -> Vec<u8> {
+    with_release!(release, m => encode(&m::VehicleCommandAck {
+        timestamp: a.timestamp_us,
+        command: a.command,
+        result: a.result,
+        target_system: a.target_system,
+        target_component: a.target_component,
+        ..Default::default()
+    }))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn px4_side_round_trips_in_every_release() {
+        for r in Release::ALL {
+            let st = Status {
+                timestamp_us: 7,
+                nav_state: NAV_STATE_OFFBOARD,
+                arming_state: ARMING_STATE_ARMED,
+                failsafe: true,
+            };
+            assert_eq!(
+                decode_vehicle_status(r, &vehicle_status(r, &st)),
+                Ok(st),
+                "{r}"
+            );
+            let cm = ControlMode {
+                timestamp_us: 8,
+                armed: true,
+                offboard_enabled: true,
+                allocation_enabled: false,
+            };
+            assert_eq!(
+                decode_vehicle_control_mode(r, &vehicle_control_mode(r, &cm)),
+                Ok(cm),
+                "{r}"
+            );
+            let ack = Ack {
+                timestamp_us: 9,
+                command: 400,
+                result: 2,
+                target_system: 1,
+                target_component: 191,
+            };
+            assert_eq!(
+                decode_vehicle_command_ack(r, &vehicle_command_ack(r, &ack)),
+                Ok(ack),
+                "{r}"
+            );
+            let c = Command {
+                command: 176,
+                param1: 1.0,
+                param2: 6.0,
+                target_system: 1,
+                target_component: 1,
+                source_system: 1,
+                source_component: 191,
+                from_external: true,
+            };
+            assert_eq!(
+                decode_vehicle_command(r, &vehicle_command(r, &c)),
+                Ok(c),
+                "{r}"
+            );
+            let mut control = [f32::NAN; 12];
+            control[2] = 0.25;
+            let (t, back) =
+                decode_actuator_motors(r, &actuator_motors_sampled(r, &control, 5_000)).unwrap();
+            assert_eq!(t, 5_000);
+            assert_eq!(back[2], 0.25);
+            assert!(back[0].is_nan());
+            assert_eq!(
+                decode_offboard_direct_actuator(r, &offboard_direct_actuator(r)),
+                Ok(true)
+            );
+        }
+    }
 }

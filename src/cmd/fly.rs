@@ -67,6 +67,8 @@ pub struct Args {
     /// key (comma-separated: px4, mocap).
     #[arg(long, value_delimiter = ',', value_name = "px4,mocap")]
     require_signed: Vec<SignedSource>,
+    #[command(flatten)]
+    px4: crate::cmd::px4_args::Px4Args,
 }
 
 fn stop_descent_max(s: &str) -> Result<f64, String> {
@@ -102,6 +104,7 @@ pub fn run(args: &Args) -> anyhow::Result<ExitCode> {
         ClockArg::Link => daemon::Clock::Link,
     };
     opts.output = args.output.into();
+    opts.px4 = args.px4.backend();
     opts.system_id = args.system_id;
     opts.mocap_system = args.mocap_system;
     opts.summary = args.summary.clone();

@@ -7,6 +7,7 @@ pub mod fly;
 pub mod inject;
 pub mod output;
 pub mod plot;
+pub mod px4_args;
 pub mod sim;
 pub mod sitl;
 pub mod status;

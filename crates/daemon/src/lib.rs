@@ -16,6 +16,7 @@
 
 pub mod clock;
 mod core;
+mod dds;
 mod error;
 pub mod estimator;
 pub mod failsafe;
@@ -40,11 +41,12 @@ use tokio::sync::{broadcast, mpsc, watch};
 
 pub use clock::Tick;
 pub use core::StopRequest;
+pub use dds::DdsOptions;
 pub use error::Error;
 pub use hist::Stats;
 pub use options::{
     Clock, DEFAULT_ALLOWED_SYSTEMS, DEFAULT_MAVLINK, DEFAULT_STOP_DESCENT_MAX, FlyOptions,
-    HandshakeOptions, RequireSigned,
+    HandshakeOptions, Px4Backend, RequireSigned,
 };
 pub use report::{FlightReport, Rejections};
 pub use startup::{Setup, prepare};
@@ -147,6 +149,10 @@ pub async fn fly(
         links.push(Arc::new(l));
     }
 
+    let dds = match &opts.px4 {
+        Px4Backend::Mavlink => None,
+        Px4Backend::Dds(o) => Some(dds::Px4DdsSide::new(o)?),
+    };
     let shared = Arc::new(Shared::new(opts.clock));
     let metrics = Arc::new(Mutex::new(Metrics::default()));
     let (events_tx, events_rx) = mpsc::channel(1024);
@@ -166,8 +172,19 @@ pub async fn fly(
             require_signed: signing.is_some(),
             allowed_systems: opts.allowed_systems.clone(),
             sources_signed: opts.require_signed,
+            px4_events: dds.is_none(),
         };
         rx_tasks.push(tokio::spawn(rx.run()));
+    }
+    if let Some(side) = &dds {
+        // PX4 as on the first link: stream requests go there, sensors stay on MAVLink.
+        let px4 = Endpoint::new(opts.system_id, link::MAV_COMP_ID_AUTOPILOT1);
+        rx_tasks.push(tokio::spawn(side.clone().receive(
+            events_tx.clone(),
+            px4,
+            me,
+            0,
+        )));
     }
     drop(events_tx);
 
@@ -199,6 +216,13 @@ pub async fn fly(
         result_wait: result_wait(opts.clock, period),
         metrics: metrics.clone(),
         record,
+        dds: match &dds {
+            Some(side) => Some(dds::DdsWriter {
+                side: side.clone(),
+                stream: dds::MotorStream::new(startup::dds_motor_map(&setup.hosted)?),
+            }),
+            None => None,
+        },
     };
     let writer_task = tokio::spawn(writer.run(snap_tx.subscribe(), results_rx));
 
@@ -233,6 +257,8 @@ pub async fn fly(
         metrics: metrics.clone(),
         robot_cmds,
         snapshots: Some(snap_tx),
+        dds,
+        me,
     };
 
     let (tick_thread, tick_rx) = match opts.clock {

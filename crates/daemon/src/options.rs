@@ -48,6 +48,18 @@ impl Default for HandshakeOptions {
     }
 }
 
+/// Which way the daemon talks to PX4's flight side (docs/px4.md).
+#[derive(Debug, Clone, PartialEq)]
+pub enum Px4Backend {
+    /// MAVLink on the first `--mavlink` link: heartbeats, COMMAND_LONG/ACK, `output`.
+    Mavlink,
+    /// PX4 v1.15+ over uXRCE-DDS: vehicle_status / vehicle_control_mode /
+    /// vehicle_command_ack in, VehicleCommand, OffboardControlMode and ActuatorMotors
+    /// out (robot channel c drives `Motor c+1`). The sensor streams and the mocap bridge
+    /// stay on MAVLink.
+    Dds(crate::dds::DdsOptions),
+}
+
 /// Options of [`crate::fly`].
 #[derive(Debug, Clone)]
 pub struct FlyOptions {
@@ -62,6 +74,8 @@ pub struct FlyOptions {
     pub clock: Clock,
     /// The motor-output message (docs/px4.md).
     pub output: MotorOutput,
+    /// MAVLink (default) or DDS to PX4.
+    pub px4: Px4Backend,
     /// The daemon's MAVLink system id (the vehicle's, shared with PX4).
     pub system_id: u8,
     /// The daemon's MAVLink component id (191 = onboard computer).
@@ -118,6 +132,7 @@ impl FlyOptions {
             robots: None,
             clock: Clock::Monotonic,
             output: MotorOutput::ActuatorControlTarget { group: 0 },
+            px4: Px4Backend::Mavlink,
             system_id: 1,
             component_id: link::MAV_COMP_ID_ONBOARD_COMPUTER,
             mocap_system: 200,

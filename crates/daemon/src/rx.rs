@@ -199,6 +199,9 @@ pub(crate) struct Rx {
     pub allowed_systems: Vec<u8>,
     /// PX4's / the mocap bridge's frames must be verified (the links have a key).
     pub sources_signed: RequireSigned,
+    /// PX4's HEARTBEAT and COMMAND_ACK are the core's inputs (MAVLink backend); with the
+    /// DDS backend they come from DDS, and PX4's MAVLink ones are not forwarded.
+    pub px4_events: bool,
 }
 
 /// Why a frame was dropped before it reached the snapshot task.
@@ -490,7 +493,8 @@ impl Rx {
                 Some(Event::GcsHeartbeat { system: hb.system })
             }
             Inbound::Heartbeat(mut hb)
-                if hb.autopilot == MAV_AUTOPILOT_PX4
+                if self.px4_events
+                    && hb.autopilot == MAV_AUTOPILOT_PX4
                     && hb.component == MAV_COMP_ID_AUTOPILOT1
                     && hb.system == self.me.system =>
             {
@@ -513,7 +517,7 @@ impl Rx {
                 link: self.index,
                 cmd: c,
             }),
-            Inbound::CommandAck(a) if a.is_for(self.me) => Some(Event::Ack(a)),
+            Inbound::CommandAck(a) if self.px4_events && a.is_for(self.me) => Some(Event::Ack(a)),
             _ => None,
         };
         match event {

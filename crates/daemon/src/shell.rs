@@ -6,11 +6,12 @@
 use std::sync::{Arc, Mutex};
 use std::time::{Duration, Instant};
 
-use link::{Link, Severity, encode};
+use link::{Endpoint, Link, Severity, encode};
 use tokio::sync::{broadcast, mpsc, watch};
 
 use crate::clock::Tick;
 use crate::core::{Core, Input, Level, Output, StopRequest};
+use crate::dds::Px4DdsSide;
 use crate::options::Clock;
 use crate::report::Metrics;
 use crate::robot::{RobotCmd, Snapshot};
@@ -33,6 +34,10 @@ pub(crate) struct Shell {
     /// The only sender of the snapshot channel: dropped after the last snapshot, which
     /// ends the robot tasks and the writer.
     pub snapshots: Option<broadcast::Sender<Arc<Snapshot>>>,
+    /// PX4 over DDS: its commands go out as VehicleCommand.
+    pub dds: Option<Arc<Px4DdsSide>>,
+    /// The daemon's id (the VehicleCommand's source).
+    pub me: Endpoint,
 }
 
 async fn next_tick(rx: &mut Option<watch::Receiver<Option<Tick>>>) -> Option<Tick> {
@@ -149,6 +154,9 @@ impl Shell {
                         self.send(k, &msg).await;
                     }
                 }
+                Output::Px4Command { to, command, .. } if self.dds.is_some() => {
+                    self.dds_command(to, command)
+                }
                 Output::Px4Command { link, to, command } => {
                     match encode::command_long(to, command) {
                         Ok(m) => self.send(link, &m).await,
@@ -194,6 +202,18 @@ impl Shell {
                         .log_window(self.clock == Clock::Monotonic, decode_errors);
                 }
             }
+        }
+    }
+
+    fn dds_command(&self, to: Endpoint, command: link::Command) {
+        let Some(side) = &self.dds else { return };
+        match crate::dds::vehicle_command(command, to, self.me) {
+            Some(c) => {
+                if let Err(e) = side.command(&c) {
+                    tracing::warn!("DDS: VehicleCommand {}: {e}", c.command);
+                }
+            }
+            None => tracing::error!("{command:?} has no VehicleCommand over DDS here"),
         }
     }
 

@@ -9,7 +9,7 @@ use team::Team;
 use team::thrust::ThrustCurve;
 
 use crate::error::Error;
-use crate::options::FlyOptions;
+use crate::options::{FlyOptions, Px4Backend};
 
 /// A robot this daemon flies.
 #[derive(Debug, Clone)]
@@ -79,7 +79,10 @@ pub fn prepare(opts: &FlyOptions) -> Result<Setup, Error> {
         )));
     }
 
-    check_output(&team, &ids, opts.output)?;
+    match &opts.px4 {
+        Px4Backend::Mavlink => check_output(&team, &ids, opts.output)?,
+        Px4Backend::Dds(_) => check_dds_motors(&team, &opts.config, &ids)?,
+    }
     let certified = rfc::load_certified(&team, &opts.gains).map_err(|error| Error::Gains {
         config: opts.config.clone(),
         error,
@@ -133,4 +136,37 @@ pub fn check_output(team: &Team, hosted: &BTreeSet<u32>, output: MotorOutput) ->
             .map_err(|e| Error::Refused(format!("robot {}: {e}", r.id)))?;
     }
     Ok(())
+}
+
+/// Over DDS, robot channel c drives PX4's output function `Motor c+1`: every hosted
+/// channel must be one of ActuatorMotors' 12 slots ([`team::limits::DDS_MOTOR_CHANNELS`]).
+pub fn check_dds_motors(
+    team: &Team,
+    config: &std::path::Path,
+    hosted: &BTreeSet<u32>,
+) -> Result<(), Error> {
+    let range = team::limits::DDS_MOTOR_CHANNELS;
+    for (k, r) in team.robots.iter().enumerate() {
+        if hosted.contains(&r.id) && !range.contains(&r.channel) {
+            return Err(Error::Refused(format!(
+                "{}: robots[{k}].channel = {} (robot {}): over DDS channel c drives PX4's output \
+                 function Motor c+1, and ActuatorMotors has Motor 1..12 (channels {}..={})",
+                config.display(),
+                r.channel,
+                r.id,
+                range.start(),
+                range.end()
+            )));
+        }
+    }
+    Ok(())
+}
+
+/// The DDS motor map of the hosted robots, in hosting order: channel c -> `Motor c+1`.
+pub(crate) fn dds_motor_map(hosted: &[HostedRobot]) -> Result<px4dds::motors::MotorMap, Error> {
+    let motors: Vec<u8> = hosted
+        .iter()
+        .map(|h| u8::try_from(h.channel + 1).unwrap_or(u8::MAX))
+        .collect();
+    px4dds::motors::MotorMap::new(&motors).map_err(|e| Error::Refused(e.to_string()))
 }

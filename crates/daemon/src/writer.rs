@@ -16,6 +16,7 @@ use link::{Link, MotorOutput, encode};
 use team::thrust::ThrustCurve;
 use tokio::sync::{broadcast, mpsc};
 
+use crate::dds::DdsWriter;
 use crate::record::ControllerCsv;
 use crate::report::Metrics;
 use crate::robot::{RobotResult, Snapshot};
@@ -39,6 +40,8 @@ pub(crate) struct Writer {
     pub metrics: Arc<Mutex<Metrics>>,
     /// The controller record (`--controller-csv`), written after the motor message.
     pub record: Option<ControllerCsv>,
+    /// PX4 over DDS (`--px4 dds`): the motors go there instead of `output` on a link.
+    pub dds: Option<DdsWriter>,
 }
 
 fn lock(m: &Mutex<Metrics>) -> std::sync::MutexGuard<'_, Metrics> {
@@ -255,11 +258,14 @@ impl Writer {
 
     /// The motor message(s) of this snapshot to PX4: (sent, errors).
     async fn send_motors(
-        &self,
+        &mut self,
         s: &Snapshot,
         cmds: &[(u32, ThrustCurve, f64)],
         warn: &mut RateLimited,
     ) -> (u64, u64) {
+        if let Some(d) = &mut self.dds {
+            return d.send(s, cmds);
+        }
         let Some((li, target)) = s.px4 else {
             return (0, 0);
         };

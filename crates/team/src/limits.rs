@@ -18,6 +18,10 @@ pub const ROBOT_IDS: RangeInclusive<u32> = 1..=65535;
 /// 0..=15; `fly` and `sitl` check the chosen output at start-up.
 pub const CHANNELS: RangeInclusive<u32> = 0..=(256 * 8 - 1);
 
+/// Motor channels over PX4's uXRCE-DDS ActuatorMotors (`fly --px4 dds`): channel c drives
+/// output function `Motor c+1`, and the message has 12 slots (Motor 1..12).
+pub const DDS_MOTOR_CHANNELS: RangeInclusive<u32> = 0..=11;
+
 /// Largest config file read (team, faults). A team of 64 robots is about 20 kB; the cap
 /// stops a device or a runaway file (`/dev/zero`) from being read until memory runs out.
 pub const MAX_FILE_BYTES: u64 = 1 << 20;

@@ -10,12 +10,14 @@
 //! - [`streams`]: realtime stream rates;
 //! - [`faults`]: link faults per stream (loss, latency, jitter, duplicates, reordering,
 //!   drop-outs) from a faults file; `link_faults`: the fault channel of every stream;
+//! - [`dds_face`]: PX4's uXRCE-DDS face (`--px4 dds`);
 //! - `outbound`: the state messages of a step, the PX4 heartbeat, the stamps;
 //! - [`run`] / [`run_full`]: the shim itself, lockstep or realtime.
 //!
 //! All frame conversion happens in `link` (`link::encode` builds every outbound message
 //! from paper-frame values).
 
+pub mod dds_face;
 mod error;
 pub mod faults;
 mod link_faults;
@@ -87,6 +89,9 @@ pub struct SitlOptions {
     /// Link faults per stream (`--faults FILE`, [`faults::FaultConfig::load`]), applied
     /// from the first step on; `None`: a clean link.
     pub faults: Option<faults::FaultConfig>,
+    /// `--px4 dds`: PX4's flight side (status, commands, motors) on DDS as well as the
+    /// MAVLink streams ([`dds_face`]).
+    pub dds: Option<dds_face::DdsFaceOptions>,
 }
 
 impl Default for SitlOptions {
@@ -104,6 +109,7 @@ impl Default for SitlOptions {
             signing_key: None,
             tlog: None,
             faults: None,
+            dds: None,
         }
     }
 }

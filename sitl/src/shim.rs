@@ -20,6 +20,7 @@ use tokio::task::JoinHandle;
 use tokio::time::{Instant, sleep, sleep_until};
 use tracing::{debug, info, warn};
 
+use crate::dds_face::DdsFace;
 use crate::error::Error;
 use crate::faults::{FaultReport, Stream};
 use crate::link_faults::{LinkFaults, Received};
@@ -154,6 +155,16 @@ pub(crate) async fn run(
         faces.iter().map(|f| f.px4.clone()).collect(),
         hb_state.clone(),
     )));
+    let dds = match &opts.dds {
+        Some(o) => {
+            // Motors over DDS count as face 0's (the daemon's MAVLink address).
+            let (face, task) = DdsFace::start(o, 0, tx.clone(), hb_state.clone())
+                .map_err(|e| Error::Refused(format!("DDS face: {e}")))?;
+            tasks.push(task);
+            Some(face)
+        }
+        None => None,
+    };
 
     let now = Instant::now();
     let motors = MotorCommands::new(&team, opts.output, team.initial_u0());
@@ -200,6 +211,7 @@ pub(crate) async fn run(
         flight_start: None,
         waiting_for: None,
         warned_stamp: false,
+        dds,
     };
     let interrupted = {
         let fly = shim.fly();
@@ -285,6 +297,8 @@ struct Shim<'a> {
     /// Lockstep: the stamp being waited for.
     waiting_for: Option<u64>,
     warned_stamp: bool,
+    /// `--px4 dds`: the DDS face (its heartbeat is the stream, its commands are answered there).
+    dds: Option<DdsFace>,
 }
 
 impl Shim<'_> {
@@ -293,6 +307,9 @@ impl Shim<'_> {
     }
 
     fn stream_live(&self, now: Instant) -> bool {
+        if let Some(d) = &self.dds {
+            return d.heartbeat_live();
+        }
         self.last_motor
             .is_some_and(|t| now.saturating_duration_since(t) <= STREAM_TIMEOUT)
     }
@@ -735,6 +752,13 @@ impl Shim<'_> {
             CommandResult::Accepted => c.accepted += 1,
             CommandResult::Denied => c.denied += 1,
             _ => c.unsupported += 1,
+        }
+        if self
+            .dds
+            .as_ref()
+            .is_some_and(|d| d.answered(to, command, result))
+        {
+            return;
         }
         match encode::command_ack(to, command, result) {
             Ok(ack) => send(&self.faces[face].px4, &ack).await,

@@ -56,6 +56,12 @@ pub struct Args {
     /// Seed of the link faults' random draws, instead of the faults file's `seed`.
     #[arg(long, value_name = "N", requires = "faults")]
     fault_seed: Option<u64>,
+    #[command(flatten)]
+    px4: crate::cmd::px4_args::Px4Args,
+    /// With --px4 dds: PX4's COM_OF_LOSS_T, the OffboardControlMode heartbeat age at
+    /// which the offboard-loss failsafe acts [s].
+    #[arg(long, value_name = "SECONDS", default_value_t = 1.0)]
+    com_of_loss_t: f64,
 }
 
 pub fn run(args: &Args) -> anyhow::Result<ExitCode> {
@@ -77,6 +83,10 @@ pub fn run(args: &Args) -> anyhow::Result<ExitCode> {
     opts.rk4_step = args.rk4_step;
     opts.tlog = args.tlog.clone();
     opts.signing_key = args.signing_key.clone();
+    if !(args.com_of_loss_t.is_finite() && args.com_of_loss_t > 0.0) {
+        anyhow::bail!("--com-of-loss-t {} is not a time > 0 s", args.com_of_loss_t);
+    }
+    opts.dds = args.px4.sitl(Duration::from_secs_f64(args.com_of_loss_t));
     if let Some(key) = &args.signing_key {
         crate::signing_key::warn_if_exposed(key);
     }

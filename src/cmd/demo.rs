@@ -33,6 +33,10 @@ pub struct Args {
     /// Link faults for the shim (docs/sitl.md, e.g. sitl/faults/mocap_gap_1s.toml).
     #[arg(long, value_name = "FILE")]
     pub faults: Option<PathBuf>,
+    /// PX4's flight side over MAVLink (default) or DDS (`--px4 dds`, one daemon; DDS stays
+    /// on 127.0.0.1).
+    #[command(flatten)]
+    pub px4: crate::cmd::px4_args::Px4Args,
 }
 
 fn free_udp_port() -> anyhow::Result<u16> {
@@ -119,6 +123,13 @@ pub fn run(args: &Args) -> anyhow::Result<ExitCode> {
         .with_context(|| format!("creating {}", args.out.display()))?;
     let out = args.out.canonicalize()?;
     let n = usize::from(args.daemons);
+    let mut px4 = args.px4.clone();
+    px4.dds_loopback = true;
+    if px4.dds().is_some() && n > 1 {
+        bail!(
+            "--px4 dds flies one daemon (--daemons 1): ActuatorMotors has one writer per vehicle here"
+        );
+    }
     // Checked here (an error names the file), passed on as an absolute path.
     let signing = crate::gcs::signing(args.signing_key.as_deref())?;
     let signing_key = match &args.signing_key {
@@ -167,6 +178,7 @@ pub fn run(args: &Args) -> anyhow::Result<ExitCode> {
         if n > 1 {
             a.extend(["--robots".into(), hosted.join(",")]);
         }
+        a.extend(px4.to_args());
         if let Some(key) = &signing_key {
             a.extend(["--signing-key".into(), key.display().to_string()]);
         }
@@ -209,6 +221,7 @@ pub fn run(args: &Args) -> anyhow::Result<ExitCode> {
     if let Some(f) = &args.faults {
         a.extend(["--faults".into(), f.display().to_string()]);
     }
+    a.extend(px4.to_args());
     for p in offboard.iter().chain(std::iter::once(&gcs_port)) {
         a.extend(["--mavlink".into(), format!("udpout:127.0.0.1:{p}")]);
     }
@@ -290,7 +303,15 @@ pub fn run(args: &Args) -> anyhow::Result<ExitCode> {
     }
     let figures = plot::plot_all(
         &series,
-        &format!("{} over MAVLink", file.scenario.name),
+        &format!(
+            "{} over {}",
+            file.scenario.name,
+            if px4.dds().is_some() {
+                "DDS"
+            } else {
+                "MAVLink"
+            }
+        ),
         &events,
         &out,
     )?;

@@ -1,0 +1,168 @@
+#!/usr/bin/env python3
+"""A CycloneDDS subscriber (PyPI, not the project's code) listens to a flying daemon.
+
+Usage: python3 tests/interop/test_cyclonedds_daemon.py path/to/scratchteam
+
+Inside a network namespace with only loopback (set up by importing test_cyclonedds,
+which re-runs this script there), three processes and a third-party reader:
+
+- `scratchteam sitl --px4 dds --realtime`: the plant, PX4's DDS face (vehicle_status,
+  vehicle_control_mode, acks; ActuatorMotors in) and the MAVLink sensor/mocap streams;
+- `scratchteam fly --px4 dds --clock link`: the daemon, ticking on the shim's 200 Hz IMU;
+- a ground station (pymavlink) that arms the daemon over MAVLink;
+- CycloneDDS readers of rt/fmu/in/actuator_motors and rt/fmu/in/offboard_control_mode
+  with PX4's type names and reader QoS.
+
+Checks: once armed, actuator_motors samples of type px4_msgs::msg::dds_::ActuatorMotors_
+arrive at >= 150 Hz and decode (10 robots on Motor 1..10 in [0, 1], Motor 11 and 12 NaN),
+and so does the heartbeat. Then the shim is stopped (SIGSTOP): the daemon's control loop
+has no tick any more, and within one tick (5 ms, plus 15 ms for the reader's polling and
+the scheduler) neither heartbeat nor motors arrive. Exit status 0 on success.
+"""
+
+import math
+import os
+import signal
+import socket
+import subprocess
+import sys
+import tempfile
+import threading
+import time
+
+sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
+import test_cyclonedds as px4  # noqa: E402  (enters the loopback namespace)
+
+from cyclonedds.core import Policy, Qos  # noqa: E402
+from cyclonedds.domain import DomainParticipant  # noqa: E402
+from cyclonedds.sub import DataReader, InvalidSample  # noqa: E402
+from cyclonedds.topic import Topic  # noqa: E402
+os.environ.setdefault("MAVLINK20", "1")  # the daemon speaks MAVLink 2 only
+from pymavlink import mavutil  # noqa: E402
+
+SCENARIO = "sitl/scenarios/l_shape_fluctuation.toml"
+TEAM = "config/l_shape.toml"
+GAINS = "config/l_shape.gains.toml"
+ROBOTS = 10
+TICK_S = 0.005
+STOP_SLACK_S = 0.015
+MEASURE_S = 3.0
+
+
+def free_udp_port():
+    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+class Listener:
+    """The third-party subscriber: receipt times and every motor sample's controls."""
+
+    def __init__(self):
+        c = px4.CLASSES["1.16"]
+        dp = DomainParticipant(0)
+        qos = Qos(Policy.Reliability.BestEffort, Policy.Durability.Volatile, Policy.History.KeepLast(64))
+        self.motors = DataReader(dp, Topic(dp, "rt/fmu/in/actuator_motors", c["ActuatorMotors"]), qos=qos)
+        self.heartbeat = DataReader(dp, Topic(dp, "rt/fmu/in/offboard_control_mode", c["OffboardControlMode"]), qos=qos)
+        self.log = {"motors": [], "heartbeat": []}
+        self.bad = []
+        self.stop = threading.Event()
+
+    def run(self):
+        while not self.stop.is_set():
+            now = time.time()
+            for m in self.motors.take(N=256):
+                if isinstance(m, InvalidSample):
+                    continue
+                self.log["motors"].append(now)
+                ours, rest = m.control[:ROBOTS], m.control[ROBOTS:]
+                nan_off = all(math.isnan(x) for x in ours)  # the stop sample: every motor NaN
+                if not nan_off and not (all(0.0 <= x <= 1.0 for x in ours) and all(math.isnan(x) for x in rest)):
+                    self.bad.append(list(m.control))
+            for h in self.heartbeat.take(N=256):
+                if isinstance(h, InvalidSample):
+                    continue
+                self.log["heartbeat"].append(now)
+                if not h.direct_actuator:
+                    self.bad.append(f"heartbeat without direct_actuator: {h}")
+            time.sleep(0.0005)
+
+
+def arm(gcs_port, deadline_s):
+    """Arms the daemon as a ground station would; returns the time of the ACCEPTED ack."""
+    gcs = mavutil.mavlink_connection(f"udpout:127.0.0.1:{gcs_port}", source_system=255, source_component=190)
+    end = time.time() + deadline_s
+    while time.time() < end:
+        gcs.mav.heartbeat_send(mavutil.mavlink.MAV_TYPE_GCS, mavutil.mavlink.MAV_AUTOPILOT_INVALID, 0, 0, 0)
+        gcs.mav.command_long_send(1, 191, 400, 0, 1, 0, 0, 0, 0, 0, 0)
+        ack = gcs.recv_match(type="COMMAND_ACK", blocking=True, timeout=1.0)
+        if ack and ack.command == 400 and ack.result == 0:
+            return time.time(), gcs
+    raise AssertionError("the daemon never accepted the arm command")
+
+
+def rate(times, t0, t1):
+    return sum(1 for t in times if t0 <= t < t1) / (t1 - t0)
+
+
+def main():
+    binary = os.path.abspath(sys.argv[1])
+    out = tempfile.mkdtemp(prefix="cyclonedds_daemon_")
+    px4_port, gcs_port = free_udp_port(), free_udp_port()
+    dds = ["--px4", "dds", "--px4-release", "1.16", "--dds-loopback"]
+    listener = Listener()
+    thread = threading.Thread(target=listener.run, daemon=True)
+    thread.start()
+    daemon_log = open(os.path.join(out, "daemon.log"), "w")
+    sitl_log = open(os.path.join(out, "sitl.log"), "w")
+    daemon = subprocess.Popen(
+        [binary, "fly", "--config", TEAM, "--gains", GAINS, "--clock", "link",
+         "--mavlink", f"udpin:127.0.0.1:{px4_port}", "--mavlink", f"udpin:127.0.0.1:{gcs_port}"] + dds,
+        stdout=daemon_log, stderr=subprocess.STDOUT)
+    time.sleep(0.3)
+    shim = subprocess.Popen(
+        [binary, "sitl", "--scenario", SCENARIO, "--realtime", "--skip-scenario-failures",
+         "--mavlink", f"udpout:127.0.0.1:{px4_port}"] + dds,
+        stdout=sitl_log, stderr=subprocess.STDOUT)
+    try:
+        armed_at, _gcs = arm(gcs_port, deadline_s=30.0)
+        t0 = armed_at + 0.3
+        time.sleep(0.3 + MEASURE_S)
+        t1 = time.time()
+        motors_hz, hb_hz = rate(listener.log["motors"], t0, t1), rate(listener.log["heartbeat"], t0, t1)
+        print(f"cyclonedds: from the flying daemon, actuator_motors {motors_hz:.1f} Hz, "
+              f"offboard_control_mode {hb_hz:.1f} Hz over {t1 - t0:.2f} s")
+        assert not listener.bad, f"samples that do not decode as expected: {listener.bad[:3]}"
+        assert motors_hz >= px4.RATE_MIN_HZ, f"actuator_motors at {motors_hz:.1f} Hz"
+        assert hb_hz >= px4.RATE_MIN_HZ, f"offboard_control_mode at {hb_hz:.1f} Hz"
+
+        # The tick source goes away: the daemon's control loop has nothing to run on.
+        os.kill(shim.pid, signal.SIGSTOP)
+        stopped_at = time.time()
+        time.sleep(1.0)
+        assert daemon.poll() is None, "the daemon must still be running (only its loop lost its ticks)"
+        last = max(listener.log["heartbeat"][-1], listener.log["motors"][-1])
+        late = last - stopped_at
+        after = sum(1 for t in listener.log["heartbeat"] if t > stopped_at)
+        print(f"cyclonedds: last sample {1000 * late:.1f} ms after the tick source stopped "
+              f"({after} heartbeat(s) after it)")
+        assert late <= TICK_S + STOP_SLACK_S, f"samples {1000 * late:.1f} ms after the control loop lost its ticks"
+    finally:
+        listener.stop.set()
+        thread.join()
+        for p in (daemon, shim):
+            if p.poll() is None:
+                os.kill(p.pid, signal.SIGCONT)
+                p.send_signal(signal.SIGINT)
+        for p in (daemon, shim):
+            try:
+                p.wait(timeout=5)
+            except subprocess.TimeoutExpired:
+                p.kill()
+                p.wait()
+        print(f"cyclonedds: logs in {out}")
+    print("cyclonedds daemon interop: ok")
+
+
+if __name__ == "__main__":
+    main()

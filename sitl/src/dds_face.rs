@@ -12,6 +12,8 @@
 //! - ActuatorMotors goes to the shim as the HIL_ACTUATOR_CONTROLS it stands for, stamped
 //!   with its `timestamp_sample` (the lockstep step it answers); slot c drives the robot on
 //!   channel c, and NaN (motor stopped) becomes 0.
+//! - A message_format_request is answered as PX4's uxrce_dds_client does: the uORB name
+//!   after the last `/` looked up, with this release's format hash.
 //! - The stream is live while the last OffboardControlMode with `direct_actuator` is at
 //!   most `COM_OF_LOSS_T` old ([`DdsFace::heartbeat_live`]): PX4 holds the last
 //!   ActuatorMotors and watches only that heartbeat, and so does the shim's failsafe.
@@ -138,6 +140,25 @@ pub(crate) fn state_of(bits: u8, timestamp_us: u64) -> (Status, ControlMode) {
     )
 }
 
+/// PX4's answer to a message_format_request for `topic_name`.
+pub(crate) fn format_response(
+    release: Release,
+    protocol_version: u16,
+    topic_name: String,
+) -> wire::FormatResponse {
+    let uorb = topic_name.rsplit('/').next().unwrap_or_default();
+    let hash = Px4Topic::ALL
+        .into_iter()
+        .find(|t| t.uorb_name() == uorb)
+        .map(|t| t.info(release).hash);
+    wire::FormatResponse {
+        protocol_version,
+        topic_name,
+        success: hash.is_some(),
+        message_hash: hash.unwrap_or(0),
+    }
+}
+
 fn header(from: Endpoint) -> MavHeader {
     MavHeader {
         system_id: from.system,
@@ -252,15 +273,25 @@ impl Inner {
     /// Everything that arrived, as messages for the shim (or answered here).
     fn drain(&self, state: u8) -> Result<Vec<(MavHeader, MavMessage)>, String> {
         let release = self.release;
-        let (motors, heartbeats, commands) = {
+        let (motors, heartbeats, commands, formats) = {
             let mut dds = lock(&self.dds);
             let mut take = |t| dds.take(t).map_err(|e| e.to_string());
             (
                 take(Px4Topic::ActuatorMotors)?,
                 take(Px4Topic::OffboardControlMode)?,
                 take(Px4Topic::VehicleCommand)?,
+                take(Px4Topic::MessageFormatRequest)?,
             )
         };
+        for s in &formats {
+            let (protocol_version, topic_name) =
+                wire::decode_message_format_request(release, s).map_err(|e| e.to_string())?;
+            let response = format_response(release, protocol_version, topic_name);
+            self.publish(
+                Px4Topic::MessageFormatResponse,
+                &wire::message_format_response(release, &response),
+            );
+        }
         for s in &heartbeats {
             match wire::decode_offboard_direct_actuator(release, s) {
                 Ok(true) => *lock(&self.last_heartbeat) = Some(Instant::now()),
@@ -381,6 +412,21 @@ mod tests {
             d.mode
                 .contains(mav::MavModeFlag::MAV_MODE_FLAG_SAFETY_ARMED)
         );
+    }
+
+    #[test]
+    fn format_requests_are_answered_with_the_release_hash() {
+        let r = format_response(Release::V1_18, 1, "/fmu/out/vehicle_status".into());
+        assert!(r.success);
+        assert_eq!(
+            r.message_hash,
+            Px4Topic::VehicleStatus.info(Release::V1_18).hash
+        );
+        assert_ne!(
+            r.message_hash,
+            Px4Topic::VehicleStatus.info(Release::V1_15).hash
+        );
+        assert!(!format_response(Release::V1_18, 1, "/fmu/out/no_such".into()).success);
     }
 
     #[test]

@@ -17,7 +17,9 @@ Checks: once armed, actuator_motors samples of type px4_msgs::msg::dds_::Actuato
 arrive at >= 150 Hz and decode (10 robots on Motor 1..10 in [0, 1], Motor 11 and 12 NaN),
 and so does the heartbeat. Then the shim is stopped (SIGSTOP): the daemon's control loop
 has no tick any more, and within one tick (5 ms, plus 15 ms for the reader's polling and
-the scheduler) neither heartbeat nor motors arrive. Exit status 0 on success.
+the scheduler) neither heartbeat nor motors arrive. First, a daemon for PX4 1.18 against
+the shim's 1.16 face must refuse at start-up (message_format_request/response: the hash
+of a message that changed). Exit status 0 on success.
 """
 
 import math
@@ -105,8 +107,30 @@ def rate(times, t0, t1):
     return sum(1 for t in times if t0 <= t < t1) / (t1 - t0)
 
 
+def check_release_mismatch(binary):
+    """A daemon for 1.18 against a PX4 (the shim) of 1.16 refuses at start-up."""
+    px4_port = free_udp_port()
+    shim = subprocess.Popen(
+        [binary, "sitl", "--scenario", SCENARIO, "--realtime", "--mavlink", f"udpout:127.0.0.1:{px4_port}",
+         "--px4", "dds", "--px4-release", "1.16", "--dds-loopback"],
+        stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    try:
+        fly = subprocess.run(
+            [binary, "fly", "--config", TEAM, "--gains", GAINS, "--clock", "link",
+             "--mavlink", f"udpin:127.0.0.1:{px4_port}", "--px4", "dds", "--px4-release", "1.18", "--dds-loopback"],
+            capture_output=True, text=True, timeout=30)
+    finally:
+        shim.send_signal(signal.SIGINT)
+        shim.wait(timeout=10)
+    err = fly.stderr.strip().splitlines()[-1] if fly.stderr.strip() else ""
+    print(f"cyclonedds: a daemon for another release refuses: {err}")
+    assert fly.returncode != 0, "the daemon started against another release's layouts"
+    assert "does not match" in err and "PX4 1.18" in err, err
+
+
 def main():
     binary = os.path.abspath(sys.argv[1])
+    check_release_mismatch(binary)
     out = tempfile.mkdtemp(prefix="cyclonedds_daemon_")
     px4_port, gcs_port = free_udp_port(), free_udp_port()
     dds = ["--px4", "dds", "--px4-release", "1.16", "--dds-loopback"]

@@ -47,6 +47,19 @@ pub struct DdsOptions {
 /// How often the receive task drains the readers: well inside a 5 ms tick.
 const POLL: Duration = Duration::from_millis(1);
 
+/// How long PX4 has to answer the message-format check at start-up.
+pub(crate) const FORMAT_TIMEOUT: Duration = Duration::from_secs(10);
+const FORMAT_RETRY: Duration = Duration::from_millis(200);
+/// The messages whose layouts the start-up check compares.
+const FORMAT_CHECKED: [Px4Topic; 6] = [
+    Px4Topic::ActuatorMotors,
+    Px4Topic::OffboardControlMode,
+    Px4Topic::VehicleCommand,
+    Px4Topic::VehicleStatus,
+    Px4Topic::VehicleControlMode,
+    Px4Topic::VehicleCommandAck,
+];
+
 /// MAVLink's SAFETY_ARMED and CUSTOM_MODE_ENABLED bits of `base_mode`.
 const MAV_MODE_FLAG_SAFETY_ARMED: u8 = 128;
 const MAV_MODE_FLAG_CUSTOM_MODE_ENABLED: u8 = 1;
@@ -281,6 +294,51 @@ impl Px4DdsSide {
                 )?,
             }
         }
+        Ok(())
+    }
+
+    /// The start-up check that PX4 runs the layouts of `--px4-release`: a
+    /// message_format_request for each of the six messages the daemon uses, re-sent every
+    /// [`FORMAT_RETRY`] until all are answered; a mismatch or no answer within `timeout`
+    /// refuses to fly, naming the message.
+    pub async fn check_formats(&self, timeout: Duration) -> Result<(), crate::Error> {
+        let refuse = |e: &dyn std::fmt::Display| crate::Error::Refused(format!("DDS: {e}"));
+        let mut pending = FORMAT_CHECKED.to_vec();
+        let start = tokio::time::Instant::now();
+        while !pending.is_empty() {
+            if start.elapsed() > timeout {
+                let names: Vec<&str> = pending.iter().map(|t| t.message()).collect();
+                return Err(crate::Error::Refused(format!(
+                    "DDS: PX4 answered no message_format_request for {} within {:.0} s (is \
+                     the agent running, are --dds-domain and --dds-namespace PX4's, is it \
+                     v1.15 or later?)",
+                    names.join(", "),
+                    timeout.as_secs_f64()
+                )));
+            }
+            let names: Vec<(Px4Topic, String)> = {
+                let dds = self.dds();
+                pending
+                    .iter()
+                    .map(|&t| dds.request_format(t).map(|n| (t, n)))
+                    .collect::<Result<_, _>>()
+                    .map_err(|e| refuse(&e))?
+            };
+            tokio::time::sleep(FORMAT_RETRY).await;
+            let responses = self.dds().format_responses().map_err(|e| refuse(&e))?;
+            for r in responses {
+                if let Some((topic, name)) = names.iter().find(|(_, n)| *n == r.topic_name) {
+                    px4dds::format_check::check_response(self.release, topic.message(), name, &r)
+                        .map_err(|e| refuse(&e))?;
+                    pending.retain(|t| t != topic);
+                }
+            }
+        }
+        tracing::info!(
+            "DDS: PX4's message formats match release {} ({})",
+            self.release,
+            FORMAT_CHECKED.map(|t| t.message()).join(", ")
+        );
         Ok(())
     }
 

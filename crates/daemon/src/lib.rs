@@ -151,7 +151,11 @@ pub async fn fly(
 
     let dds = match &opts.px4 {
         Px4Backend::Mavlink => None,
-        Px4Backend::Dds(o) => Some(dds::Px4DdsSide::new(o)?),
+        Px4Backend::Dds(o) => {
+            let side = dds::Px4DdsSide::new(o)?;
+            side.check_formats(dds::FORMAT_TIMEOUT).await?;
+            Some(side)
+        }
     };
     let shared = Arc::new(Shared::new(opts.clock));
     let metrics = Arc::new(Mutex::new(Metrics::default()));

@@ -209,7 +209,10 @@ impl Writer {
             }
             if sent > 0 && !sent_any {
                 sent_any = true;
-                tracing::info!("motor stream to PX4 started ({:?})", self.output);
+                match &self.dds {
+                    Some(_) => tracing::info!("motor stream to PX4 started (DDS heartbeat)"),
+                    None => tracing::info!("motor stream to PX4 started ({:?})", self.output),
+                }
             }
             if let Some(r) = &mut record {
                 if s.flying {

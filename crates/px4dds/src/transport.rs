@@ -122,8 +122,9 @@ impl DdsConfig {
         }
     }
 
-    /// PX4's side of the gate: it writes vehicle_status, vehicle_control_mode,
-    /// vehicle_command_ack and reads the daemon's four `/fmu/in` topics.
+    /// PX4's side of the gate: it writes the `/fmu/out` topics (vehicle_status,
+    /// vehicle_control_mode, vehicle_command_ack, message_format_response) and reads the
+    /// daemon's four `/fmu/in` topics.
     pub fn px4_side(domain: u16, namespace: Option<String>, release: Release) -> Self {
         Self {
             role: Role::Px4,
@@ -135,6 +136,7 @@ impl DdsConfig {
                 Px4Topic::ActuatorMotors,
                 Px4Topic::OffboardControlMode,
                 Px4Topic::VehicleCommand,
+                Px4Topic::MessageFormatRequest,
             ],
         }
     }

@@ -379,9 +379,56 @@ pub fn vehicle_command_ack(release: Release, a: &Ack) -> Vec<u8> {
     }))
 }
 
+/// The topic name of a MessageFormatRequest (up to the first NUL) and its protocol version.
+pub fn decode_message_format_request(
+    release: Release,
+    sample: &[u8],
+) -> Result<(u16, String), WireError> {
+    with_release!(release, m => {
+        let s: m::MessageFormatRequest = decode(release, "MessageFormatRequest", sample)?;
+        let end = s.topic_name.iter().position(|&b| b == 0).unwrap_or(s.topic_name.len());
+        Ok((s.protocol_version, String::from_utf8_lossy(&s.topic_name[..end]).into_owned()))
+    })
+}
+
+/// MessageFormatResponse with these values (the topic name cut to 49 bytes).
+pub fn message_format_response(release: Release, r: &FormatResponse) -> Vec<u8> {
+    let mut name = [0u8; FORMAT_TOPIC_NAME_LEN];
+    let n = r.topic_name.len().min(FORMAT_TOPIC_NAME_LEN - 1);
+    name[..n].copy_from_slice(&r.topic_name.as_bytes()[..n]);
+    with_release!(release, m => encode(&m::MessageFormatResponse {
+        protocol_version: r.protocol_version,
+        topic_name: name,
+        success: r.success,
+        message_hash: r.message_hash,
+        ..Default::default()
+    }))
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn format_request_and_response_round_trip() {
+        for r in Release::ALL {
+            let q = message_format_request(r, "/fmu/out/vehicle_status").unwrap();
+            assert_eq!(
+                decode_message_format_request(r, &q),
+                Ok((1, "/fmu/out/vehicle_status".into()))
+            );
+            let resp = FormatResponse {
+                protocol_version: 1,
+                topic_name: "/fmu/in/actuator_motors".into(),
+                success: true,
+                message_hash: 0xdead_beef,
+            };
+            assert_eq!(
+                decode_message_format_response(r, &message_format_response(r, &resp)),
+                Ok(resp)
+            );
+        }
+    }
 
     #[test]
     fn px4_side_round_trips_in_every_release() {

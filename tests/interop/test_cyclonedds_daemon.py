@@ -19,7 +19,9 @@ and so does the heartbeat. Then the shim is stopped (SIGSTOP): the daemon's cont
 has no tick any more, and within one tick (5 ms, plus 15 ms for the reader's polling and
 the scheduler) neither heartbeat nor motors arrive. First, a daemon for PX4 1.18 against
 the shim's 1.16 face must refuse at start-up (message_format_request/response: the hash
-of a message that changed). Exit status 0 on success.
+of a message that changed). Last, the daemon itself is frozen (SIGSTOP): the shim, as PX4
+would, leaves offboard and disarms when the last heartbeat is COM_OF_LOSS_T (0.3 s here)
+old. Exit status 0 on success.
 """
 
 import math
@@ -49,6 +51,9 @@ ROBOTS = 10
 TICK_S = 0.005
 STOP_SLACK_S = 0.015
 MEASURE_S = 3.0
+COM_OF_LOSS_T = 0.3
+# The shim checks the stream every control period in flight; the status goes out at once.
+LOSS_SLACK_S = 0.1
 
 
 def free_udp_port():
@@ -66,7 +71,8 @@ class Listener:
         qos = Qos(Policy.Reliability.BestEffort, Policy.Durability.Volatile, Policy.History.KeepLast(64))
         self.motors = DataReader(dp, Topic(dp, "rt/fmu/in/actuator_motors", c["ActuatorMotors"]), qos=qos)
         self.heartbeat = DataReader(dp, Topic(dp, "rt/fmu/in/offboard_control_mode", c["OffboardControlMode"]), qos=qos)
-        self.log = {"motors": [], "heartbeat": []}
+        self.status = DataReader(dp, Topic(dp, "rt/fmu/out/vehicle_status_v1", c["VehicleStatus"]), qos=qos)
+        self.log = {"motors": [], "heartbeat": [], "status": []}
         self.bad = []
         self.stop = threading.Event()
 
@@ -81,6 +87,9 @@ class Listener:
                 nan_off = all(math.isnan(x) for x in ours)  # the stop sample: every motor NaN
                 if not nan_off and not (all(0.0 <= x <= 1.0 for x in ours) and all(math.isnan(x) for x in rest)):
                     self.bad.append(list(m.control))
+            for st in self.status.take(N=256):
+                if not isinstance(st, InvalidSample):
+                    self.log["status"].append((now, st.nav_state, st.arming_state))
             for h in self.heartbeat.take(N=256):
                 if isinstance(h, InvalidSample):
                     continue
@@ -128,63 +137,97 @@ def check_release_mismatch(binary):
     assert "does not match" in err and "PX4 1.18" in err, err
 
 
-def main():
-    binary = os.path.abspath(sys.argv[1])
-    check_release_mismatch(binary)
-    out = tempfile.mkdtemp(prefix="cyclonedds_daemon_")
-    px4_port, gcs_port = free_udp_port(), free_udp_port()
-    dds = ["--px4", "dds", "--px4-release", "1.16", "--dds-loopback"]
-    listener = Listener()
-    thread = threading.Thread(target=listener.run, daemon=True)
-    thread.start()
-    daemon_log = open(os.path.join(out, "daemon.log"), "w")
-    sitl_log = open(os.path.join(out, "sitl.log"), "w")
-    daemon = subprocess.Popen(
-        [binary, "fly", "--config", TEAM, "--gains", GAINS, "--clock", "link",
-         "--mavlink", f"udpin:127.0.0.1:{px4_port}", "--mavlink", f"udpin:127.0.0.1:{gcs_port}"] + dds,
-        stdout=daemon_log, stderr=subprocess.STDOUT)
-    time.sleep(0.3)
-    shim = subprocess.Popen(
-        [binary, "sitl", "--scenario", SCENARIO, "--realtime", "--skip-scenario-failures",
-         "--mavlink", f"udpout:127.0.0.1:{px4_port}"] + dds,
-        stdout=sitl_log, stderr=subprocess.STDOUT)
-    try:
-        armed_at, _gcs = arm(gcs_port, deadline_s=30.0)
-        t0 = armed_at + 0.3
-        time.sleep(0.3 + MEASURE_S)
-        t1 = time.time()
-        motors_hz, hb_hz = rate(listener.log["motors"], t0, t1), rate(listener.log["heartbeat"], t0, t1)
-        print(f"cyclonedds: from the flying daemon, actuator_motors {motors_hz:.1f} Hz, "
-              f"offboard_control_mode {hb_hz:.1f} Hz over {t1 - t0:.2f} s")
-        assert not listener.bad, f"samples that do not decode as expected: {listener.bad[:3]}"
-        assert motors_hz >= px4.RATE_MIN_HZ, f"actuator_motors at {motors_hz:.1f} Hz"
-        assert hb_hz >= px4.RATE_MIN_HZ, f"offboard_control_mode at {hb_hz:.1f} Hz"
+class Session:
+    """The shim (realtime, DDS face), the daemon (DDS, link clock) and the listener."""
 
-        # The tick source goes away: the daemon's control loop has nothing to run on.
-        os.kill(shim.pid, signal.SIGSTOP)
-        stopped_at = time.time()
-        time.sleep(1.0)
-        assert daemon.poll() is None, "the daemon must still be running (only its loop lost its ticks)"
-        last = max(listener.log["heartbeat"][-1], listener.log["motors"][-1])
-        late = last - stopped_at
-        after = sum(1 for t in listener.log["heartbeat"] if t > stopped_at)
-        print(f"cyclonedds: last sample {1000 * late:.1f} ms after the tick source stopped "
-              f"({after} heartbeat(s) after it)")
-        assert late <= TICK_S + STOP_SLACK_S, f"samples {1000 * late:.1f} ms after the control loop lost its ticks"
-    finally:
-        listener.stop.set()
-        thread.join()
-        for p in (daemon, shim):
+    def __init__(self, binary, name, shim_extra=()):
+        self.out = tempfile.mkdtemp(prefix=f"cyclonedds_daemon_{name}_")
+        px4_port, self.gcs_port = free_udp_port(), free_udp_port()
+        dds = ["--px4", "dds", "--px4-release", "1.16", "--dds-loopback"]
+        self.listener = Listener()
+        self.thread = threading.Thread(target=self.listener.run, daemon=True)
+        self.thread.start()
+        self.daemon = subprocess.Popen(
+            [binary, "fly", "--config", TEAM, "--gains", GAINS, "--clock", "link",
+             "--mavlink", f"udpin:127.0.0.1:{px4_port}", "--mavlink", f"udpin:127.0.0.1:{self.gcs_port}"] + dds,
+            stdout=open(os.path.join(self.out, "daemon.log"), "w"), stderr=subprocess.STDOUT)
+        time.sleep(0.3)
+        self.shim = subprocess.Popen(
+            [binary, "sitl", "--scenario", SCENARIO, "--realtime", "--skip-scenario-failures",
+             "--mavlink", f"udpout:127.0.0.1:{px4_port}"] + dds + list(shim_extra),
+            stdout=open(os.path.join(self.out, "sitl.log"), "w"), stderr=subprocess.STDOUT)
+
+    def close(self):
+        self.listener.stop.set()
+        self.thread.join()
+        for p in (self.daemon, self.shim):
             if p.poll() is None:
                 os.kill(p.pid, signal.SIGCONT)
                 p.send_signal(signal.SIGINT)
-        for p in (daemon, shim):
+        for p in (self.daemon, self.shim):
             try:
                 p.wait(timeout=5)
             except subprocess.TimeoutExpired:
                 p.kill()
                 p.wait()
-        print(f"cyclonedds: logs in {out}")
+        print(f"cyclonedds: logs in {self.out}")
+
+
+def check_rate_and_stop(binary):
+    s = Session(binary, "rate")
+    try:
+        armed_at, _gcs = arm(s.gcs_port, deadline_s=30.0)
+        log = s.listener.log
+        t0 = armed_at + 0.3
+        time.sleep(0.3 + MEASURE_S)
+        t1 = time.time()
+        motors_hz, hb_hz = rate(log["motors"], t0, t1), rate(log["heartbeat"], t0, t1)
+        print(f"cyclonedds: from the flying daemon, actuator_motors {motors_hz:.1f} Hz, "
+              f"offboard_control_mode {hb_hz:.1f} Hz over {t1 - t0:.2f} s")
+        assert not s.listener.bad, f"samples that do not decode as expected: {s.listener.bad[:3]}"
+        assert motors_hz >= px4.RATE_MIN_HZ, f"actuator_motors at {motors_hz:.1f} Hz"
+        assert hb_hz >= px4.RATE_MIN_HZ, f"offboard_control_mode at {hb_hz:.1f} Hz"
+
+        # The tick source goes away: the daemon's control loop has nothing to run on.
+        os.kill(s.shim.pid, signal.SIGSTOP)
+        stopped_at = time.time()
+        time.sleep(1.0)
+        assert s.daemon.poll() is None, "the daemon must still be running (only its loop lost its ticks)"
+        late = max(log["heartbeat"][-1], log["motors"][-1]) - stopped_at
+        after = sum(1 for t in log["heartbeat"] if t > stopped_at)
+        print(f"cyclonedds: last sample {1000 * late:.1f} ms after the tick source stopped "
+              f"({after} heartbeat(s) after it)")
+        assert late <= TICK_S + STOP_SLACK_S, f"samples {1000 * late:.1f} ms after the control loop lost its ticks"
+    finally:
+        s.close()
+
+
+def check_offboard_loss(binary):
+    """The daemon freezes (SIGSTOP): the shim, like PX4, leaves offboard and disarms once
+    the last heartbeat is COM_OF_LOSS_T old."""
+    s = Session(binary, "loss", shim_extra=["--com-of-loss-t", str(COM_OF_LOSS_T)])
+    try:
+        arm(s.gcs_port, deadline_s=30.0)
+        time.sleep(1.0)
+        log = s.listener.log
+        os.kill(s.daemon.pid, signal.SIGSTOP)
+        time.sleep(COM_OF_LOSS_T + 1.0)
+        last_hb = log["heartbeat"][-1]
+        left = [t for t, nav, armed in log["status"] if t > last_hb and (nav != 14 or armed != 2)]
+        assert left, f"the shim stayed in offboard, armed, after the heartbeat stopped: {log['status'][-3:]}"
+        after = left[0] - last_hb
+        print(f"cyclonedds: the shim left offboard {after:.3f} s after the last heartbeat "
+              f"(COM_OF_LOSS_T {COM_OF_LOSS_T} s)")
+        assert COM_OF_LOSS_T <= after <= COM_OF_LOSS_T + LOSS_SLACK_S, f"offboard loss after {after:.3f} s"
+    finally:
+        s.close()
+
+
+def main():
+    binary = os.path.abspath(sys.argv[1])
+    check_release_mismatch(binary)
+    check_rate_and_stop(binary)
+    check_offboard_loss(binary)
     print("cyclonedds daemon interop: ok")
 
 

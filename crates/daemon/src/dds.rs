@@ -28,21 +28,9 @@ use tokio::sync::mpsc;
 
 use team::thrust::ThrustCurve;
 
+use crate::options::DdsOptions;
 use crate::robot::Snapshot;
 use crate::rx::Event;
-
-/// Where the daemon meets PX4 on DDS (`fly --px4 dds`).
-#[derive(Debug, Clone, PartialEq)]
-pub struct DdsOptions {
-    /// DDS domain (PX4's UXRCE_DDS_DOM_ID).
-    pub domain: u16,
-    /// PX4's namespace (UXRCE_DDS_NS_IDX / `uxrce_dds_client -n`), if any.
-    pub namespace: Option<String>,
-    /// The PX4 release the vehicle runs: its message layouts and topic names.
-    pub release: Release,
-    /// Discovery and data on 127.0.0.1 only (PX4's agent on this machine).
-    pub loopback: bool,
-}
 
 /// How often the receive task drains the readers: well inside a 5 ms tick.
 const POLL: Duration = Duration::from_millis(1);

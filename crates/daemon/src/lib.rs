@@ -41,12 +41,11 @@ use tokio::sync::{broadcast, mpsc, watch};
 
 pub use clock::Tick;
 pub use core::StopRequest;
-pub use dds::DdsOptions;
 pub use error::Error;
 pub use hist::Stats;
 pub use options::{
-    Clock, DEFAULT_ALLOWED_SYSTEMS, DEFAULT_MAVLINK, DEFAULT_STOP_DESCENT_MAX, FlyOptions,
-    HandshakeOptions, Px4Backend, RequireSigned,
+    Clock, DEFAULT_ALLOWED_SYSTEMS, DEFAULT_MAVLINK, DEFAULT_STOP_DESCENT_MAX, DdsOptions,
+    FlyOptions, HandshakeOptions, Px4Backend, RequireSigned,
 };
 pub use report::{FlightReport, Rejections};
 pub use startup::{Setup, prepare};

@@ -48,6 +48,19 @@ impl Default for HandshakeOptions {
     }
 }
 
+/// Where the daemon meets PX4 on DDS (`fly --px4 dds`).
+#[derive(Debug, Clone, PartialEq)]
+pub struct DdsOptions {
+    /// DDS domain (PX4's UXRCE_DDS_DOM_ID).
+    pub domain: u16,
+    /// PX4's namespace (UXRCE_DDS_NS_IDX / `uxrce_dds_client -n`), if any.
+    pub namespace: Option<String>,
+    /// The PX4 release the vehicle runs: its message layouts and topic names.
+    pub release: px4dds::Release,
+    /// Discovery and data on 127.0.0.1 only (PX4's agent on this machine).
+    pub loopback: bool,
+}
+
 /// Which way the daemon talks to PX4's flight side (docs/px4.md).
 #[derive(Debug, Clone, PartialEq)]
 pub enum Px4Backend {
@@ -57,7 +70,7 @@ pub enum Px4Backend {
     /// vehicle_command_ack in, VehicleCommand, OffboardControlMode and ActuatorMotors
     /// out (robot channel c drives `Motor c+1`). The sensor streams and the mocap bridge
     /// stay on MAVLink.
-    Dds(crate::dds::DdsOptions),
+    Dds(DdsOptions),
 }
 
 /// Options of [`crate::fly`].

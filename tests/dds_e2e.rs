@@ -83,3 +83,31 @@ fn l_shape_over_dds_flies_the_mavlink_numbers() {
     std::fs::remove_dir_all(mav_out).ok();
     std::fs::remove_dir_all(dds_out).ok();
 }
+
+#[test]
+fn a_channel_beyond_motor_12_is_refused_by_fly_over_dds() {
+    let text = std::fs::read_to_string(root().join("config/l_shape.toml")).unwrap();
+    assert!(text.contains("channel = 9"), "test bug: no `channel = 9`");
+    let dir = out_dir("channel12");
+    std::fs::create_dir_all(&dir).unwrap();
+    let team = dir.join("l_shape.toml");
+    std::fs::write(&team, text.replacen("channel = 9", "channel = 12", 1)).unwrap();
+    // Fine for MAVLink (0..=2047), not for ActuatorMotors' 12 slots: refused before any
+    // socket or DDS participant exists.
+    let output = Command::new(env!("CARGO_BIN_EXE_scratchteam"))
+        .current_dir(root())
+        .arg("fly")
+        .arg("--config")
+        .arg(&team)
+        .args(["--gains", "config/l_shape.gains.toml", "--px4", "dds"])
+        .args(["--mavlink", "udpout:127.0.0.1:9"])
+        .output()
+        .unwrap();
+    let err = String::from_utf8_lossy(&output.stderr);
+    assert!(!output.status.success(), "{err}");
+    assert!(
+        err.contains("robot[9].channel = 12") && err.contains("Motor 1..12"),
+        "{err}"
+    );
+    std::fs::remove_dir_all(dir).ok();
+}

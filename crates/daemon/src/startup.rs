@@ -149,7 +149,7 @@ pub fn check_dds_motors(
     for (k, r) in team.robots.iter().enumerate() {
         if hosted.contains(&r.id) && !range.contains(&r.channel) {
             return Err(Error::Refused(format!(
-                "{}: robots[{k}].channel = {} (robot {}): over DDS channel c drives PX4's output \
+                "{}: robot[{k}].channel = {} (robot {}): over DDS channel c drives PX4's output \
                  function Motor c+1, and ActuatorMotors has Motor 1..12 (channels {}..={})",
                 config.display(),
                 r.channel,

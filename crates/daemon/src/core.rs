@@ -16,7 +16,7 @@
 //! off (touchdown, a cut rule, a disarm), cutting them `stop_descent_max` after the request
 //! at the latest. `Now`, or a second request, cuts at once. Not flying, it stops at once.
 
-use std::collections::BTreeSet;
+use std::collections::{BTreeMap, BTreeSet};
 use std::sync::{Arc, Mutex};
 use std::time::{Duration, Instant};
 
@@ -32,6 +32,7 @@ use crate::handshake::{Disarm, Handshake};
 use crate::options::{Clock, HandshakeOptions};
 use crate::report::Metrics;
 use crate::robot::{RobotCmd, Snapshot};
+use crate::rx::RateLimited;
 use crate::state::{Estimator, Freshness, Latest, PositionSource};
 
 /// After arming, a PX4 heartbeat saying "disarmed" is believed only after this long
@@ -39,6 +40,41 @@ use crate::state::{Estimator, Freshness, Latest, PositionSource};
 pub(crate) const ARM_HEARTBEAT_GRACE: Duration = Duration::from_millis(1500);
 /// The daemon's own heartbeat period.
 pub(crate) const HEARTBEAT_PERIOD: Duration = Duration::from_secs(1);
+/// A valid command or reference is logged (INFO) at most once per cause in this long;
+/// the next line says how many were not (a flood of valid commands is not a flood of log
+/// lines). Every command is still counted and answered.
+pub(crate) const COMMAND_LOG_INTERVAL: Duration = Duration::from_secs(1);
+
+/// What an INFO line about a ground-station input is about, for its rate limit.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord)]
+pub(crate) enum LogCause {
+    /// COMMAND_LONG of this MAV_CMD.
+    Command(u16),
+    /// SET_POSITION_TARGET_LOCAL_NED.
+    Reference,
+}
+
+/// One [`RateLimited`] per [`LogCause`].
+struct CauseLimits(BTreeMap<LogCause, RateLimited>);
+
+impl CauseLimits {
+    /// `Some(lines suppressed since the last one)` when a line about `cause` is due.
+    fn due(&mut self, cause: LogCause, now: Instant) -> Option<u64> {
+        self.0
+            .entry(cause)
+            .or_insert_with(|| RateLimited::new(COMMAND_LOG_INTERVAL))
+            .due(now)
+    }
+}
+
+/// " (+k suppressed)" after a rate-limited line, nothing for k = 0.
+fn suppressed(k: u64) -> String {
+    if k == 0 {
+        String::new()
+    } else {
+        format!(" (+{k} suppressed)")
+    }
+}
 
 /// One thing for the core to decide on.
 #[derive(Debug, Clone)]
@@ -212,6 +248,8 @@ pub(crate) struct Core {
     stop_requested: Option<Instant>,
     /// The last snapshot went out: the shell ends its loop.
     finished: bool,
+    /// Rate limits of the INFO lines about valid commands and references.
+    command_logs: CauseLimits,
 }
 
 fn lock(m: &Mutex<Metrics>) -> std::sync::MutexGuard<'_, Metrics> {
@@ -247,6 +285,7 @@ impl Core {
             last_stats: now,
             stop_requested: None,
             finished: false,
+            command_logs: CauseLimits(BTreeMap::new()),
         }
     }
 
@@ -256,7 +295,7 @@ impl Core {
             match input {
                 Input::Tick { tick, latest } => self.on_tick(tick, latest, now),
                 Input::Px4Heartbeat { link, hb } => self.on_px4_heartbeat(link, hb, now),
-                Input::Reference(r) => self.on_reference(r),
+                Input::Reference(r) => self.on_reference(r, now),
                 Input::Command { link, cmd } => self.on_command(link, cmd, now),
                 Input::Ack(a) => self.on_ack(a, now),
                 Input::GcsHeartbeat { system } => self.on_gcs_heartbeat(system, now),

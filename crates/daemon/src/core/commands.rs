@@ -3,7 +3,7 @@
 
 use link::{Addressed, Command, CommandResult, Endpoint, ReferenceCmd, Severity};
 
-use super::{Core, Level, Output, ids, lock};
+use super::{Core, Level, LogCause, Output, ids, lock, suppressed};
 use crate::failsafe::{Rule, State};
 use crate::robot::RobotCmd;
 use control::Reference;
@@ -12,7 +12,7 @@ use std::time::Instant;
 impl Core {
     // ---- references and commands ----------------------------------------------------
 
-    pub(super) fn on_reference(&mut self, r: Addressed<ReferenceCmd>) {
+    pub(super) fn on_reference(&mut self, r: Addressed<ReferenceCmd>, now: Instant) {
         if self.flying && self.c.failsafe.state() == State::Descending {
             let text = format!(
                 "reference from {}/{} ignored: failsafe descent",
@@ -28,11 +28,18 @@ impl Core {
             .or(self.last_yaw)
             .unwrap_or(0.0);
         let p = r.body.position;
-        let text = format!(
-            "reference from {}/{}: ({:.3}, {:.3}, {:.3}) m, yaw {yaw:.3} rad",
-            r.from.system, r.from.component, p.x, p.y, p.z
-        );
-        self.log(Level::Info, text);
+        if let Some(more) = self.command_logs.due(LogCause::Reference, now) {
+            let text = format!(
+                "reference from {}/{}: ({:.3}, {:.3}, {:.3}) m, yaw {yaw:.3} rad{}",
+                r.from.system,
+                r.from.component,
+                p.x,
+                p.y,
+                p.z,
+                suppressed(more)
+            );
+            self.log(Level::Info, text);
+        }
         self.reference = Some(Reference { position: p, yaw });
     }
 
@@ -40,11 +47,16 @@ impl Core {
         lock(&self.c.metrics).commands += 1;
         let from = cmd.from;
         let id = cmd.body.id();
-        let text = format!(
-            "command {:?} from {}/{} on link {link}",
-            cmd.body, from.system, from.component
-        );
-        self.log(Level::Info, text);
+        if let Some(more) = self.command_logs.due(LogCause::Command(id), now) {
+            let text = format!(
+                "command {:?} from {}/{} on link {link}{}",
+                cmd.body,
+                from.system,
+                from.component,
+                suppressed(more)
+            );
+            self.log(Level::Info, text);
+        }
         match cmd.body {
             Command::Arm(true) => self.arm_request(link, from, now),
             Command::Arm(false) => self.disarm_request(link, from, now),

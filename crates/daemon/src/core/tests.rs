@@ -549,3 +549,71 @@ fn a_stop_request_mid_handshake_fails_the_arm_and_stops() {
     assert_eq!(acks(&out), [(ARM, CommandResult::Failed)]);
     assert!(b.core.finished());
 }
+
+fn info_lines(out: &[Output], prefix: &str) -> Vec<String> {
+    out.iter()
+        .filter_map(|o| match o {
+            Output::Log {
+                level: Level::Info,
+                text,
+            } if text.starts_with(prefix) => Some(text.clone()),
+            _ => None,
+        })
+        .collect()
+}
+
+#[test]
+fn a_flood_of_valid_commands_is_answered_but_logged_once_a_second() {
+    let mut b = Bench::new();
+    b.px4_heartbeat();
+    b.run(20);
+    // 60 000 valid commands and 60 000 references in 3 s, one of each every 50 us.
+    let (mut acked, mut out) = (0, Vec::new());
+    for k in 0..60_000u64 {
+        let now = b.t0 + Duration::from_millis(20) + Duration::from_micros(50 * k);
+        let o = b.core.handle(
+            Input::Command {
+                link: GCS_LINK,
+                cmd: Addressed {
+                    from: gcs(),
+                    target: Endpoint::new(1, 191),
+                    body: Command::Other(31011),
+                },
+            },
+            now,
+        );
+        acked += acks(&o).len();
+        out.extend(o);
+        out.extend(b.core.handle(
+            Input::Reference(Addressed {
+                from: gcs(),
+                target: Endpoint::new(1, 191),
+                body: ReferenceCmd {
+                    position: nalgebra::Vector3::new(0.0, 0.0, 1.0),
+                    yaw: None,
+                },
+            }),
+            now,
+        ));
+    }
+    assert_eq!(acked, 60_000, "every command is answered");
+    assert_eq!(b.metrics().commands, 60_000, "and counted");
+    let commands = info_lines(&out, "command ");
+    let references = info_lines(&out, "reference from");
+    // At 0, 1, 2 s (and the last 50 us short of 3 s is not due): three lines per cause.
+    assert_eq!(commands.len(), 3, "{commands:?}");
+    assert_eq!(references.len(), 3, "{references:?}");
+    assert!(
+        commands[1].ends_with("(+19999 suppressed)"),
+        "{}",
+        commands[1]
+    );
+    assert!(
+        references[2].ends_with("(+19999 suppressed)"),
+        "{}",
+        references[2]
+    );
+    // Another cause has its own limit: the first LatchU0 is logged at once.
+    let out = b.command(Command::LatchU0);
+    assert_eq!(info_lines(&out, "command LatchU0").len(), 1, "{out:?}");
+}

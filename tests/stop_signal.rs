@@ -1,8 +1,14 @@
-//! SIGTERM to a flying `scratchteam fly` (docs/safety.md, stop rules): real processes on
-//! 127.0.0.1 — the SITL shim in lockstep (the L-shape hovering at 2 m over a floor), the
-//! daemon, and this test as the ground station. The first signal must land the team (the
-//! controlled descent, motors running, then touchdown and stop), not cut the motors; a
-//! second signal cuts at once.
+//! Stopping and storage (docs/safety.md): real processes on 127.0.0.1 — the SITL shim in
+//! lockstep (the L-shape hovering at 2 m over a floor), `scratchteam fly`, and this test as
+//! the ground station.
+//!
+//! * SIGTERM to the flying daemon: the first signal must land the team (the controlled
+//!   descent, motors running, then touchdown and stop), not cut the motors; a second
+//!   signal cuts at once.
+//! * Failing records: a full disk under the tlog and the controller CSV (`/dev/full`) is
+//!   announced in flight (STATUSTEXT, log line, counters), the report reaches stdout and
+//!   the summary is written whole; a controller-CSV FIFO whose reader stalls drops rows
+//!   (counted) and the flight is not disturbed.
 
 mod common;
 
@@ -57,29 +63,32 @@ const DAEMON: Endpoint = Endpoint {
 };
 
 impl Flight {
+    /// The daemon records its controller CSV in the output directory.
     async fn start(name: &str) -> Flight {
         let out = out_dir(name);
+        let csv = out.join("controller.csv").display().to_string();
+        Flight::start_in(out, &["--controller-csv".into(), csv]).await
+    }
+
+    /// The daemon with `records` (its record options) writing into `out`.
+    async fn start_in(out: PathBuf, records: &[String]) -> Flight {
         let (px4, gcs, shim_gcs) = (free_port(), free_port(), free_port());
         let s = |v: &str| v.to_string();
-        let daemon = spawn(
-            &[
-                s("fly"),
-                s("--config"),
-                s("config/l_shape.toml"),
-                s("--gains"),
-                s("config/l_shape.gains.toml"),
-                s("--mavlink"),
-                format!("udpin:127.0.0.1:{px4}"),
-                s("--mavlink"),
-                format!("udpin:127.0.0.1:{gcs}"),
-                s("--clock"),
-                s("link"),
-                s("--controller-csv"),
-                out.join("controller.csv").display().to_string(),
-            ],
-            &out,
-            "daemon",
-        );
+        let mut args = vec![
+            s("fly"),
+            s("--config"),
+            s("config/l_shape.toml"),
+            s("--gains"),
+            s("config/l_shape.gains.toml"),
+            s("--mavlink"),
+            format!("udpin:127.0.0.1:{px4}"),
+            s("--mavlink"),
+            format!("udpin:127.0.0.1:{gcs}"),
+            s("--clock"),
+            s("link"),
+        ];
+        args.extend_from_slice(records);
+        let daemon = spawn(&args, &out, "daemon");
         std::thread::sleep(Duration::from_millis(300));
         let shim = spawn(
             &[
@@ -320,6 +329,122 @@ fn a_second_sigterm_cuts_at_once() {
     assert!(
         last > t_signal + 0.5,
         "the first signal did not cut: flew until {last:.2} s"
+    );
+    std::fs::remove_dir_all(&f.out).ok();
+}
+
+impl Flight {
+    /// Every STATUSTEXT chunk (50 characters) the daemon sends to the ground station from
+    /// now on, run together: a text's chunks go out one after the other.
+    fn statustexts(&self, rt: &tokio::runtime::Runtime) -> Arc<std::sync::Mutex<String>> {
+        let seen = Arc::new(std::sync::Mutex::new(String::new()));
+        let (link, into) = (self.daemon.clone(), seen.clone());
+        rt.spawn(async move {
+            while let Ok((h, m)) = link.recv().await {
+                if let Ok(Inbound::Status(s)) = link::decode::decode(&h, &m) {
+                    into.lock().unwrap().push_str(s.text.as_str());
+                }
+            }
+        });
+        seen
+    }
+
+    fn log(&self) -> String {
+        std::fs::read_to_string(self.out.join("daemon.log")).unwrap()
+    }
+}
+
+/// SIGTERM at `t`, then the report once the team has landed.
+fn land_at(rt: &tokio::runtime::Runtime, f: &mut Flight, t: f64) -> serde_json::Value {
+    rt.block_on(f.until(t));
+    signal(f.daemon_process(), libc::SIGTERM);
+    let report = f.report(Duration::from_secs(30));
+    let (_, all) = stop_events(&report);
+    assert_eq!(
+        all,
+        ["stop_signal descend", "stop_signal landed"],
+        "{report}"
+    );
+    report
+}
+
+#[test]
+fn a_full_disk_under_the_records_is_announced_and_the_report_survives() {
+    let rt = runtime();
+    let out = out_dir("full");
+    let summary = out.join("daemon.json");
+    let args: Vec<String> = [
+        "--tlog",
+        "/dev/full",
+        "--controller-csv",
+        "/dev/full",
+        "--summary",
+    ]
+    .iter()
+    .map(|s| s.to_string())
+    .chain([summary.display().to_string()])
+    .collect();
+    let mut f = rt.block_on(Flight::start_in(out, &args));
+    rt.block_on(f.arm());
+    f.heartbeat(&rt);
+    let texts = f.statustexts(&rt);
+    let report = land_at(&rt, &mut f, 3.0);
+    // A log line for each file, naming it and the cause; STATUSTEXT too (the controller
+    // record's header fails before the arm, while `arm` reads the link: the tlog's fault,
+    // in flight, is the one this test hears).
+    let log = f.log();
+    for what in ["tlog /dev/full", "controller record /dev/full"] {
+        let line = log
+            .lines()
+            .find(|l| l.contains(&format!("{what}: ")) && l.contains("the flight goes on"))
+            .unwrap_or_else(|| panic!("no log line for {what}"));
+        assert!(line.contains("No space left on device"), "{line}");
+    }
+    let texts = texts.lock().unwrap().clone();
+    let at = texts
+        .find("tlog /dev/full: ")
+        .unwrap_or_else(|| panic!("no STATUSTEXT for the tlog: {texts}"));
+    assert!(texts[at..].contains("No space left on device"), "{texts}");
+    assert!(report["tlog_errors"].as_u64().unwrap() > 0, "{report}");
+    assert!(report["controller_csv_errors"].as_u64().unwrap() > 0);
+    assert!(report["recorder_faults"].as_u64().unwrap() >= 2);
+    // The report went to stdout (parsed by `report`), and the summary is the same report,
+    // whole, with no temporary file left beside it.
+    let written: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(&summary).unwrap()).unwrap();
+    assert_eq!(written, report);
+    assert!(!f.out.join(".daemon.json.tmp").exists());
+    std::fs::remove_dir_all(&f.out).ok();
+}
+
+#[test]
+fn a_stalled_controller_csv_reader_drops_rows_and_the_flight_goes_on() {
+    let rt = runtime();
+    let out = out_dir("fifo");
+    let fifo = out.join("controller.csv");
+    let made = Command::new("mkfifo").arg(&fifo).status().unwrap();
+    assert!(made.success());
+    // A reader that opens the pipe and never reads: the pipe (64 kB) and the writer's
+    // queue fill within seconds of flight.
+    let reader = {
+        let fifo = fifo.clone();
+        std::thread::spawn(move || std::fs::File::open(fifo).unwrap())
+    };
+    let args = ["--controller-csv".to_string(), fifo.display().to_string()];
+    let mut f = rt.block_on(Flight::start_in(out, &args));
+    let _stalled = reader.join().unwrap();
+    rt.block_on(f.arm());
+    f.heartbeat(&rt);
+    let report = land_at(&rt, &mut f, 25.0);
+    let dropped = report["controller_csv_dropped"].as_u64().unwrap();
+    assert!(dropped > 0, "{report}");
+    // The ticks were not disturbed: every robot's result in time, no tick lost.
+    assert_eq!(report["late_robot_results"], 0, "{report}");
+    assert_eq!(report["skipped_ticks"], 0, "{report}");
+    assert!(report["flying_ticks"].as_u64().unwrap() > 5000, "{report}");
+    assert!(
+        f.log()
+            .contains("records dropped: the record is incomplete")
     );
     std::fs::remove_dir_all(&f.out).ok();
 }

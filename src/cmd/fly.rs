@@ -104,7 +104,6 @@ pub fn run(args: &Args) -> anyhow::Result<ExitCode> {
     opts.output = args.output.into();
     opts.system_id = args.system_id;
     opts.mocap_system = args.mocap_system;
-    opts.summary = args.summary.clone();
     opts.tlog = args.tlog.clone();
     opts.controller_csv = args.controller_csv.clone();
     opts.signing_key = args.signing_key.clone();
@@ -126,6 +125,11 @@ pub fn run(args: &Args) -> anyhow::Result<ExitCode> {
     opts.stop_descent_max = std::time::Duration::from_secs_f64(args.stop_descent_max);
     let report =
         runtime.block_on(async { daemon::fly(opts, crate::shutdown::stop_requests()).await })?;
+    // The report on stdout first: a file that cannot be written (a full disk) does not
+    // lose it.
     println!("{}", serde_json::to_string_pretty(&report)?);
+    if let Some(path) = &args.summary {
+        report.write_json(path)?;
+    }
     Ok(ExitCode::SUCCESS)
 }

@@ -30,6 +30,7 @@ use crate::clock::Tick;
 use crate::failsafe::{Failsafe, FailsafeEvent, PoseObservation, Rule, State, Verdict};
 use crate::handshake::{Disarm, Handshake};
 use crate::options::{Clock, HandshakeOptions};
+use crate::recorders::RecorderFault;
 use crate::report::Metrics;
 use crate::robot::{RobotCmd, Snapshot};
 use crate::rx::RateLimited;
@@ -112,6 +113,8 @@ pub(crate) enum Input<'a> {
         error: DecodeError,
         suppressed: u64,
     },
+    /// A flight record (tlog, controller CSV) failed to write or dropped records.
+    RecorderFault(RecorderFault),
     /// The periodic beat (every 20 ms): own heartbeat, timeouts, retries, the stats line.
     Housekeeping,
     /// A stop request (SIGTERM, SIGINT).
@@ -320,6 +323,7 @@ impl Core {
                     );
                     self.status(Severity::Warning, text);
                 }
+                Input::RecorderFault(f) => self.on_recorder_fault(f),
                 Input::Housekeeping => self.housekeeping(now),
                 Input::Stop(r) => self.on_stop(r, now),
                 Input::InputsClosed => self.stop_for_shutdown(now),
@@ -677,6 +681,21 @@ impl Core {
             to: p.endpoint,
             command,
         });
+    }
+
+    // ---- flight records -------------------------------------------------------------
+
+    /// A record that cannot keep up or cannot write: the operator hears of it in flight.
+    /// The flight goes on (a record is not a flight input).
+    fn on_recorder_fault(&mut self, f: RecorderFault) {
+        lock(&self.c.metrics).recorder_faults += 1;
+        let cause = f.first_error.map_or(String::new(), |e| format!(" ({e})"));
+        let text = format!(
+            "{} {}: {} write errors{cause}, {} records dropped: the record is incomplete",
+            f.what, f.path, f.errors, f.dropped
+        );
+        self.log(Level::Error, format!("{text}; the flight goes on"));
+        self.status(Severity::Error, text);
     }
 
     // ---- housekeeping ---------------------------------------------------------------

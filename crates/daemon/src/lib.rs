@@ -24,6 +24,7 @@ pub mod hist;
 pub mod inbound;
 pub mod options;
 mod record;
+mod recorders;
 pub mod report;
 mod robot;
 mod rx;
@@ -75,6 +76,8 @@ fn result_wait(clock: Clock, period: Duration) -> Duration {
 /// invalid config, a gain file whose certificate does not verify against it, unknown
 /// `robots` ids, or a motor layout the link cannot carry. On shutdown: one last motor
 /// message with every hosted channel 0 and disarmed, PX4 disarmed if this daemon armed it.
+/// The caller shows the report before it writes any file of it
+/// ([`FlightReport::write_json`]): a full disk does not lose it.
 pub async fn fly(
     opts: FlyOptions,
     stops: mpsc::UnboundedReceiver<StopRequest>,
@@ -233,6 +236,12 @@ pub async fn fly(
         metrics: metrics.clone(),
         robot_cmds,
         snapshots: Some(snap_tx),
+        recorders: tlog
+            .iter()
+            .map(|t| t.file().clone())
+            .chain(record_file.clone())
+            .map(recorders::RecorderWatch::new)
+            .collect(),
     };
 
     let (tick_thread, tick_rx) = match opts.clock {
@@ -299,13 +308,6 @@ pub async fn fly(
         report.compute_time_us,
         report.late_robot_results
     );
-    if let Some(path) = &opts.summary {
-        let text = serde_json::to_string_pretty(&report).expect("a FlightReport serializes");
-        std::fs::write(path, text + "\n").map_err(|error| Error::Summary {
-            path: path.clone(),
-            error,
-        })?;
-    }
     Ok(report)
 }
 

@@ -68,8 +68,6 @@ pub struct FlyOptions {
     pub component_id: u8,
     /// System id of the motion-capture bridge; pose from anyone else is ignored.
     pub mocap_system: u8,
-    /// Write the [`crate::FlightReport`] as JSON here on exit.
-    pub summary: Option<PathBuf>,
     /// Handshake timing.
     pub handshake: HandshakeOptions,
     /// Failsafe rules in place of the team config's `[failsafe]` (docs/safety.md).
@@ -121,7 +119,6 @@ impl FlyOptions {
             system_id: 1,
             component_id: link::MAV_COMP_ID_ONBOARD_COMPUTER,
             mocap_system: 200,
-            summary: None,
             handshake: HandshakeOptions::default(),
             failsafe: None,
             angular_accel_cutoff_hz: crate::estimator::DEFAULT_CUTOFF_HZ,

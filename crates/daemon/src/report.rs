@@ -2,6 +2,8 @@
 //! the [`FlightReport`] returned (and written as JSON) at shutdown.
 
 use std::collections::BTreeMap;
+use std::io::Write as _;
+use std::path::Path;
 
 use serde::Serialize;
 
@@ -58,6 +60,9 @@ pub struct FlightReport {
     /// `--controller-csv` rows dropped because the writer was behind, and its write errors.
     pub controller_csv_dropped: u64,
     pub controller_csv_errors: u64,
+    /// Announcements (STATUSTEXT + log line) of a failing record: write errors or drops
+    /// of the tlog or the controller CSV, at most one per record every 5 s.
+    pub recorder_faults: u64,
     /// Motor messages sent to PX4.
     pub motor_messages: u64,
     /// Motor messages that could not be encoded or sent.
@@ -98,6 +103,42 @@ pub struct FlightReport {
     pub held_attitude_jumps: u64,
     /// PX4 "disarmed" heartbeats not believed yet (`daemon::inbound::DISARM_CONFIRM`).
     pub px4_disarms_held: u64,
+}
+
+impl FlightReport {
+    /// Write the report as JSON to `path`, atomically: into a temporary file beside it,
+    /// synced, then renamed over `path`. A reader sees the old file or the whole new one,
+    /// never an empty or a partial one (a full disk fails the write and leaves `path` as
+    /// it was).
+    pub fn write_json(&self, path: &Path) -> Result<(), crate::Error> {
+        let text = serde_json::to_string_pretty(self).expect("a FlightReport serializes") + "\n";
+        write_atomically(path, text.as_bytes()).map_err(|error| crate::Error::Summary {
+            path: path.to_path_buf(),
+            error,
+        })
+    }
+}
+
+/// `bytes` to `path` through `.<name>.tmp` beside it, synced, renamed; the temporary file
+/// is removed on failure.
+fn write_atomically(path: &Path, bytes: &[u8]) -> std::io::Result<()> {
+    let name = path
+        .file_name()
+        .ok_or_else(|| std::io::Error::other("not a file name"))?;
+    let mut tmp_name = std::ffi::OsString::from(".");
+    tmp_name.push(name);
+    tmp_name.push(".tmp");
+    let tmp = path.with_file_name(tmp_name);
+    let written = (|| {
+        let mut f = std::fs::File::create(&tmp)?;
+        f.write_all(bytes)?;
+        f.sync_all()?;
+        std::fs::rename(&tmp, path)
+    })();
+    if written.is_err() {
+        let _ = std::fs::remove_file(&tmp);
+    }
+    written
 }
 
 /// The authentication counters of [`FlightReport`].
@@ -152,6 +193,7 @@ pub(crate) struct Metrics {
     pub px4_heartbeat_losses: u64,
     pub gcs_losses: u64,
     pub commands: u64,
+    pub recorder_faults: u64,
 }
 
 impl Metrics {
@@ -230,6 +272,7 @@ impl Metrics {
             tlog_errors,
             controller_csv_dropped,
             controller_csv_errors,
+            recorder_faults: self.recorder_faults,
             motor_messages: self.motor_messages,
             motor_send_errors: self.motor_send_errors,
             handshakes_completed: self.handshakes_completed,
@@ -249,5 +292,30 @@ impl Metrics {
             held_attitude_jumps: rejected.attitude_jumps,
             px4_disarms_held: rejected.disarms_held,
         }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::write_atomically;
+
+    #[test]
+    fn an_atomic_write_replaces_the_whole_file_or_leaves_it() {
+        let dir = std::env::temp_dir().join(format!("daemon-summary-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let path = dir.join("daemon.json");
+        std::fs::write(&path, "{\"old\": 1}\n").unwrap();
+        write_atomically(&path, b"{\"new\": 2}\n").unwrap();
+        assert_eq!(std::fs::read_to_string(&path).unwrap(), "{\"new\": 2}\n");
+        assert!(
+            !dir.join(".daemon.json.tmp").exists(),
+            "no temporary file left"
+        );
+        // The temporary file cannot be made (a directory holds its name): the write
+        // fails and the old file is whole.
+        std::fs::create_dir(dir.join(".daemon.json.tmp")).unwrap();
+        assert!(write_atomically(&path, b"{\"newer\": 3}\n").is_err());
+        assert_eq!(std::fs::read_to_string(&path).unwrap(), "{\"new\": 2}\n");
+        std::fs::remove_dir_all(&dir).ok();
     }
 }

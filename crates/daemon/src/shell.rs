@@ -12,6 +12,7 @@ use tokio::sync::{broadcast, mpsc, watch};
 use crate::clock::Tick;
 use crate::core::{Core, Input, Level, Output, StopRequest};
 use crate::options::Clock;
+use crate::recorders::RecorderWatch;
 use crate::report::Metrics;
 use crate::robot::{RobotCmd, Snapshot};
 use crate::rx::{Event, Shared};
@@ -33,6 +34,8 @@ pub(crate) struct Shell {
     /// The only sender of the snapshot channel: dropped after the last snapshot, which
     /// ends the robot tasks and the writer.
     pub snapshots: Option<broadcast::Sender<Arc<Snapshot>>>,
+    /// The flight records, polled for failures at the housekeeping beat.
+    pub recorders: Vec<RecorderWatch>,
 }
 
 async fn next_tick(rx: &mut Option<watch::Receiver<Option<Tick>>>) -> Option<Tick> {
@@ -78,7 +81,7 @@ impl Shell {
                     Some(ev) => self.event(ev).await,
                     None => self.handle(Input::InputsClosed).await,
                 },
-                _ = housekeeping.tick() => self.handle(Input::Housekeeping).await,
+                _ = housekeeping.tick() => self.housekeeping().await,
             }
         }
         self
@@ -127,6 +130,19 @@ impl Shell {
             },
         };
         self.handle(input).await;
+    }
+
+    async fn housekeeping(&mut self) {
+        let now = Instant::now();
+        let faults: Vec<_> = self
+            .recorders
+            .iter_mut()
+            .filter_map(|r| r.poll(now))
+            .collect();
+        for f in faults {
+            self.handle(Input::RecorderFault(f)).await;
+        }
+        self.handle(Input::Housekeeping).await;
     }
 
     async fn handle(&mut self, input: Input<'_>) {

@@ -15,8 +15,7 @@ async fn all_robots_handshake_hover_failure_latch_shutdown() {
     let ports = free_ports();
     let output = MotorOutput::HilActuatorControls;
     let summary = std::env::temp_dir().join(format!("daemon-flight-{}.json", std::process::id()));
-    let mut opts = options(ports, output, None);
-    opts.summary = Some(summary.clone());
+    let opts = options(ports, output, None);
     let daemon = start(opts);
     let mut vehicle = vehicle(ports[0], ports[2], output, 0).await;
     let mut gcs = Gcs::connect(ports[1]).await;
@@ -168,6 +167,7 @@ async fn all_robots_handshake_hover_failure_latch_shutdown() {
     assert!(report.tick_lateness_us.is_none());
     assert!(report.compute_time_us.count > 0 && report.pose_age_us.count > 0);
     assert!(report.motor_messages >= report.flying_ticks);
+    report.write_json(&summary).unwrap();
     let json: serde_json::Value =
         serde_json::from_str(&std::fs::read_to_string(&summary).unwrap()).unwrap();
     assert_eq!(json["flying_ticks"], report.flying_ticks);

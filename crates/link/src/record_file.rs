@@ -39,11 +39,15 @@ struct Counters {
     records: AtomicU64,
     dropped: AtomicU64,
     errors: AtomicU64,
+    /// The first error, as "write: No space left on device".
+    first_error: Mutex<Option<String>>,
 }
 
 impl Counters {
     fn error(&self, op: &str, e: &io::Error) {
         if self.errors.fetch_add(1, Ordering::Relaxed) == 0 {
+            *self.first_error.lock().unwrap_or_else(|p| p.into_inner()) =
+                Some(format!("{op}: {e}"));
             tracing::error!(
                 "{} {}: {op}: {e} (recording goes on; errors are counted)",
                 self.what,
@@ -155,6 +159,7 @@ impl RecordFile {
             records: AtomicU64::new(0),
             dropped: AtomicU64::new(0),
             errors: AtomicU64::new(0),
+            first_error: Mutex::new(None),
         });
         let (jobs_tx, jobs_rx) = mpsc::sync_channel(QUEUE_RECORDS);
         let (opened_tx, opened_rx) = mpsc::sync_channel(1);
@@ -250,5 +255,20 @@ impl RecordFile {
     /// Write or flush errors so far.
     pub fn errors(&self) -> u64 {
         self.inner.counters.errors.load(Ordering::Relaxed)
+    }
+
+    /// The first write or flush error ("write: No space left on device"), if any.
+    pub fn first_error(&self) -> Option<String> {
+        self.inner
+            .counters
+            .first_error
+            .lock()
+            .unwrap_or_else(|p| p.into_inner())
+            .clone()
+    }
+
+    /// What the file is ("tlog", "controller record").
+    pub fn what(&self) -> &'static str {
+        self.inner.counters.what
     }
 }

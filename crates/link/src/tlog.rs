@@ -79,6 +79,11 @@ impl TlogWriter {
     pub fn errors(&self) -> u64 {
         self.file.errors()
     }
+
+    /// The file underneath (its counters and first error).
+    pub fn file(&self) -> &RecordFile {
+        &self.file
+    }
 }
 
 /// One record of a `.tlog`: the time stamp and the raw frame.
@@ -231,5 +236,20 @@ mod tests {
         // Let the thread blocked in open go.
         drop(File::open(&path));
         std::fs::remove_dir_all(&dir).ok();
+    }
+
+    #[cfg(target_os = "linux")]
+    #[test]
+    fn a_full_disk_is_counted_and_its_first_error_kept() {
+        // /dev/full opens and refuses every write with ENOSPC.
+        let w = TlogWriter::create("/dev/full").unwrap();
+        for _ in 0..300 {
+            w.record(&[0xFDu8; 280]); // 86 kB: more than the 64 kB buffer
+        }
+        assert!(w.flush().is_err(), "the flush reports the full disk");
+        assert!(w.errors() > 0);
+        let first = w.file().first_error().unwrap();
+        assert!(first.contains("No space left"), "{first}");
+        assert_eq!(w.file().what(), "tlog");
     }
 }

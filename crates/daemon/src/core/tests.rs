@@ -617,3 +617,38 @@ fn a_flood_of_valid_commands_is_answered_but_logged_once_a_second() {
     let out = b.command(Command::LatchU0);
     assert_eq!(info_lines(&out, "command LatchU0").len(), 1, "{out:?}");
 }
+
+#[test]
+fn a_failing_record_is_announced_and_counted_and_the_flight_goes_on() {
+    let mut b = Bench::new();
+    b.fly();
+    let out = b.input(Input::RecorderFault(crate::recorders::RecorderFault {
+        what: "tlog",
+        path: "/dev/full".into(),
+        first_error: Some("write: No space left on device (os error 28)".into()),
+        errors: 3,
+        dropped: 0,
+    }));
+    let status: Vec<_> = out
+        .iter()
+        .filter_map(|o| match o {
+            Output::Status {
+                severity: Severity::Error,
+                text,
+            } => Some(text.as_str()),
+            _ => None,
+        })
+        .collect();
+    assert_eq!(
+        status,
+        [
+            "tlog /dev/full: 3 write errors (write: No space left on device (os error 28)), 0 records dropped: the record is incomplete"
+        ]
+    );
+    assert!(out.iter().any(
+        |o| matches!(o, Output::Log { level: Level::Error, text } if text.ends_with("the flight goes on"))
+    ));
+    assert_eq!(b.metrics().recorder_faults, 1);
+    assert!(b.core.flying());
+    assert!(snapshots(&b.run(20)).iter().all(|s| s.flying));
+}

@@ -64,7 +64,8 @@ pub struct Args {
     #[arg(long, value_name = "SECONDS", default_value_t = daemon::DEFAULT_STOP_DESCENT_MAX.as_secs_f64(), value_parser = stop_descent_max)]
     stop_descent_max: f64,
     /// With --signing-key, accept PX4's / the mocap bridge's frames only signed with the
-    /// key (comma-separated: px4, mocap).
+    /// key (comma-separated: px4, mocap); joined with the team config's `[security]
+    /// require_signed`.
     #[arg(long, value_delimiter = ',', value_name = "px4,mocap")]
     require_signed: Vec<SignedSource>,
 }

@@ -125,11 +125,7 @@ pub async fn fly(
     // The writer owns the record; its counters are read from this handle at the end.
     let record_file = record.as_ref().map(record::ControllerCsv::file);
     let signing = signing_config(&opts)?;
-    if signing.is_none() && opts.require_signed.any() {
-        return Err(Error::Refused(
-            "--require-signed needs a --signing-key to check the signatures with".into(),
-        ));
-    }
+    let require_signed = required_signatures(&opts, &team.config.security, signing.is_some())?;
     let me = Endpoint::new(opts.system_id, opts.component_id);
     let mut set = LinkSet::new(signing.clone(), tlog.clone());
     let mut links = Vec::with_capacity(opts.mavlink.len());
@@ -141,11 +137,7 @@ pub async fn fly(
                 address: addr.clone(),
                 error,
             })?
-            .with_peer_rule(rx::peer_rule(
-                me,
-                &opts.allowed_systems,
-                opts.require_signed.px4,
-            ));
+            .with_peer_rule(rx::peer_rule(me, &opts.allowed_systems, require_signed.px4));
         tracing::info!("link {}: {addr}", links.len());
         links.push(Arc::new(l));
     }
@@ -168,7 +160,7 @@ pub async fn fly(
             clock: opts.clock,
             require_signed: signing.is_some(),
             allowed_systems: opts.allowed_systems.clone(),
-            sources_signed: opts.require_signed,
+            sources_signed: require_signed,
         };
         rx_tasks.push(tokio::spawn(rx.run()));
     }
@@ -309,6 +301,38 @@ pub async fn fly(
         report.late_robot_results
     );
     Ok(report)
+}
+
+/// Which sources must sign: `--require-signed` joined with the config's `[security]
+/// require_signed`, the one place both are checked (a requirement without a key to check
+/// it with is a start-up error naming where it came from).
+fn required_signatures(
+    opts: &FlyOptions,
+    config: &team::SecurityConfig,
+    have_key: bool,
+) -> Result<RequireSigned, Error> {
+    let required = opts.require_signed.join(config);
+    if required.any() && !have_key {
+        let from = match (opts.require_signed.any(), !config.require_signed.is_empty()) {
+            (true, true) => format!(
+                "--require-signed and [security] require_signed in {}",
+                opts.config.display()
+            ),
+            (true, false) => "--require-signed".to_owned(),
+            _ => format!("[security] require_signed in {}", opts.config.display()),
+        };
+        return Err(Error::Refused(format!(
+            "{from} needs a --signing-key to check the signatures with"
+        )));
+    }
+    if required.any() {
+        tracing::info!(
+            "signatures required of: {}{}",
+            if required.px4 { "PX4 " } else { "" },
+            if required.mocap { "mocap" } else { "" }
+        );
+    }
+    Ok(required)
 }
 
 /// The links' signing set-up from `--signing-key` (an error names the file), and the

@@ -146,4 +146,14 @@ impl RequireSigned {
     pub fn any(self) -> bool {
         self.px4 || self.mocap
     }
+
+    /// What either requires: `--require-signed` joined with the team config's
+    /// `[security] require_signed`.
+    pub fn join(self, config: &team::SecurityConfig) -> Self {
+        let has = |s| config.require_signed.contains(&s);
+        Self {
+            px4: self.px4 || has(team::SignedSource::Px4),
+            mocap: self.mocap || has(team::SignedSource::Mocap),
+        }
+    }
 }

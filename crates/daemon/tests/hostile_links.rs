@@ -175,21 +175,46 @@ async fn an_unsigned_malformed_command_is_refused_before_decoding() {
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn with_require_signed_an_unsigned_px4_is_not_heard_and_gets_no_motors() {
     let ports = free_ports();
-    let output = MotorOutput::HilActuatorControls;
-    let mut opts = options(ports, output, None);
+    let mut opts = options(ports, MotorOutput::HilActuatorControls, None);
     opts.require_signed = daemon::RequireSigned {
         px4: true,
         mocap: true,
     };
-    let refused = start(opts.clone()).outcome().await.unwrap_err();
-    assert!(
-        refused
-            .to_string()
-            .contains("--require-signed needs a --signing-key"),
-        "{refused:#}"
-    );
+    unsigned_sources_are_not_heard(opts, ports, "--require-signed needs a --signing-key").await;
+}
 
-    opts.signing_key = Some(write_key_file("require"));
+/// The same rule from the team config's `[security] require_signed`, not the option.
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_config_requiring_signatures_is_the_same_rule() {
+    let ports = free_ports();
+    let mut opts = options(ports, MotorOutput::HilActuatorControls, None);
+    let dir = std::env::temp_dir().join(format!("daemon-security-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let config = dir.join("l_shape_signed.toml");
+    let text = std::fs::read_to_string(&opts.config).unwrap()
+        + "\n[security]\nrequire_signed = [\"px4\", \"mocap\"]\n";
+    std::fs::write(&config, text).unwrap();
+    opts.config = config.clone();
+    let refused = format!(
+        "[security] require_signed in {} needs a --signing-key",
+        config.display()
+    );
+    unsigned_sources_are_not_heard(opts, ports, &refused).await;
+    std::fs::remove_dir_all(&dir).ok();
+}
+
+/// `opts` requires PX4 and mocap to sign: without a key the daemon refuses to start
+/// (`refused` in the error), with one an unsigned PX4 and mocap are not heard.
+async fn unsigned_sources_are_not_heard(
+    mut opts: daemon::FlyOptions,
+    ports: [u16; 3],
+    refused: &str,
+) {
+    let output = opts.output;
+    let error = start(opts.clone()).outcome().await.unwrap_err();
+    assert!(error.to_string().contains(refused), "{error:#}");
+
+    opts.signing_key = Some(write_key_file(&format!("require-{}", ports[0])));
     let daemon = start(opts);
     // The unsigned fake PX4 and mocap (an attacker claiming their ids looks the same).
     let vehicle = vehicle(ports[0], ports[2], output, 0).await;

@@ -30,6 +30,29 @@ pub struct TeamConfig {
     /// The flight daemon's failsafe rules (docs/safety.md); not design-relevant.
     #[serde(default)]
     pub failsafe: FailsafeConfig,
+    /// The flight daemon's authentication rules (docs/security.md); not design-relevant.
+    #[serde(default)]
+    pub security: SecurityConfig,
+}
+
+/// `[security]`: what `scratchteam fly` requires of the frames it takes when it has a
+/// signing key (the key itself is never in the config: `fly --signing-key FILE`).
+#[derive(Debug, Clone, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct SecurityConfig {
+    /// Sources whose frames must be signed with the key, as `fly --require-signed`
+    /// (the two are joined): `["px4", "mocap"]`. Without a key, `fly` refuses to start.
+    pub require_signed: Vec<SignedSource>,
+}
+
+/// A source of frames that can be required to sign (`[security] require_signed`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum SignedSource {
+    /// PX4's frames (the vehicle's system, component 1).
+    Px4,
+    /// The mocap bridge's poses.
+    Mocap,
 }
 
 /// What the daemon does when a failsafe rule's hold time is over (docs/safety.md).

@@ -18,7 +18,9 @@ use std::path::{Path, PathBuf};
 
 use nalgebra::{Vector2, Vector3};
 
-pub use config::{FailsafeAction, FailsafeConfig, TeamConfig, U0Split};
+pub use config::{
+    FailsafeAction, FailsafeConfig, SecurityConfig, SignedSource, TeamConfig, U0Split,
+};
 pub use diagnostics::{ConfigError, Diagnostic, FieldPath, Severity};
 
 /// What a team file is called in error messages.

@@ -51,7 +51,7 @@ fn parse(text: &str, diags: &mut Vec<Diagnostic>) -> Option<TeamConfig> {
             return None;
         }
     };
-    const KNOWN: [&str; 8] = [
+    const KNOWN: [&str; 9] = [
         "name",
         "payload",
         "robot_type",
@@ -60,6 +60,7 @@ fn parse(text: &str, diags: &mut Vec<Diagnostic>) -> Option<TeamConfig> {
         "flight",
         "pid",
         "failsafe",
+        "security",
     ];
     for key in table.keys().filter(|k| !KNOWN.contains(&k.as_str())) {
         diags.push(Diagnostic::error(
@@ -85,6 +86,10 @@ fn parse(text: &str, diags: &mut Vec<Diagnostic>) -> Option<TeamConfig> {
         None => Some(FailsafeConfig::default()),
         Some(_) => section(&table, "failsafe", diags),
     };
+    let security: Option<crate::SecurityConfig> = match table.get("security") {
+        None => Some(crate::SecurityConfig::default()),
+        Some(_) => section(&table, "security", diags),
+    };
     if diags.len() > before {
         return None;
     }
@@ -97,6 +102,7 @@ fn parse(text: &str, diags: &mut Vec<Diagnostic>) -> Option<TeamConfig> {
         flight: flight?,
         pid: pid?,
         failsafe: failsafe?,
+        security: security?,
     })
 }
 

@@ -208,6 +208,25 @@ fn failsafe_section_defaults_and_rules() {
     assert!(d.line.is_some(), "{msg}");
 }
 
+#[test]
+fn security_section_names_the_sources_that_must_sign() {
+    let team = Team::from_toml(SQUARE, "square.toml").unwrap().team;
+    assert!(team.config.security.require_signed.is_empty());
+    let text = format!("{SQUARE}\n[security]\nrequire_signed = [\"px4\", \"mocap\"]\n");
+    let team = Team::from_toml(&text, "square.toml").unwrap().team;
+    assert_eq!(
+        team.config.security.require_signed,
+        [team::SignedSource::Px4, team::SignedSource::Mocap]
+    );
+    // An unknown source names the section, the value and the line.
+    let text = format!("{SQUARE}\n[security]\nrequire_signed = [\"gps\"]\n");
+    let e = errors(&text);
+    let d = e.errors().next().unwrap();
+    let msg = d.render(std::path::Path::new("broken.toml"));
+    assert!(msg.contains("security") && msg.contains("gps"), "{msg}");
+    assert!(d.line.is_some(), "{msg}");
+}
+
 /// A field whose value is outside its plausible range is refused at that field, and the
 /// message says the value and the range. `$from` must occur in SQUARE, or `$from` is
 /// "[failsafe]" / "[flight]" / "[pid]" and the section is appended.

@@ -448,3 +448,72 @@ fn a_stalled_controller_csv_reader_drops_rows_and_the_flight_goes_on() {
     );
     std::fs::remove_dir_all(&f.out).ok();
 }
+
+impl Flight {
+    /// COMMAND_LONG to the daemon; its COMMAND_ACK result.
+    async fn command(&self, cmd: link::Command) -> link::CommandResult {
+        let msg = link::encode::command_long(DAEMON, cmd).unwrap();
+        self.daemon.send(&msg).await.unwrap();
+        let wait = tokio::time::Instant::now() + Duration::from_secs(3);
+        while let Ok(Ok((h, m))) = tokio::time::timeout_at(wait, self.daemon.recv()).await {
+            if let Ok(Inbound::CommandAck(a)) = link::decode::decode(&h, &m) {
+                if a.body.command == cmd.id() {
+                    return a.body.result;
+                }
+            }
+        }
+        panic!("no COMMAND_ACK for {cmd:?}; see {}", self.out.display());
+    }
+}
+
+#[test]
+fn nav_land_lands_the_team_and_a_disarm_in_the_air_is_refused() {
+    use link::{Command, CommandResult};
+    let rt = runtime();
+    let mut f = rt.block_on(Flight::start("nav_land"));
+    rt.block_on(f.arm());
+    f.heartbeat(&rt);
+    rt.block_on(f.until(3.0));
+    assert_eq!(
+        rt.block_on(f.command(Command::Arm(false))),
+        CommandResult::Denied
+    );
+    let t_land = rt.block_on(f.until(3.5));
+    assert_eq!(
+        rt.block_on(f.command(Command::Land)),
+        CommandResult::Accepted
+    );
+    // 2 m at 0.4 m/s, then 0.3 s still on the floor: landed well before 8 s later.
+    rt.block_on(f.until(t_land + 8.0));
+    let rows = f.controller();
+    let last = rows.last().unwrap();
+    assert!(
+        last.0 < t_land + 8.0 && last.1 < 0.1,
+        "flew until {:.2} s, z_ref {:.2} m",
+        last.0,
+        last.1
+    );
+    // Landed and disarmed, the daemon still runs (a landing is not a stop).
+    assert!(
+        f.procs.0[0].try_wait().unwrap().is_none(),
+        "the daemon runs on"
+    );
+    signal(f.daemon_process(), libc::SIGTERM);
+    let report = f.report(Duration::from_secs(5));
+    let (_, all) = stop_events(&report);
+    assert_eq!(all, ["land descend", "land landed"], "{report}");
+    assert_eq!(report["disarms_refused"], 1, "{report}");
+    // The shim flies its scenario to the end: the touchdown was a landing, not a crash.
+    let shim = &mut f.procs.0[1];
+    let deadline = Instant::now() + Duration::from_secs(60);
+    while shim.try_wait().unwrap().is_none() {
+        assert!(Instant::now() < deadline, "the shim did not finish");
+        std::thread::sleep(Duration::from_millis(50));
+    }
+    let summary: serde_json::Value = serde_json::from_str(
+        &std::fs::read_to_string(f.out.join("sitl").join("summary.json")).unwrap(),
+    )
+    .unwrap();
+    assert_eq!(summary["survived"], true, "{summary}");
+    std::fs::remove_dir_all(&f.out).ok();
+}

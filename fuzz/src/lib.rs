@@ -211,7 +211,15 @@ fn check_inbound(msg: &Inbound) {
         // Whole numbers only, by construction: nothing here can be non-finite, but every
         // variant is named so that a new one with a float has to be checked here.
         Inbound::Command(c) => match c.body {
+            Command::Takeoff { height_mm } => {
+                assert!(
+                    height_mm.is_none_or(|mm| f64::from(mm) <= link::MAX_TAKEOFF_HEIGHT_M * 1e3),
+                    "take-off height {height_mm:?} mm beyond the bound"
+                );
+            }
             Command::Arm(_)
+            | Command::ForceDisarm
+            | Command::Land
             | Command::SetOffboard
             | Command::InjectFailure { .. }
             | Command::LatchU0

@@ -87,7 +87,7 @@ impl Vehicle {
                     (Accepted, Effect::Armed)
                 }
             }
-            Command::Arm(false) => {
+            Command::Arm(false) | Command::ForceDisarm => {
                 if self.armed {
                     self.armed = false;
                     (Accepted, Effect::Disarmed)
@@ -127,7 +127,9 @@ impl Vehicle {
                     (Accepted, Effect::Failure { robots, off })
                 }
             }
-            Command::LatchU0 | Command::Other(_) => (Unsupported, Effect::None),
+            Command::LatchU0 | Command::Land | Command::Takeoff { .. } | Command::Other(_) => {
+                (Unsupported, Effect::None)
+            }
         }
     }
 

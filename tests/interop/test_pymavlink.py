@@ -163,11 +163,14 @@ def main():
                                     mavutil.mavlink.MAV_AUTOPILOT_INVALID, 0, 0, 0)
             gcs.recv_match(blocking=True, timeout=0.5)
             dgcs.recv_match(blocking=True, timeout=0.5)
-        # Disarm first, as an operator would: SIGTERM in flight lands the team before the
-        # daemon exits (docs/safety.md); on the ground it stops at once.
+        # Disarm first: SIGTERM in flight lands the team before the daemon exits
+        # (docs/safety.md); on the ground it stops at once. In the air a plain DISARM is
+        # refused (the payload would fall); PX4's force flag (param2 21196) overrides it.
         r = command(dgcs, mavutil.mavlink.MAV_CMD_COMPONENT_ARM_DISARM, p1=0)
-        assert r == mavutil.mavlink.MAV_RESULT_ACCEPTED, f"DISARM: result {r}"
-        print("daemon: DISARM accepted")
+        assert r == mavutil.mavlink.MAV_RESULT_DENIED, f"DISARM in the air: result {r}"
+        r = command(dgcs, mavutil.mavlink.MAV_CMD_COMPONENT_ARM_DISARM, p1=0, p2=21196)
+        assert r == mavutil.mavlink.MAV_RESULT_ACCEPTED, f"forced DISARM: result {r}"
+        print("daemon: DISARM denied in the air, forced DISARM accepted")
         daemon.send_signal(signal.SIGTERM)
         assert daemon.wait(timeout=10) == 0, "daemon exit status"
         sitl.send_signal(signal.SIGTERM)

@@ -253,6 +253,10 @@ pub(crate) struct Core {
     finished: bool,
     /// Rate limits of the INFO lines about valid commands and references.
     command_logs: CauseLimits,
+    /// A take-off in progress (MAV_CMD_NAV_TAKEOFF).
+    climb: Option<profiles::Climb>,
+    /// Height of the last pose [m] (paper frame): airborne or on the floor.
+    last_z: Option<f64>,
 }
 
 fn lock(m: &Mutex<Metrics>) -> std::sync::MutexGuard<'_, Metrics> {
@@ -289,6 +293,8 @@ impl Core {
             stop_requested: None,
             finished: false,
             command_logs: CauseLimits(BTreeMap::new()),
+            climb: None,
+            last_z: None,
         }
     }
 
@@ -447,7 +453,11 @@ impl Core {
     fn report_failsafe(&mut self) {
         let events: Vec<FailsafeEvent> = self.c.failsafe.take_new().to_vec();
         for e in events {
-            let text = format!("failsafe {}: {}", e.rule.name(), e.text);
+            let text = if e.rule == Rule::Land {
+                format!("landing: {}", e.text)
+            } else {
+                format!("failsafe {}: {}", e.rule.name(), e.text)
+            };
             let logged = format!("{text} (t = {:.3} s)", e.time_s);
             if e.critical() {
                 self.log(Level::Error, logged);
@@ -547,6 +557,8 @@ impl Core {
                         r
                     }
                 };
+                self.last_z = Some(i.measurement.position.z);
+                let operator = self.climb_reference(t.time_us, operator);
                 let verdict = if self.flying {
                     let pose = PoseObservation {
                         from_mocap: i.position_source == PositionSource::Mocap,
@@ -789,5 +801,6 @@ impl Core {
 
 mod arming;
 mod commands;
+mod profiles;
 #[cfg(test)]
 mod tests;

@@ -12,6 +12,7 @@
 //! | `px4_heartbeat`   | PX4 heartbeat silent `px4_timeout`               | (the timeout)             | cut             |
 //! | `attitude`        | roll or pitch beyond `max_tilt_deg`              | none                      | cut             |
 //! | `stop_signal`     | a stop request (SIGTERM/SIGINT) while flying     | none                      | descend         |
+//! | `land`            | MAV_CMD_NAV_LAND from the ground station         | none                      | descend         |
 //!
 //! A controlled descent, once started, lasts until the payload is down (then cut), the
 //! descent has taken 10 s longer than its height needs (then cut), or a cut rule fires.
@@ -40,6 +41,9 @@ pub enum Rule {
     Attitude,
     /// A stop request (SIGTERM, SIGINT) while flying: land, then stop.
     StopSignal,
+    /// The operator's landing (MAV_CMD_NAV_LAND): the same descent, then disarm. Not a
+    /// fault: its descent is not critical.
+    Land,
 }
 
 impl Rule {
@@ -52,6 +56,7 @@ impl Rule {
             Rule::Px4Heartbeat => "px4_heartbeat",
             Rule::Attitude => "attitude",
             Rule::StopSignal => "stop_signal",
+            Rule::Land => "land",
         }
     }
 }
@@ -98,9 +103,14 @@ pub struct FailsafeEvent {
 }
 
 impl FailsafeEvent {
-    /// Actions that end or change the flight are critical; holds and recoveries warnings.
+    /// Actions that end or change the flight are critical (but for the operator's own
+    /// landing descent); holds and recoveries warnings.
     pub fn critical(&self) -> bool {
-        matches!(self.action, Action::Descend | Action::Cut)
+        match self.action {
+            Action::Cut => true,
+            Action::Descend => self.rule != Rule::Land,
+            _ => false,
+        }
     }
 }
 
@@ -342,7 +352,7 @@ impl Failsafe {
                 Rule::GcsLink => c.gcs_action,
                 Rule::QuadrantFailed => c.quadrant_action,
                 Rule::PoseLost | Rule::Px4Heartbeat | Rule::Attitude => FailsafeAction::Cut,
-                Rule::StopSignal => FailsafeAction::Descend,
+                Rule::StopSignal | Rule::Land => FailsafeAction::Descend,
             };
             if let Some(v) = self.act(now_us, rule, action, reference) {
                 return v;

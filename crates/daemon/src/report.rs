@@ -78,6 +78,8 @@ pub struct FlightReport {
     pub failsafe_events: Vec<FailsafeEvent>,
     /// Commands addressed to this daemon.
     pub commands: u64,
+    /// DISARMs refused because the payload was airborne and the force flag was not set.
+    pub disarms_refused: u64,
     /// Ground-station messages (COMMAND_LONG, SET_POSITION_TARGET_LOCAL_NED) dropped
     /// because they were unsigned while a signing key is set; with `--require-signed`,
     /// also PX4's or the mocap bridge's unsigned frames.
@@ -194,6 +196,7 @@ pub(crate) struct Metrics {
     pub gcs_losses: u64,
     pub commands: u64,
     pub recorder_faults: u64,
+    pub disarms_refused: u64,
 }
 
 impl Metrics {
@@ -281,6 +284,7 @@ impl Metrics {
             gcs_losses: self.gcs_losses,
             failsafe_events,
             commands: self.commands,
+            disarms_refused: self.disarms_refused,
             rejected_unsigned: rejected.unsigned,
             rejected_bad_signature: rejected.bad_signature,
             rejected_replay: rejected.replay,

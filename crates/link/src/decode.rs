@@ -445,7 +445,24 @@ fn command_long(d: &mav::COMMAND_LONG_DATA) -> Result<Command, DecodeError> {
     Ok(match id {
         MAV_CMD_COMPONENT_ARM_DISARM => match integer_param("param1", d.param1, 1.0)? {
             1 => Command::Arm(true),
+            _ if d.param2 == FORCE_DISARM_MAGIC => Command::ForceDisarm,
             _ => Command::Arm(false),
+        },
+        MAV_CMD_NAV_LAND => Command::Land,
+        MAV_CMD_NAV_TAKEOFF => Command::Takeoff {
+            height_mm: if d.param7.is_nan() {
+                None
+            } else {
+                let h = scalar("COMMAND_LONG", "param7", d.param7, MAX_TAKEOFF_HEIGHT_M)?;
+                if h <= 0.0 {
+                    return Err(invalid(
+                        "COMMAND_LONG",
+                        "param7",
+                        format!("take-off height {h} m: expected above 0 m"),
+                    ));
+                }
+                Some((h * 1000.0).round() as u32)
+            },
         },
         MAV_CMD_DO_SET_MODE => {
             let base = integer_param("param1", d.param1, 255.0)?;
@@ -747,6 +764,10 @@ mod tests {
         );
         assert_eq!(
             cmd(C::MAV_CMD_COMPONENT_ARM_DISARM, [0.0, 21196.0, 0.0]),
+            Ok(Command::ForceDisarm)
+        );
+        assert_eq!(
+            cmd(C::MAV_CMD_COMPONENT_ARM_DISARM, [0.0, 0.0, 0.0]),
             Ok(Command::Arm(false))
         );
         assert!(cmd(C::MAV_CMD_COMPONENT_ARM_DISARM, [0.5, 0.0, 0.0]).is_err());
@@ -793,10 +814,10 @@ mod tests {
                 interval: MessageInterval::Disabled
             })
         );
-        assert_eq!(
-            cmd(C::MAV_CMD_NAV_TAKEOFF, [0.0; 3]),
-            Ok(Command::Other(22))
-        );
+        // The test helper leaves param7 0: not a height.
+        let e = cmd(C::MAV_CMD_NAV_TAKEOFF, [0.0; 3]).unwrap_err();
+        assert_eq!(e.field(), "param7");
+        assert_eq!(cmd(C::MAV_CMD_NAV_LAND, [0.0; 3]), Ok(Command::Land));
     }
 
     #[test]

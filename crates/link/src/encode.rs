@@ -168,6 +168,11 @@ pub fn command_long(target: Endpoint, command: Command) -> Result<MavMessage, En
     let mut p = [0.0f32; 7];
     match command {
         Command::Arm(arm) => p[0] = if arm { 1.0 } else { 0.0 },
+        Command::ForceDisarm => p[1] = FORCE_DISARM_MAGIC,
+        Command::Land => {}
+        Command::Takeoff { height_mm } => {
+            p[6] = height_mm.map_or(f32::NAN, |mm| mm as f32 * 1e-3);
+        }
         Command::SetOffboard => {
             p[0] = f32::from(MAV_MODE_FLAG_CUSTOM_MODE_ENABLED);
             p[1] = f32::from(PX4_MAIN_MODE_OFFBOARD);

@@ -146,6 +146,14 @@ impl MessageInterval {
 pub enum Command {
     /// MAV_CMD_COMPONENT_ARM_DISARM: `true` arms.
     Arm(bool),
+    /// MAV_CMD_COMPONENT_ARM_DISARM disarm with PX4's force flag (param2 =
+    /// [`FORCE_DISARM_MAGIC`]): disarm even in the air.
+    ForceDisarm,
+    /// MAV_CMD_NAV_LAND: land where the team is (position params ignored).
+    Land,
+    /// MAV_CMD_NAV_TAKEOFF: climb to `height_mm` above the ground (param7 in m, as a
+    /// local height), or to the receiver's default height for param7 = NaN.
+    Takeoff { height_mm: Option<u32> },
     /// MAV_CMD_DO_SET_MODE with the custom mode flag and PX4 main mode OFFBOARD.
     SetOffboard,
     /// MAV_CMD_INJECT_FAILURE with FAILURE_UNIT_SYSTEM_MOTOR: `off` = FAILURE_TYPE_OFF,
@@ -167,6 +175,14 @@ pub enum Command {
 
 /// `MAV_CMD_COMPONENT_ARM_DISARM`.
 pub const MAV_CMD_COMPONENT_ARM_DISARM: u16 = 400;
+/// PX4's param2 of MAV_CMD_COMPONENT_ARM_DISARM that forces a disarm in the air.
+pub const FORCE_DISARM_MAGIC: f32 = 21196.0;
+/// `MAV_CMD_NAV_LAND`.
+pub const MAV_CMD_NAV_LAND: u16 = 21;
+/// `MAV_CMD_NAV_TAKEOFF`.
+pub const MAV_CMD_NAV_TAKEOFF: u16 = 22;
+/// The highest take-off param7 accepted [m].
+pub const MAX_TAKEOFF_HEIGHT_M: f64 = 50.0;
 /// `MAV_CMD_DO_SET_MODE`.
 pub const MAV_CMD_DO_SET_MODE: u16 = 176;
 /// `MAV_CMD_INJECT_FAILURE`.
@@ -186,7 +202,9 @@ impl Command {
     /// The `MAV_CMD` number of this command.
     pub fn id(&self) -> u16 {
         match self {
-            Command::Arm(_) => MAV_CMD_COMPONENT_ARM_DISARM,
+            Command::Arm(_) | Command::ForceDisarm => MAV_CMD_COMPONENT_ARM_DISARM,
+            Command::Land => MAV_CMD_NAV_LAND,
+            Command::Takeoff { .. } => MAV_CMD_NAV_TAKEOFF,
             Command::SetOffboard => MAV_CMD_DO_SET_MODE,
             Command::InjectFailure { .. } => MAV_CMD_INJECT_FAILURE,
             Command::LatchU0 => MAV_CMD_USER_1,

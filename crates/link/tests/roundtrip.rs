@@ -143,7 +143,13 @@ fn command_round_trips() {
             message_id: 32,
             interval: MessageInterval::Default,
         },
-        Command::Other(22),
+        Command::ForceDisarm,
+        Command::Land,
+        Command::Takeoff {
+            height_mm: Some(1500),
+        },
+        Command::Takeoff { height_mm: None },
+        Command::Other(31011),
     ] {
         let msg = encode::command_long(target, c).unwrap();
         let Inbound::Command(back) = decode(&hdr(), &msg).unwrap() else {

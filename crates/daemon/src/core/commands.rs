@@ -40,6 +40,9 @@ impl Core {
             );
             self.log(Level::Info, text);
         }
+        if self.climb.take().is_some() {
+            self.log(Level::Info, "take-off ended by a reference".into());
+        }
         self.reference = Some(Reference { position: p, yaw });
     }
 
@@ -59,7 +62,17 @@ impl Core {
         }
         match cmd.body {
             Command::Arm(true) => self.arm_request(link, from, now),
-            Command::Arm(false) => self.disarm_request(link, from, now),
+            Command::Arm(false) => {
+                if !self.refuse_airborne_disarm(link, from) {
+                    self.disarm_request(link, from, now);
+                }
+            }
+            Command::ForceDisarm => {
+                self.announce_forced_disarm();
+                self.disarm_request(link, from, now);
+            }
+            Command::Land => self.land_request(link, from),
+            Command::Takeoff { height_mm } => self.takeoff_request(link, from, height_mm),
             Command::LatchU0 => {
                 for robot in 0..self.c.hosted_ids.len() {
                     self.out.push(Output::Robot {

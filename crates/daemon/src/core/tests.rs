@@ -426,10 +426,16 @@ fn every_robot_of_a_quadrant_failed_cuts_and_disarms() {
 fn an_unacknowledged_disarm_is_retried_then_given_up() {
     let mut b = Bench::new();
     b.fly();
-    let out = b.command(Command::Arm(false));
+    let out = b.command(Command::ForceDisarm);
     assert_eq!(acks(&out), [(ARM, CommandResult::Accepted)]);
     assert_eq!(px4_commands(&out), [Command::Arm(false)]);
-    assert_eq!(alerts(&out), ["disarmed: motors off"]);
+    assert_eq!(
+        alerts(&out),
+        [
+            "forced disarm in the air: motors off",
+            "disarmed: motors off"
+        ]
+    );
     assert_eq!(px4_commands(&b.run(200)), [Command::Arm(false)]);
     assert_eq!(px4_commands(&b.run(200)), [Command::Arm(false)]);
     let out = b.run(200);
@@ -443,7 +449,7 @@ fn an_unacknowledged_disarm_is_retried_then_given_up() {
 fn an_acknowledged_disarm_is_not_retried() {
     let mut b = Bench::new();
     b.fly();
-    b.command(Command::Arm(false));
+    b.command(Command::ForceDisarm);
     b.ack(ARM, CommandResult::Accepted);
     assert!(px4_commands(&b.run(1000)).is_empty());
 }
@@ -651,4 +657,143 @@ fn a_failing_record_is_announced_and_counted_and_the_flight_goes_on() {
     assert_eq!(b.metrics().recorder_faults, 1);
     assert!(b.core.flying());
     assert!(snapshots(&b.run(20)).iter().all(|s| s.flying));
+}
+
+fn statuses(out: &[Output]) -> Vec<String> {
+    out.iter()
+        .filter_map(|o| match o {
+            Output::Status { text, .. } => Some(text.clone()),
+            _ => None,
+        })
+        .collect()
+}
+
+#[test]
+fn a_disarm_in_the_air_is_refused_unless_forced() {
+    let mut b = Bench::new();
+    b.fly();
+    b.run(50);
+    let out = b.command(Command::Arm(false));
+    assert_eq!(acks(&out), [(ARM, CommandResult::Denied)]);
+    assert!(px4_commands(&out).is_empty(), "PX4 stays armed");
+    assert_eq!(
+        statuses(&out),
+        [
+            "disarm refused: airborne at z 2.00 m; land first (MAV_CMD_NAV_LAND) or force it (param2 21196)"
+        ]
+    );
+    assert!(b.core.flying());
+    assert!(snapshots(&b.run(20)).iter().all(|s| s.flying));
+    assert_eq!(b.metrics().disarms_refused, 1);
+    let out = b.command(Command::ForceDisarm);
+    assert_eq!(acks(&out), [(ARM, CommandResult::Accepted)]);
+    assert_eq!(px4_commands(&out), [Command::Arm(false)]);
+    assert!(!b.core.flying());
+}
+
+#[test]
+fn a_disarm_on_the_floor_is_accepted() {
+    let mut b = Bench::new();
+    b.z = 0.02; // within land_height (0.05 m) of the floor
+    b.fly();
+    b.run(50);
+    let out = b.command(Command::Arm(false));
+    assert_eq!(acks(&out), [(ARM, CommandResult::Accepted)]);
+    assert_eq!(alerts(&out), ["disarmed: motors off"], "not a forced one");
+    assert!(!b.core.flying());
+}
+
+#[test]
+fn land_descends_at_the_rate_to_touchdown_then_disarms() {
+    let mut b = Bench::new();
+    let out = b.command(Command::Land);
+    assert_eq!(
+        acks(&out),
+        [(link::MAV_CMD_NAV_LAND, CommandResult::Denied)]
+    );
+    b.fly();
+    b.follow = true;
+    b.run(100);
+    let out = b.command(Command::Land);
+    assert_eq!(
+        acks(&out),
+        [(link::MAV_CMD_NAV_LAND, CommandResult::Accepted)]
+    );
+    assert_eq!(
+        statuses(&out),
+        ["landing: descent at 0.40 m/s to z 0.00 m, then disarm"]
+    );
+    let out = b.run(1000);
+    assert!(
+        alerts(&out).is_empty(),
+        "a landing is not an alarm: {out:?}"
+    );
+    let z: Vec<f64> = snapshots(&out)
+        .iter()
+        .filter_map(|s| s.reference.map(|r| r.position.z))
+        .collect();
+    // 0.4 m/s: 0.4 m lower after a second (one tick of slack).
+    let sunk = z[0] - z.last().unwrap();
+    assert!((sunk - 0.4).abs() < 0.005, "sank {sunk} m in 1 s");
+    let out = b.run(5000);
+    assert!(!b.core.flying(), "landed");
+    assert!(!b.core.finished(), "the daemon runs on after a landing");
+    // Then disarmed (retried, as the bench's PX4 does not acknowledge).
+    let sent = px4_commands(&out);
+    assert!(
+        !sent.is_empty() && sent.iter().all(|c| *c == Command::Arm(false)),
+        "{sent:?}"
+    );
+    assert_eq!(
+        b.events(),
+        [
+            (Rule::Land, crate::failsafe::Action::Descend),
+            (Rule::Land, crate::failsafe::Action::Landed)
+        ]
+    );
+    assert!(
+        statuses(&out)
+            .iter()
+            .any(|t| t.starts_with("landing: landed at z"))
+    );
+}
+
+#[test]
+fn take_off_climbs_at_the_rate_and_holds_the_height() {
+    let mut b = Bench::new();
+    let takeoff = |mm| Command::Takeoff {
+        height_mm: Some(mm),
+    };
+    let tk = link::MAV_CMD_NAV_TAKEOFF;
+    let out = b.command(takeoff(1500));
+    assert_eq!(acks(&out), [(tk, CommandResult::Denied)], "not armed");
+    assert_eq!(statuses(&out), ["take-off refused: arm first"]);
+    b.z = 0.0; // on the floor: the first pose is the reference
+    b.fly();
+    b.follow = true;
+    b.run(100);
+    let out = b.command(takeoff(1500));
+    assert_eq!(acks(&out), [(tk, CommandResult::Accepted)]);
+    let z = |out: &[Output]| -> Vec<f64> {
+        snapshots(out)
+            .iter()
+            .filter_map(|s| s.reference.map(|r| r.position.z))
+            .collect()
+    };
+    let first = z(&b.run(1000));
+    assert!(
+        (first.last().unwrap() - 0.4).abs() < 0.005,
+        "{:?}",
+        first.last()
+    );
+    assert!(first.windows(2).all(|w| w[1] >= w[0]), "only climbs");
+    let out = b.run(3000);
+    assert!(statuses(&out).contains(&"take-off: at z 1.50 m".to_string()));
+    let held = z(&b.run(500));
+    assert!(held.iter().all(|&h| (h - 1.5).abs() < 1e-9), "holds 1.5 m");
+    // During a landing a take-off is refused.
+    b.command(Command::Land);
+    b.run(20);
+    let out = b.command(takeoff(1000));
+    assert_eq!(acks(&out), [(tk, CommandResult::Denied)]);
 }

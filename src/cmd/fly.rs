@@ -49,9 +49,17 @@ pub struct Args {
     /// Record every MAVLink frame the daemon sends and receives here (.tlog).
     #[arg(long)]
     tlog: Option<PathBuf>,
-    /// Write the controller's internals per flying tick here (CSV).
+    /// Write the controller's internals per flying tick here (CSV; about 1.6 kB a row
+    /// for 10 robots, 0.3 MB/s at 200 Hz).
     #[arg(long)]
     controller_csv: Option<PathBuf>,
+    /// Write one controller-CSV row per N flying ticks (N = 40 at 200 Hz: 5 rows/s).
+    #[arg(long, value_name = "N", default_value_t = 1, value_parser = clap::value_parser!(u32).range(1..=100_000))]
+    controller_csv_every: u32,
+    /// Cap each flight record (--tlog, --controller-csv) at this many MB; later records
+    /// are counted in the report (tlog_capped, controller_csv_capped), not written.
+    #[arg(long, value_name = "MB", value_parser = clap::value_parser!(u64).range(1..=1_000_000))]
+    record_max_mb: Option<u64>,
     /// MAVLink 2 signing key FILE (64 hex characters; the key is never taken on the
     /// command line). Commands must then be signed with it; the daemon signs what it sends.
     #[arg(long, value_name = "FILE")]
@@ -107,6 +115,8 @@ pub fn run(args: &Args) -> anyhow::Result<ExitCode> {
     opts.mocap_system = args.mocap_system;
     opts.tlog = args.tlog.clone();
     opts.controller_csv = args.controller_csv.clone();
+    opts.controller_csv_every = args.controller_csv_every;
+    opts.record_max_bytes = args.record_max_mb.map(|mb| mb * 1_000_000);
     opts.signing_key = args.signing_key.clone();
     if let Some(key) = &args.signing_key {
         crate::signing_key::warn_if_exposed(key);

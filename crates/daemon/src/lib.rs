@@ -108,14 +108,20 @@ pub async fn fly(
     }
     let tlog = match &opts.tlog {
         Some(p) => Some(
-            link::TlogWriter::create(p)
+            link::TlogWriter::create_capped(p, opts.record_max_bytes)
                 .map_err(Error::io(format!("creating the --tlog {}", p.display())))?,
         ),
         None => None,
     };
     let record = match &opts.controller_csv {
         Some(p) => Some(
-            record::ControllerCsv::create(p, &hosted_ids).map_err(Error::io(format!(
+            record::ControllerCsv::create(
+                p,
+                &hosted_ids,
+                opts.controller_csv_every,
+                opts.record_max_bytes,
+            )
+            .map_err(Error::io(format!(
                 "creating the --controller-csv {}",
                 p.display()
             )))?,
@@ -285,6 +291,8 @@ pub async fn fly(
                 link_peer_moves: links.iter().map(|l| l.peer_changes()).sum(),
                 tlog_dropped: tlog.as_ref().map_or(0, |t| t.dropped()),
                 tlog_errors: tlog.as_ref().map_or(0, |t| t.errors()),
+                tlog_capped: tlog.as_ref().map_or(0, |t| t.file().capped()),
+                controller_csv_capped: record_file.as_ref().map_or(0, |f| f.capped()),
                 controller_csv_dropped: record_file.as_ref().map_or(0, |f| f.dropped()),
                 controller_csv_errors: record_file.as_ref().map_or(0, |f| f.errors()),
                 rejected: shared.rejections(),

@@ -91,6 +91,11 @@ pub struct FlyOptions {
     pub tlog: Option<PathBuf>,
     /// Write the controller's internals per tick here (CSV, docs/operations.md).
     pub controller_csv: Option<PathBuf>,
+    /// Write every n-th flying tick's row of the controller CSV (1 = every tick).
+    pub controller_csv_every: u32,
+    /// Cap of each flight record (tlog, controller CSV) [bytes]; records beyond it are
+    /// counted, not written. `None`: no cap.
+    pub record_max_bytes: Option<u64>,
     /// A stop request while flying lands the team; if it is not down this long after the
     /// request, the motors are cut (docs/safety.md).
     pub stop_descent_max: Duration,
@@ -128,6 +133,8 @@ impl FlyOptions {
             require_signed: RequireSigned::default(),
             tlog: None,
             controller_csv: None,
+            controller_csv_every: 1,
+            record_max_bytes: None,
             stop_descent_max: DEFAULT_STOP_DESCENT_MAX,
         }
     }

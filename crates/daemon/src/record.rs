@@ -62,26 +62,39 @@ pub(crate) struct ControllerCsv {
     file: RecordFile,
     /// The row being formatted (kept to reuse its capacity).
     line: String,
+    /// Write every `every`-th flying tick (decimation, `--controller-csv-every`).
+    every: u32,
+    /// Flying ticks seen.
+    seen: u64,
 }
 
 impl ControllerCsv {
     /// Creates the file and writes the header. An error names the file; a FIFO with no
     /// reader is an error after [`link::record_file::OPEN_TIMEOUT`].
-    pub fn create(path: &Path, ids: &[u32]) -> io::Result<Self> {
-        let file = RecordFile::create(path, "controller record")?;
+    /// `every`: one row per that many flying ticks (at least 1); `cap`: the file's size
+    /// cap in bytes ([`RecordFile::create_capped`]).
+    pub fn create(path: &Path, ids: &[u32], every: u32, cap: Option<u64>) -> io::Result<Self> {
+        let file = RecordFile::create_capped(path, "controller record", cap)?;
         file.write(format!("{}\n", header(ids)).into_bytes());
         Ok(Self {
             file,
             line: String::with_capacity(1024),
+            every: every.max(1),
+            seen: 0,
         })
     }
 
-    /// One row for a flying tick (`s.error` set); ticks without an error are skipped.
+    /// One row for a flying tick (`s.error` set), the first of every `every`; ticks
+    /// without an error are skipped.
     /// `steps` are the robots' newest results, in hosted order. Never blocks.
     pub fn row(&mut self, s: &Snapshot, steps: &[Option<RobotStep>]) {
         let Some(e) = s.error.as_ref() else {
             return;
         };
+        self.seen += 1;
+        if (self.seen - 1) % u64::from(self.every) != 0 {
+            return;
+        }
         let r = s.reference;
         let r = [
             r.map_or(f64::NAN, |r| r.position.x),
@@ -127,9 +140,11 @@ impl ControllerCsv {
         let path = self.file.path().display();
         match self.file.flush() {
             Ok(()) => tracing::info!(
-                "controller record: {} rows in {path} ({} dropped, {} errors)",
-                self.file.records().saturating_sub(1),
+                "controller record: {} rows in {path} (every {} flying ticks; {} dropped, {} beyond the cap, {} errors)",
+                self.file.records().saturating_sub(1 + self.file.capped()),
+                self.every,
                 self.file.dropped(),
+                self.file.capped(),
                 self.file.errors()
             ),
             Err(e) => tracing::error!("controller record {path}: {e}"),
@@ -140,6 +155,62 @@ impl ControllerCsv {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::clock::Tick;
+    use std::time::{Duration, Instant};
+
+    fn flying(index: u64) -> Snapshot {
+        Snapshot {
+            tick: Tick {
+                index,
+                deadline: Instant::now(),
+                lateness: Duration::ZERO,
+                time_us: index * 5_000,
+                fresh: true,
+            },
+            flying: true,
+            error: Some(control::BroadcastError::zero()),
+            reference: None,
+            failed: 0,
+            px4: None,
+            built: Instant::now(),
+            last: false,
+        }
+    }
+
+    #[test]
+    fn decimation_keeps_every_nth_flying_tick_and_the_cap_whole_rows() {
+        let dir = std::env::temp_dir().join(format!("daemon-csv-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let path = dir.join("c.csv");
+        let mut csv = ControllerCsv::create(&path, &[1], 4, None).unwrap();
+        for k in 0..10 {
+            csv.row(&flying(k), &[None]);
+        }
+        csv.finish();
+        drop(csv);
+        let text = std::fs::read_to_string(&path).unwrap();
+        let t: Vec<&str> = text
+            .lines()
+            .skip(1)
+            .map(|l| l.split(',').next().unwrap())
+            .collect();
+        assert_eq!(t, ["0", "0.02", "0.04"], "ticks 0, 4, 8");
+        // A cap of the header and about two rows: whole rows only, the rest counted.
+        let row = text.lines().nth(1).unwrap().len() as u64 + 1;
+        let head = text.lines().next().unwrap().len() as u64 + 1;
+        let mut csv = ControllerCsv::create(&path, &[1], 1, Some(head + 2 * row + 5)).unwrap();
+        for k in 0..10 {
+            csv.row(&flying(k), &[None]);
+        }
+        csv.finish();
+        let capped = csv.file().capped();
+        drop(csv);
+        let text = std::fs::read_to_string(&path).unwrap();
+        assert!(text.ends_with('\n'));
+        assert_eq!(text.lines().count() as u64 + capped, 11, "{text}");
+        assert!(capped >= 7, "{capped}");
+        std::fs::remove_dir_all(&dir).ok();
+    }
 
     #[test]
     fn header_names_every_column_once() {

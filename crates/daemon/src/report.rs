@@ -60,6 +60,9 @@ pub struct FlightReport {
     /// `--controller-csv` rows dropped because the writer was behind, and its write errors.
     pub controller_csv_dropped: u64,
     pub controller_csv_errors: u64,
+    /// Records not written because the file reached `--record-max-mb` (tlog, CSV).
+    pub tlog_capped: u64,
+    pub controller_csv_capped: u64,
     /// Announcements (STATUSTEXT + log line) of a failing record: write errors or drops
     /// of the tlog or the controller CSV, at most one per record every 5 s.
     pub recorder_faults: u64,
@@ -168,6 +171,8 @@ pub(crate) struct Outside {
     pub tlog_errors: u64,
     pub controller_csv_dropped: u64,
     pub controller_csv_errors: u64,
+    pub tlog_capped: u64,
+    pub controller_csv_capped: u64,
     pub rejected: Rejections,
     pub failsafe_events: Vec<FailsafeEvent>,
 }
@@ -247,6 +252,8 @@ impl Metrics {
             tlog_errors,
             controller_csv_dropped,
             controller_csv_errors,
+            tlog_capped,
+            controller_csv_capped,
             rejected,
             failsafe_events,
         } = outside;
@@ -275,6 +282,8 @@ impl Metrics {
             tlog_errors,
             controller_csv_dropped,
             controller_csv_errors,
+            tlog_capped,
+            controller_csv_capped,
             recorder_faults: self.recorder_faults,
             motor_messages: self.motor_messages,
             motor_send_errors: self.motor_send_errors,

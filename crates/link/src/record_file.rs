@@ -39,6 +39,8 @@ struct Counters {
     records: AtomicU64,
     dropped: AtomicU64,
     errors: AtomicU64,
+    /// Records not written because the file reached its cap.
+    capped: AtomicU64,
     /// The first error, as "write: No space left on device".
     first_error: Mutex<Option<String>>,
 }
@@ -105,7 +107,13 @@ impl std::fmt::Debug for RecordFile {
 
 /// The writer thread: open, then write records and flush every interval until the last
 /// handle is gone.
-fn run(path: PathBuf, opened: SyncSender<io::Result<()>>, jobs: Receiver<Job>, c: Arc<Counters>) {
+fn run(
+    path: PathBuf,
+    cap: Option<u64>,
+    opened: SyncSender<io::Result<()>>,
+    jobs: Receiver<Job>,
+    c: Arc<Counters>,
+) {
     let file = match File::create(&path) {
         Ok(f) => f,
         Err(e) => {
@@ -117,11 +125,24 @@ fn run(path: PathBuf, opened: SyncSender<io::Result<()>>, jobs: Receiver<Job>, c
         return; // create gave up waiting
     }
     let mut out = BufWriter::with_capacity(64 * 1024, file);
+    let mut written = 0u64;
     loop {
         match jobs.recv_timeout(FLUSH_INTERVAL) {
             Ok(Job::Record(bytes)) => {
-                if let Err(e) = out.write_all(&bytes) {
+                let len = bytes.len() as u64;
+                if cap.is_some_and(|cap| written + len > cap) {
+                    if c.capped.fetch_add(1, Ordering::Relaxed) == 0 {
+                        tracing::warn!(
+                            "{} {}: reached its cap of {} bytes; later records are counted, not written",
+                            c.what,
+                            c.path.display(),
+                            cap.unwrap_or(0)
+                        );
+                    }
+                } else if let Err(e) = out.write_all(&bytes) {
                     c.error("write", &e);
+                } else {
+                    written += len;
                 }
             }
             Ok(Job::Flush(reply)) => {
@@ -151,6 +172,17 @@ impl RecordFile {
     /// lines. An error names the file; a file that does not open within [`OPEN_TIMEOUT`]
     /// (a FIFO nobody reads) is an error.
     pub fn create(path: impl AsRef<Path>, what: &'static str) -> io::Result<Self> {
+        Self::create_capped(path, what, None)
+    }
+
+    /// [`RecordFile::create`] with a cap: a record that would take the file beyond `cap`
+    /// bytes is not written but counted ([`RecordFile::capped`]; the first one logged), so
+    /// a long flight cannot fill the disk and the file ends on a whole record.
+    pub fn create_capped(
+        path: impl AsRef<Path>,
+        what: &'static str,
+        cap: Option<u64>,
+    ) -> io::Result<Self> {
         let path = path.as_ref().to_path_buf();
         let named = |e: io::Error| io::Error::new(e.kind(), format!("{}: {e}", path.display()));
         let counters = Arc::new(Counters {
@@ -159,6 +191,7 @@ impl RecordFile {
             records: AtomicU64::new(0),
             dropped: AtomicU64::new(0),
             errors: AtomicU64::new(0),
+            capped: AtomicU64::new(0),
             first_error: Mutex::new(None),
         });
         let (jobs_tx, jobs_rx) = mpsc::sync_channel(QUEUE_RECORDS);
@@ -169,7 +202,7 @@ impl RecordFile {
             .name(format!("{what} writer"))
             .spawn(move || {
                 let _done = done_tx;
-                run(p, opened_tx, jobs_rx, c);
+                run(p, cap, opened_tx, jobs_rx, c);
             })
             .map_err(named)?;
         match opened_rx.recv_timeout(OPEN_TIMEOUT) {
@@ -255,6 +288,11 @@ impl RecordFile {
     /// Write or flush errors so far.
     pub fn errors(&self) -> u64 {
         self.inner.counters.errors.load(Ordering::Relaxed)
+    }
+
+    /// Records not written because the file reached its cap.
+    pub fn capped(&self) -> u64 {
+        self.inner.counters.capped.load(Ordering::Relaxed)
     }
 
     /// The first write or flush error ("write: No space left on device"), if any.

@@ -34,8 +34,13 @@ impl TlogWriter {
     /// file that does not open within [`crate::record_file::OPEN_TIMEOUT`] (a FIFO nobody
     /// reads) is an error.
     pub fn create(path: impl AsRef<Path>) -> io::Result<Self> {
+        Self::create_capped(path, None)
+    }
+
+    /// [`TlogWriter::create`] with a size cap ([`RecordFile::create_capped`]).
+    pub fn create_capped(path: impl AsRef<Path>, cap: Option<u64>) -> io::Result<Self> {
         Ok(Self {
-            file: RecordFile::create(path, "tlog")?,
+            file: RecordFile::create_capped(path, "tlog", cap)?,
         })
     }
 
@@ -251,5 +256,27 @@ mod tests {
         let first = w.file().first_error().unwrap();
         assert!(first.contains("No space left"), "{first}");
         assert_eq!(w.file().what(), "tlog");
+    }
+
+    #[test]
+    fn a_capped_tlog_ends_on_a_whole_frame_and_counts_the_rest() {
+        let dir = std::env::temp_dir().join(format!("tlog-cap-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let path = dir.join("c.tlog");
+        let frame = [0xFE, 0, 0, 1, 1, 0, 0, 0]; // 16 bytes a record with its stamp
+        let w = TlogWriter::create_capped(&path, Some(100)).unwrap();
+        for _ in 0..10 {
+            w.record(&frame);
+        }
+        w.flush().unwrap();
+        assert_eq!(
+            std::fs::metadata(&path).unwrap().len(),
+            96,
+            "6 whole records"
+        );
+        assert_eq!(w.file().capped(), 4);
+        assert_eq!(parse(&std::fs::read(&path).unwrap()).len(), 6);
+        drop(w);
+        std::fs::remove_dir_all(&dir).ok();
     }
 }

@@ -3,6 +3,7 @@
 mod cmd;
 mod gcs;
 mod logging;
+mod progress;
 mod shutdown;
 mod signing_key;
 

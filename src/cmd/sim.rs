@@ -52,20 +52,15 @@ pub fn run(args: &Args) -> anyhow::Result<ExitCode> {
         },
         rk4_step: args.rk4_step,
     };
-    let bar = indicatif::ProgressBar::new(file.scenario.duration.ceil() as u64);
-    bar.set_style(
-        indicatif::ProgressStyle::with_template("{msg} [{bar:40}] {pos}/{len} s simulated")
-            .expect("static template"),
+    let progress = crate::progress::Progress::new(
+        format!("{} ({})", file.scenario.name, options.controller.name()),
+        file.scenario.duration.ceil() as u64,
+        "s simulated",
     );
-    bar.set_message(format!(
-        "{} ({})",
-        file.scenario.name,
-        options.controller.name()
-    ));
     let result = scenario::run(&file, &team, &gains, &options, &mut |t| {
-        bar.set_position(t as u64)
+        progress.set(t as u64)
     })?;
-    bar.finish_and_clear();
+    progress.finish();
     write_outputs(&args.out, &team, &result)?;
     println!("{}", serde_json::to_string_pretty(&result.summary)?);
     println!("outputs in {}", args.out.display());

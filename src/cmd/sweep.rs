@@ -95,20 +95,16 @@ fn fly(args: &Args) -> anyhow::Result<Vec<CaseResult>> {
     if let Some((k, n)) = args.shard {
         cases = sweep::shard(cases, k, n);
     }
-    let bar = indicatif::ProgressBar::new(cases.len() as u64);
-    bar.set_style(
-        indicatif::ProgressStyle::with_template("sweep [{bar:40}] {pos}/{len} flights {eta}")
-            .expect("static template"),
-    );
+    let progress = crate::progress::Progress::new("sweep".into(), cases.len() as u64, "flights");
     let results: Result<Vec<CaseResult>, _> = cases
         .par_iter()
         .map(|case| {
             let r = sweep::run_case(config, &team, &gains, &spec, case);
-            bar.inc(1);
+            progress.inc();
             r
         })
         .collect();
-    bar.finish_and_clear();
+    progress.finish();
     Ok(results?)
 }
 

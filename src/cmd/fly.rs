@@ -25,13 +25,16 @@ pub struct Args {
     /// Gain file; it must verify against the config or the daemon refuses to start.
     #[arg(long)]
     gains: PathBuf,
-    /// MAVLink address (rust-mavlink syntax), repeatable; default udpin:0.0.0.0:14540.
+    /// MAVLink address (rust-mavlink syntax), repeatable; default udpin:0.0.0.0:14540
+    /// (PX4, mocap: where `sitl` sends) and udpin:0.0.0.0:14541 (ground stations,
+    /// `status`, `inject`).
     #[arg(long)]
     mavlink: Vec<String>,
     /// Robot ids this daemon hosts (default: all), e.g. `--robots 1,2,5`.
     #[arg(long, value_delimiter = ',')]
     robots: Option<Vec<u32>>,
-    /// Tick source: the monotonic clock (real flight) or the SITL shim's lockstep stamps.
+    /// Tick source: the monotonic clock (real flight, and `sitl` in real time, its
+    /// default) or the SITL shim's lockstep stamps (`sitl --lockstep`).
     #[arg(long, value_enum, default_value = "monotonic")]
     clock: ClockArg,
     /// Motor message to send.

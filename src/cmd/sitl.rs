@@ -18,10 +18,11 @@ pub struct Args {
     /// (offboard side) and udpout:127.0.0.1:14550 (ground stations).
     #[arg(long)]
     mavlink: Vec<String>,
-    /// Advance one control period per set of motor commands (fast, repeatable).
+    /// Advance one control period per set of motor commands (fast, repeatable; the
+    /// daemon must run `fly --clock link`).
     #[arg(long, conflicts_with = "realtime")]
     lockstep: bool,
-    /// Advance in wall-clock time.
+    /// Advance in wall-clock time (the default: it flies with `fly`'s default clock).
     #[arg(long)]
     realtime: bool,
     /// Motor message the daemon sends.
@@ -64,11 +65,19 @@ pub fn run(args: &Args) -> anyhow::Result<ExitCode> {
     if !args.mavlink.is_empty() {
         opts.mavlink = args.mavlink.clone();
     }
-    opts.mode = if args.realtime {
-        sitl::Mode::Realtime
-    } else {
+    opts.mode = if args.lockstep {
         sitl::Mode::Lockstep
+    } else {
+        sitl::Mode::Realtime
     };
+    tracing::info!(
+        "wiring: {}; {}",
+        opts.mavlink.join(", "),
+        match opts.mode {
+            sitl::Mode::Lockstep => "lockstep: the daemon must run `fly --clock link`",
+            sitl::Mode::Realtime => "real time: the daemon runs `fly` with its default clock",
+        }
+    );
     opts.output = args.output.into();
     opts.mocap_rate_hz = args.mocap_rate;
     opts.skip_scenario_failures = args.skip_scenario_failures;

@@ -148,6 +148,20 @@ pub async fn fly(
         links.push(Arc::new(l));
     }
 
+    tracing::info!(
+        "wiring: {}; clock {} ({})",
+        opts.mavlink
+            .iter()
+            .enumerate()
+            .map(|(k, a)| format!("link {k} {a}"))
+            .collect::<Vec<_>>()
+            .join(", "),
+        opts.clock.name(),
+        match opts.clock {
+            Clock::Monotonic => "real flight, or `scratchteam sitl` in real time, its default",
+            Clock::Link => "lockstep: `scratchteam sitl --lockstep`",
+        }
+    );
     let shared = Arc::new(Shared::new(opts.clock));
     let metrics = Arc::new(Mutex::new(Metrics::default()));
     let (events_tx, events_rx) = mpsc::channel(1024);

@@ -108,8 +108,9 @@ pub const DEFAULT_STOP_DESCENT_MAX: Duration = Duration::from_secs(30);
 /// Default `--allow-system`: the ground station.
 pub const DEFAULT_ALLOWED_SYSTEMS: [u8; 1] = [255];
 
-/// Default `--mavlink`.
-pub const DEFAULT_MAVLINK: &str = "udpin:0.0.0.0:14540";
+/// Default `--mavlink`: PX4 and the mocap bridge on 14540 (where `sitl` and PX4 SITL's
+/// offboard link send), ground stations and `scratchteam status` / `inject` on 14541.
+pub const DEFAULT_MAVLINK: [&str; 2] = ["udpin:0.0.0.0:14540", "udpin:0.0.0.0:14541"];
 
 impl FlyOptions {
     /// Defaults for everything but the two files.
@@ -117,7 +118,7 @@ impl FlyOptions {
         Self {
             config: config.into(),
             gains: gains.into(),
-            mavlink: vec![DEFAULT_MAVLINK.to_owned()],
+            mavlink: DEFAULT_MAVLINK.iter().map(|a| a.to_string()).collect(),
             robots: None,
             clock: Clock::Monotonic,
             output: MotorOutput::ActuatorControlTarget { group: 0 },

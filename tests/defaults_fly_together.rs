@@ -1,0 +1,177 @@
+//! `scratchteam sitl` and `scratchteam fly` started with their defaults fly together (real
+//! processes on the default ports 14540, 14541 and 14550, real time): the shim in real time
+//! and the daemon on the monotonic clock, the daemon listening where the shim sends, and a
+//! ground station on the daemon's default ground-station port. Before, the shim defaulted
+//! to lockstep and the team fell within a second.
+
+use std::path::PathBuf;
+use std::process::{Child, Command, Stdio};
+use std::time::{Duration, Instant};
+
+use link::{Command as Cmd, CommandResult, Endpoint, Inbound, Link};
+
+const DAEMON: Endpoint = Endpoint {
+    system: 1,
+    component: link::MAV_COMP_ID_ONBOARD_COMPUTER,
+};
+
+fn spawn(args: &[&str], out: &std::path::Path, name: &str) -> Child {
+    Command::new(env!("CARGO_BIN_EXE_scratchteam"))
+        .current_dir(env!("CARGO_MANIFEST_DIR"))
+        .args(args)
+        .stdout(std::fs::File::create(out.join(format!("{name}.out"))).unwrap())
+        .stderr(std::fs::File::create(out.join(format!("{name}.log"))).unwrap())
+        .stdin(Stdio::null())
+        .spawn()
+        .unwrap()
+}
+
+/// COMMAND_LONG to the daemon, repeated until it answers with something other than
+/// FAILED (it needs PX4's heartbeat first) or `within` is over; the last answer.
+async fn command(gcs: &Link, cmd: Cmd, within: Duration) -> Option<CommandResult> {
+    let msg = link::encode::command_long(DAEMON, cmd).unwrap();
+    let deadline = Instant::now() + within;
+    let mut last = None;
+    while Instant::now() < deadline {
+        gcs.send(&link::encode::heartbeat_gcs()).await.unwrap();
+        gcs.send(&msg).await.unwrap();
+        let wait = tokio::time::Instant::now() + Duration::from_millis(1500);
+        while let Ok(Ok((h, m))) = tokio::time::timeout_at(wait, gcs.recv()).await {
+            if let Ok(Inbound::CommandAck(a)) = link::decode::decode(&h, &m) {
+                if a.body.command == cmd.id() {
+                    last = Some(a.body.result);
+                    break;
+                }
+            }
+        }
+        if last.is_some_and(|r| r != CommandResult::Failed) {
+            break;
+        }
+        tokio::time::sleep(Duration::from_millis(300)).await;
+    }
+    last
+}
+
+/// Processes killed (and reaped) when the test ends, passing or failing.
+struct Killed(Vec<Child>);
+
+impl Drop for Killed {
+    fn drop(&mut self) {
+        for c in &mut self.0 {
+            let _ = c.kill();
+            let _ = c.wait();
+        }
+    }
+}
+
+fn interrupt(child: &Child) {
+    // SAFETY: plain kill(2) on a child this test spawned and has not reaped.
+    unsafe {
+        libc::kill(child.id() as i32, libc::SIGINT);
+    }
+}
+
+fn wait(child: &mut Child, within: Duration) {
+    let deadline = Instant::now() + within;
+    while child.try_wait().unwrap().is_none() {
+        assert!(Instant::now() < deadline, "a process did not stop");
+        std::thread::sleep(Duration::from_millis(20));
+    }
+}
+
+#[test]
+fn sitl_and_fly_with_their_defaults_hover_and_land() {
+    let out: PathBuf =
+        std::env::temp_dir().join(format!("scratchteam-defaults-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&out);
+    std::fs::create_dir_all(&out).unwrap();
+    let daemon = spawn(
+        &[
+            "fly",
+            "--config",
+            "config/l_shape.toml",
+            "--gains",
+            "config/l_shape.gains.toml",
+        ],
+        &out,
+        "daemon",
+    );
+    std::thread::sleep(Duration::from_millis(300));
+    let sitl_out = out.join("sitl").display().to_string();
+    let shim = spawn(
+        &[
+            "sitl",
+            "--scenario",
+            "sitl/scenarios/l_shape_mocap_gap.toml",
+            "--skip-scenario-failures",
+            "--out",
+            &sitl_out,
+        ],
+        &out,
+        "sitl",
+    );
+    let mut procs = Killed(vec![daemon, shim]);
+    let rt = tokio::runtime::Builder::new_current_thread()
+        .enable_all()
+        .build()
+        .unwrap();
+    rt.block_on(async {
+        let gcs = Link::connect_with("udpout:127.0.0.1:14541", 255, 190, None)
+            .await
+            .unwrap();
+        let armed = command(&gcs, Cmd::Arm(true), Duration::from_secs(20)).await;
+        assert_eq!(
+            armed,
+            Some(CommandResult::Accepted),
+            "see {}",
+            out.display()
+        );
+        // Hover 3 s (real time), heartbeats going, then land.
+        for _ in 0..3 {
+            gcs.send(&link::encode::heartbeat_gcs()).await.unwrap();
+            tokio::time::sleep(Duration::from_secs(1)).await;
+        }
+        let land = command(&gcs, Cmd::Land, Duration::from_secs(5)).await;
+        assert_eq!(land, Some(CommandResult::Accepted));
+        // 2 m at 0.4 m/s, then 0.3 s on the floor.
+        for _ in 0..7 {
+            gcs.send(&link::encode::heartbeat_gcs()).await.unwrap();
+            tokio::time::sleep(Duration::from_secs(1)).await;
+        }
+    });
+    interrupt(&procs.0[1]);
+    wait(&mut procs.0[1], Duration::from_secs(10));
+    interrupt(&procs.0[0]);
+    wait(&mut procs.0[0], Duration::from_secs(10));
+    let log = std::fs::read_to_string(out.join("daemon.log")).unwrap();
+    assert!(
+        log.contains(
+            "wiring: link 0 udpin:0.0.0.0:14540, link 1 udpin:0.0.0.0:14541; clock monotonic"
+        ),
+        "the daemon prints its wiring"
+    );
+    let shim_log = std::fs::read_to_string(out.join("sitl.log")).unwrap();
+    assert!(shim_log.contains("wiring: udpout:127.0.0.1:14540, udpout:127.0.0.1:14550; real time"));
+    let report: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("daemon.out")).unwrap()).unwrap();
+    assert_eq!(report["handshakes_completed"], 1, "{report}");
+    let events: Vec<String> = report["failsafe_events"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|e| {
+            format!(
+                "{} {}",
+                e["rule"].as_str().unwrap(),
+                e["action"].as_str().unwrap()
+            )
+        })
+        .collect();
+    assert_eq!(events, ["land descend", "land landed"], "{report}");
+    let summary: serde_json::Value = serde_json::from_str(
+        &std::fs::read_to_string(out.join("sitl").join("summary.json")).unwrap(),
+    )
+    .unwrap();
+    assert_eq!(summary["survived"], true, "{summary}");
+    std::fs::remove_dir_all(&out).ok();
+}

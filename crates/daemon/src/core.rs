@@ -718,7 +718,10 @@ impl Core {
             .is_none_or(|t| now.saturating_duration_since(t) >= HEARTBEAT_PERIOD)
         {
             self.last_heartbeat = Some(now);
-            let state = if self.flying && self.c.failsafe.state() != State::Normal {
+            // The operator's own landing is not a critical state; a failsafe's hold or
+            // descent is.
+            let landing = self.c.failsafe.descent_rule() == Some(Rule::Land);
+            let state = if self.flying && self.c.failsafe.state() != State::Normal && !landing {
                 link::mav::MavState::MAV_STATE_CRITICAL
             } else {
                 link::mav::MavState::MAV_STATE_ACTIVE

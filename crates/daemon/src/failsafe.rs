@@ -233,6 +233,11 @@ impl Failsafe {
         }
     }
 
+    /// The rule whose descent is flying, if any.
+    pub fn descent_rule(&self) -> Option<Rule> {
+        self.descent.map(|d| d.rule)
+    }
+
     /// A rule detected outside the tick (heartbeat silence, a lost quadrant): acted on
     /// at the next tick.
     pub fn trigger(&mut self, rule: Rule) {

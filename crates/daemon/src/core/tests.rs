@@ -728,6 +728,12 @@ fn land_descends_at_the_rate_to_touchdown_then_disarms() {
         alerts(&out).is_empty(),
         "a landing is not an alarm: {out:?}"
     );
+    let critical_heartbeat = out.iter().any(|o| match o {
+        Output::SendAll(m) => matches!(**m, link::mav::MavMessage::HEARTBEAT(ref h)
+            if h.system_status == link::mav::MavState::MAV_STATE_CRITICAL),
+        _ => false,
+    });
+    assert!(!critical_heartbeat, "nor a critical state");
     let z: Vec<f64> = snapshots(&out)
         .iter()
         .filter_map(|s| s.reference.map(|r| r.position.z))

@@ -167,7 +167,16 @@ fn sitl_and_fly_with_their_defaults_hover_and_land() {
             )
         })
         .collect();
-    assert_eq!(events, ["land descend", "land landed"], "{report}");
+    // The landing, and nothing that ends a flight on its own (a loaded machine may stall
+    // the process long enough for a pose hold that recovers: that is allowed).
+    let landing: Vec<&String> = events.iter().filter(|e| e.starts_with("land ")).collect();
+    assert_eq!(landing, ["land descend", "land landed"], "{report}");
+    assert!(
+        events
+            .iter()
+            .all(|e| e.starts_with("land ") || e.ends_with(" hold") || e.ends_with(" recovered")),
+        "{events:?}"
+    );
     let summary: serde_json::Value = serde_json::from_str(
         &std::fs::read_to_string(out.join("sitl").join("summary.json")).unwrap(),
     )

@@ -101,7 +101,14 @@ struct Daemon {
 
 /// Flies the scenario's operator script: `shim` receives the shim's ground-station
 /// stream (for sim time), `daemons` reach each daemon (target system 1, component 191).
-pub async fn fly(file: &ScenarioFile, shim: Link, daemons: Vec<Link>) -> anyhow::Result<GcsLog> {
+/// With `land_at`, the script ends with MAV_CMD_NAV_LAND to every daemon at that sim
+/// time (the team lands and is disarmed before the scenario ends).
+pub async fn fly(
+    file: &ScenarioFile,
+    shim: Link,
+    daemons: Vec<Link>,
+    land_at: Option<f64>,
+) -> anyhow::Result<GcsLog> {
     // Follow the shim's clock continuously, so that the time an action waits for is the
     // newest step's, not that of a backlog of queued messages.
     let (clock, mut sim) = tokio::sync::watch::channel(-1.0_f64);
@@ -155,7 +162,13 @@ pub async fn fly(file: &ScenarioFile, shim: Link, daemons: Vec<Link>) -> anyhow:
             }
         }
     }));
-    let result = script(file, &mut sim, &mut handles).await;
+    let result = match script(file, &mut sim, &mut handles).await {
+        Ok(log) => match land_at {
+            Some(t) => land(log, t, &mut sim, &mut handles).await,
+            None => Ok(log),
+        },
+        Err(e) => Err(e),
+    };
     // The operator stays on the link (heartbeats, ACKs) until the flight is over: a ground
     // station that went quiet after its last action would start the daemon's link-loss
     // descent (docs/safety.md), which is not what the scenario flies.
@@ -247,6 +260,29 @@ async fn script(
                 }
             }
         }
+    }
+    show_new(&log, &mut shown);
+    Ok(log)
+}
+
+/// MAV_CMD_NAV_LAND to every daemon at sim time `t`: each lands its robots (the descent
+/// at the team's rate, touchdown, disarm; docs/safety.md).
+async fn land(
+    mut log: GcsLog,
+    t: f64,
+    sim: &mut tokio::sync::watch::Receiver<f64>,
+    daemons: &mut [Daemon],
+) -> anyhow::Result<GcsLog> {
+    let now = wait_until(sim, t).await?;
+    let target = Endpoint {
+        system: 1,
+        component: link::MAV_COMP_ID_ONBOARD_COMPUTER,
+    };
+    let mut shown = log.actions.len();
+    for (k, d) in daemons.iter_mut().enumerate() {
+        let r = command(d, target, Command::Land, true).await?;
+        log.actions
+            .push((now, format!("land daemon {k}"), result_name(r)));
     }
     show_new(&log, &mut shown);
     Ok(log)

@@ -69,26 +69,77 @@ fn injection_accepted(gcs: &serde_json::Value) -> bool {
     })
 }
 
+/// The scenario over a floor ends with the ground station's landing: the land command was
+/// ACCEPTED, the daemon's report has the landing (not a failsafe), the team is on the floor
+/// and survived. Returns the time series' header and its row just before the landing (the
+/// scripted flight's end; `final_position_error_m` is measured on the floor).
+fn landed_after_tracking(d: &Demo, out: &Path) -> (Vec<String>, Vec<f64>) {
+    let land = d.gcs["actions"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .find(|a| a[1] == "land daemon 0")
+        .unwrap_or_else(|| panic!("no landing: {}", d.gcs));
+    assert_eq!(land[2], "ACCEPTED", "{}", d.gcs);
+    let t_land = land[0].as_f64().unwrap();
+    assert_eq!(d.summary["survived"], true, "{}", d.summary);
+    let report = read(&out.join("daemon0.json"));
+    let ev: Vec<(String, String)> = events(&report)
+        .into_iter()
+        .map(|(r, a, _)| (r, a))
+        .collect();
+    assert!(
+        ev.ends_with(&[
+            ("land".into(), "descend".into()),
+            ("land".into(), "landed".into())
+        ]),
+        "{ev:?}"
+    );
+    let csv = std::fs::read_to_string(out.join("sitl/timeseries.csv")).unwrap();
+    let header: Vec<String> = csv
+        .lines()
+        .next()
+        .unwrap()
+        .split(',')
+        .map(String::from)
+        .collect();
+    let rows: Vec<Vec<f64>> = csv
+        .lines()
+        .skip(1)
+        .map(|l| l.split(',').map(|v| v.parse().unwrap()).collect())
+        .collect();
+    let last = rows.last().unwrap();
+    assert!(
+        last[3].abs() < 0.05,
+        "on the floor at the end: z {}",
+        last[3]
+    );
+    let before = rows.iter().rev().find(|r| r[0] <= t_land).unwrap().clone();
+    (header, before)
+}
+
+/// |p - p_ref| of a time-series row (t, x, y, z, roll, pitch, yaw, x_ref, y_ref, z_ref).
+fn tracking_error(row: &[f64]) -> f64 {
+    (0..3)
+        .map(|k| (row[1 + k] - row[7 + k]).powi(2))
+        .sum::<f64>()
+        .sqrt()
+}
+
 #[test]
-fn l_shape_fluctuation_over_mavlink_is_survived_and_tracked() {
+fn l_shape_fluctuation_over_mavlink_is_survived_tracked_and_landed() {
     let out = out_dir("l_shape");
     let d = demo("l_shape_fluctuation.toml", 1, &out);
     let s = &d.summary;
     assert_eq!(s["survived"], true, "{s}");
-    assert!(s["final_position_error_m"].as_f64().unwrap() < 0.3, "{s}");
+    let (header, before) = landed_after_tracking(&d, &out);
+    let tracked = tracking_error(&before);
+    assert!(tracked < 0.3, "error {tracked} m before the landing");
     assert!(injection_accepted(&d.gcs), "{}", d.gcs);
-    // The failure took effect: robot 7's thrust is 0 after the injection.
-    let csv = std::fs::read_to_string(out.join("sitl/timeseries.csv")).unwrap();
-    let mut lines = csv.lines();
-    let header: Vec<&str> = lines.next().unwrap().split(',').collect();
-    let col = header.iter().position(|h| *h == "thrust_7").unwrap();
-    let last: Vec<f64> = lines
-        .last()
-        .unwrap()
-        .split(',')
-        .map(|v| v.parse().unwrap())
-        .collect();
-    assert_eq!(last[col], 0.0);
+    // The failure took effect: robot 7's thrust is 0 after the injection (and before the
+    // landing, which stops every motor).
+    let col = header.iter().position(|h| h == "thrust_7").unwrap();
+    assert_eq!(before[col], 0.0);
     // 90 s of flight in lockstep take less than real time.
     assert!(d.wall_s < 90.0, "took {:.1} s", d.wall_s);
     std::fs::remove_dir_all(out).ok();
@@ -124,7 +175,8 @@ fn signed_demo_flies_the_l_shape_to_survival() {
     );
     let s = &d.summary;
     assert_eq!(s["survived"], true, "{s}");
-    assert!(s["final_position_error_m"].as_f64().unwrap() < 0.3, "{s}");
+    let tracked = tracking_error(&landed_after_tracking(&d, &out).1);
+    assert!(tracked < 0.3, "error {tracked} m before the landing");
     assert!(injection_accepted(&d.gcs), "{}", d.gcs);
     // Every command went through signed: nothing was refused.
     let report: serde_json::Value =
@@ -156,7 +208,13 @@ fn read(path: &Path) -> serde_json::Value {
 /// Fly the mocap-gap scenario with `faults`; the shim's summary, the daemon's report and
 /// the last row of the time series (t, x, y, z).
 fn fly_gap(faults: &str, out: &Path) -> (serde_json::Value, serde_json::Value, Vec<f64>) {
-    let d = demo_with("l_shape_mocap_gap.toml", 1, out, &["--faults", faults]);
+    // The failsafe's own descent is the subject: no landing by the ground station.
+    let d = demo_with(
+        "l_shape_mocap_gap.toml",
+        1,
+        out,
+        &["--faults", faults, "--no-land"],
+    );
     let csv = std::fs::read_to_string(out.join("sitl/timeseries.csv")).unwrap();
     let last: Vec<f64> = csv
         .lines()

@@ -33,6 +33,26 @@ pub struct Args {
     /// Link faults for the shim (docs/sitl.md, e.g. sitl/faults/mocap_gap_1s.toml).
     #[arg(long, value_name = "FILE")]
     pub faults: Option<PathBuf>,
+    /// Do not land at the end: fly the scenario's last reference to its end. (A scenario
+    /// with a floor, `[contact]`, otherwise ends with MAV_CMD_NAV_LAND.)
+    #[arg(long)]
+    pub no_land: bool,
+}
+
+/// Time left after the touchdown before the scenario ends [s]: the land detector's 0.3 s
+/// and the disarm, with room for a slow descent.
+const LANDED_BEFORE_END_S: f64 = 3.0;
+
+/// When the ground station lands the team: early enough for the descent from the last
+/// reference's height at the team's `descent_rate`, and only over a floor (a scenario
+/// without `[contact]` would count the touchdown as the altitude rule's crash).
+fn land_time(file: &ScenarioFile, team: &team::Team) -> Option<f64> {
+    file.scenario.contact.as_ref()?;
+    let f = &team.config.failsafe;
+    let z = file.scenario.references.last()?.position[2];
+    let descent = (z - f.ground_z).max(0.0) / f.descent_rate;
+    let t = file.scenario.duration - descent - LANDED_BEFORE_END_S;
+    (t > 0.0).then_some(t)
 }
 
 fn free_udp_port() -> anyhow::Result<u16> {
@@ -214,6 +234,15 @@ pub fn run(args: &Args) -> anyhow::Result<ExitCode> {
     }
     procs.0.push(spawn("sitl", &a, &out.join("sitl.log"))?);
 
+    let land_at = if args.no_land {
+        None
+    } else {
+        land_time(&file, &team)
+    };
+    match land_at {
+        Some(t) => eprintln!("demo: the team lands at {t:.1} s (MAV_CMD_NAV_LAND)"),
+        None => eprintln!("demo: no landing at the end (--no-land, or no floor in the scenario)"),
+    }
     let started = Instant::now();
     let runtime = tokio::runtime::Builder::new_current_thread()
         .enable_all()
@@ -228,7 +257,7 @@ pub fn run(args: &Args) -> anyhow::Result<ExitCode> {
                 crate::gcs::connect(&format!("udpout:127.0.0.1:{p}"), sign(k as u8 + 1)).await?,
             );
         }
-        crate::gcs::fly(&file, shim, daemons).await
+        crate::gcs::fly(&file, shim, daemons, land_at).await
     });
     let log = match log {
         Ok(log) => log,

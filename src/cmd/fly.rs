@@ -25,13 +25,16 @@ pub struct Args {
     /// Gain file; it must verify against the config or the daemon refuses to start.
     #[arg(long)]
     gains: PathBuf,
-    /// MAVLink address (rust-mavlink syntax), repeatable; default udpin:0.0.0.0:14540.
+    /// MAVLink address (rust-mavlink syntax), repeatable; default udpin:0.0.0.0:14540
+    /// (PX4, mocap: where `sitl` sends) and udpin:0.0.0.0:14541 (ground stations,
+    /// `status`, `inject`).
     #[arg(long)]
     mavlink: Vec<String>,
     /// Robot ids this daemon hosts (default: all), e.g. `--robots 1,2,5`.
     #[arg(long, value_delimiter = ',')]
     robots: Option<Vec<u32>>,
-    /// Tick source: the monotonic clock (real flight) or the SITL shim's lockstep stamps.
+    /// Tick source: the monotonic clock (real flight, and `sitl` in real time, its
+    /// default) or the SITL shim's lockstep stamps (`sitl --lockstep`).
     #[arg(long, value_enum, default_value = "monotonic")]
     clock: ClockArg,
     /// Motor message to send.
@@ -49,9 +52,17 @@ pub struct Args {
     /// Record every MAVLink frame the daemon sends and receives here (.tlog).
     #[arg(long)]
     tlog: Option<PathBuf>,
-    /// Write the controller's internals per flying tick here (CSV).
+    /// Write the controller's internals per flying tick here (CSV; about 1.6 kB a row
+    /// for 10 robots, 0.3 MB/s at 200 Hz).
     #[arg(long)]
     controller_csv: Option<PathBuf>,
+    /// Write one controller-CSV row per N flying ticks (N = 40 at 200 Hz: 5 rows/s).
+    #[arg(long, value_name = "N", default_value_t = 1, value_parser = clap::value_parser!(u32).range(1..=100_000))]
+    controller_csv_every: u32,
+    /// Cap each flight record (--tlog, --controller-csv) at this many MB; later records
+    /// are counted in the report (tlog_capped, controller_csv_capped), not written.
+    #[arg(long, value_name = "MB", value_parser = clap::value_parser!(u64).range(1..=1_000_000))]
+    record_max_mb: Option<u64>,
     /// MAVLink 2 signing key FILE (64 hex characters; the key is never taken on the
     /// command line). Commands must then be signed with it; the daemon signs what it sends.
     #[arg(long, value_name = "FILE")]
@@ -64,7 +75,8 @@ pub struct Args {
     #[arg(long, value_name = "SECONDS", default_value_t = daemon::DEFAULT_STOP_DESCENT_MAX.as_secs_f64(), value_parser = stop_descent_max)]
     stop_descent_max: f64,
     /// With --signing-key, accept PX4's / the mocap bridge's frames only signed with the
-    /// key (comma-separated: px4, mocap).
+    /// key (comma-separated: px4, mocap); joined with the team config's `[security]
+    /// require_signed`.
     #[arg(long, value_delimiter = ',', value_name = "px4,mocap")]
     require_signed: Vec<SignedSource>,
     #[command(flatten)]
@@ -107,9 +119,10 @@ pub fn run(args: &Args) -> anyhow::Result<ExitCode> {
     opts.px4 = args.px4.backend();
     opts.system_id = args.system_id;
     opts.mocap_system = args.mocap_system;
-    opts.summary = args.summary.clone();
     opts.tlog = args.tlog.clone();
     opts.controller_csv = args.controller_csv.clone();
+    opts.controller_csv_every = args.controller_csv_every;
+    opts.record_max_bytes = args.record_max_mb.map(|mb| mb * 1_000_000);
     opts.signing_key = args.signing_key.clone();
     if let Some(key) = &args.signing_key {
         crate::signing_key::warn_if_exposed(key);
@@ -129,6 +142,11 @@ pub fn run(args: &Args) -> anyhow::Result<ExitCode> {
     opts.stop_descent_max = std::time::Duration::from_secs_f64(args.stop_descent_max);
     let report =
         runtime.block_on(async { daemon::fly(opts, crate::shutdown::stop_requests()).await })?;
+    // The report on stdout first: a file that cannot be written (a full disk) does not
+    // lose it.
     println!("{}", serde_json::to_string_pretty(&report)?);
+    if let Some(path) = &args.summary {
+        report.write_json(path)?;
+    }
     Ok(ExitCode::SUCCESS)
 }

@@ -16,7 +16,7 @@
 //! off (touchdown, a cut rule, a disarm), cutting them `stop_descent_max` after the request
 //! at the latest. `Now`, or a second request, cuts at once. Not flying, it stops at once.
 
-use std::collections::BTreeSet;
+use std::collections::{BTreeMap, BTreeSet};
 use std::sync::{Arc, Mutex};
 use std::time::{Duration, Instant};
 
@@ -30,8 +30,10 @@ use crate::clock::Tick;
 use crate::failsafe::{Failsafe, FailsafeEvent, PoseObservation, Rule, State, Verdict};
 use crate::handshake::{Disarm, Handshake};
 use crate::options::{Clock, HandshakeOptions};
+use crate::recorders::RecorderFault;
 use crate::report::Metrics;
 use crate::robot::{RobotCmd, Snapshot};
+use crate::rx::RateLimited;
 use crate::state::{Estimator, Freshness, Latest, PositionSource};
 
 /// After arming, a PX4 heartbeat saying "disarmed" is believed only after this long
@@ -39,6 +41,41 @@ use crate::state::{Estimator, Freshness, Latest, PositionSource};
 pub(crate) const ARM_HEARTBEAT_GRACE: Duration = Duration::from_millis(1500);
 /// The daemon's own heartbeat period.
 pub(crate) const HEARTBEAT_PERIOD: Duration = Duration::from_secs(1);
+/// A valid command or reference is logged (INFO) at most once per cause in this long;
+/// the next line says how many were not (a flood of valid commands is not a flood of log
+/// lines). Every command is still counted and answered.
+pub(crate) const COMMAND_LOG_INTERVAL: Duration = Duration::from_secs(1);
+
+/// What an INFO line about a ground-station input is about, for its rate limit.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord)]
+pub(crate) enum LogCause {
+    /// COMMAND_LONG of this MAV_CMD.
+    Command(u16),
+    /// SET_POSITION_TARGET_LOCAL_NED.
+    Reference,
+}
+
+/// One [`RateLimited`] per [`LogCause`].
+struct CauseLimits(BTreeMap<LogCause, RateLimited>);
+
+impl CauseLimits {
+    /// `Some(lines suppressed since the last one)` when a line about `cause` is due.
+    fn due(&mut self, cause: LogCause, now: Instant) -> Option<u64> {
+        self.0
+            .entry(cause)
+            .or_insert_with(|| RateLimited::new(COMMAND_LOG_INTERVAL))
+            .due(now)
+    }
+}
+
+/// " (+k suppressed)" after a rate-limited line, nothing for k = 0.
+fn suppressed(k: u64) -> String {
+    if k == 0 {
+        String::new()
+    } else {
+        format!(" (+{k} suppressed)")
+    }
+}
 
 /// One thing for the core to decide on.
 #[derive(Debug, Clone)]
@@ -76,6 +113,8 @@ pub(crate) enum Input<'a> {
         error: DecodeError,
         suppressed: u64,
     },
+    /// A flight record (tlog, controller CSV) failed to write or dropped records.
+    RecorderFault(RecorderFault),
     /// The periodic beat (every 20 ms): own heartbeat, timeouts, retries, the stats line.
     Housekeeping,
     /// A stop request (SIGTERM, SIGINT).
@@ -212,6 +251,12 @@ pub(crate) struct Core {
     stop_requested: Option<Instant>,
     /// The last snapshot went out: the shell ends its loop.
     finished: bool,
+    /// Rate limits of the INFO lines about valid commands and references.
+    command_logs: CauseLimits,
+    /// A take-off in progress (MAV_CMD_NAV_TAKEOFF).
+    climb: Option<profiles::Climb>,
+    /// Height of the last pose [m] (paper frame): airborne or on the floor.
+    last_z: Option<f64>,
 }
 
 fn lock(m: &Mutex<Metrics>) -> std::sync::MutexGuard<'_, Metrics> {
@@ -247,6 +292,9 @@ impl Core {
             last_stats: now,
             stop_requested: None,
             finished: false,
+            command_logs: CauseLimits(BTreeMap::new()),
+            climb: None,
+            last_z: None,
         }
     }
 
@@ -256,7 +304,7 @@ impl Core {
             match input {
                 Input::Tick { tick, latest } => self.on_tick(tick, latest, now),
                 Input::Px4Heartbeat { link, hb } => self.on_px4_heartbeat(link, hb, now),
-                Input::Reference(r) => self.on_reference(r),
+                Input::Reference(r) => self.on_reference(r, now),
                 Input::Command { link, cmd } => self.on_command(link, cmd, now),
                 Input::Ack(a) => self.on_ack(a, now),
                 Input::GcsHeartbeat { system } => self.on_gcs_heartbeat(system, now),
@@ -281,6 +329,7 @@ impl Core {
                     );
                     self.status(Severity::Warning, text);
                 }
+                Input::RecorderFault(f) => self.on_recorder_fault(f),
                 Input::Housekeeping => self.housekeeping(now),
                 Input::Stop(r) => self.on_stop(r, now),
                 Input::InputsClosed => self.stop_for_shutdown(now),
@@ -404,7 +453,11 @@ impl Core {
     fn report_failsafe(&mut self) {
         let events: Vec<FailsafeEvent> = self.c.failsafe.take_new().to_vec();
         for e in events {
-            let text = format!("failsafe {}: {}", e.rule.name(), e.text);
+            let text = if e.rule == Rule::Land {
+                format!("landing: {}", e.text)
+            } else {
+                format!("failsafe {}: {}", e.rule.name(), e.text)
+            };
             let logged = format!("{text} (t = {:.3} s)", e.time_s);
             if e.critical() {
                 self.log(Level::Error, logged);
@@ -504,6 +557,8 @@ impl Core {
                         r
                     }
                 };
+                self.last_z = Some(i.measurement.position.z);
+                let operator = self.climb_reference(t.time_us, operator);
                 let verdict = if self.flying {
                     let pose = PoseObservation {
                         from_mocap: i.position_source == PositionSource::Mocap,
@@ -640,6 +695,21 @@ impl Core {
         });
     }
 
+    // ---- flight records -------------------------------------------------------------
+
+    /// A record that cannot keep up or cannot write: the operator hears of it in flight.
+    /// The flight goes on (a record is not a flight input).
+    fn on_recorder_fault(&mut self, f: RecorderFault) {
+        lock(&self.c.metrics).recorder_faults += 1;
+        let cause = f.first_error.map_or(String::new(), |e| format!(" ({e})"));
+        let text = format!(
+            "{} {}: {} write errors{cause}, {} records dropped: the record is incomplete",
+            f.what, f.path, f.errors, f.dropped
+        );
+        self.log(Level::Error, format!("{text}; the flight goes on"));
+        self.status(Severity::Error, text);
+    }
+
     // ---- housekeeping ---------------------------------------------------------------
 
     fn housekeeping(&mut self, now: Instant) {
@@ -648,7 +718,10 @@ impl Core {
             .is_none_or(|t| now.saturating_duration_since(t) >= HEARTBEAT_PERIOD)
         {
             self.last_heartbeat = Some(now);
-            let state = if self.flying && self.c.failsafe.state() != State::Normal {
+            // The operator's own landing is not a critical state; a failsafe's hold or
+            // descent is.
+            let landing = self.c.failsafe.descent_rule() == Some(Rule::Land);
+            let state = if self.flying && self.c.failsafe.state() != State::Normal && !landing {
                 link::mav::MavState::MAV_STATE_CRITICAL
             } else {
                 link::mav::MavState::MAV_STATE_ACTIVE
@@ -731,5 +804,6 @@ impl Core {
 
 mod arming;
 mod commands;
+mod profiles;
 #[cfg(test)]
 mod tests;

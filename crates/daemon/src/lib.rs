@@ -25,6 +25,7 @@ pub mod hist;
 pub mod inbound;
 pub mod options;
 mod record;
+mod recorders;
 pub mod report;
 mod robot;
 mod rx;
@@ -76,6 +77,8 @@ fn result_wait(clock: Clock, period: Duration) -> Duration {
 /// invalid config, a gain file whose certificate does not verify against it, unknown
 /// `robots` ids, or a motor layout the link cannot carry. On shutdown: one last motor
 /// message with every hosted channel 0 and disarmed, PX4 disarmed if this daemon armed it.
+/// The caller shows the report before it writes any file of it
+/// ([`FlightReport::write_json`]): a full disk does not lose it.
 pub async fn fly(
     opts: FlyOptions,
     stops: mpsc::UnboundedReceiver<StopRequest>,
@@ -106,14 +109,20 @@ pub async fn fly(
     }
     let tlog = match &opts.tlog {
         Some(p) => Some(
-            link::TlogWriter::create(p)
+            link::TlogWriter::create_capped(p, opts.record_max_bytes)
                 .map_err(Error::io(format!("creating the --tlog {}", p.display())))?,
         ),
         None => None,
     };
     let record = match &opts.controller_csv {
         Some(p) => Some(
-            record::ControllerCsv::create(p, &hosted_ids).map_err(Error::io(format!(
+            record::ControllerCsv::create(
+                p,
+                &hosted_ids,
+                opts.controller_csv_every,
+                opts.record_max_bytes,
+            )
+            .map_err(Error::io(format!(
                 "creating the --controller-csv {}",
                 p.display()
             )))?,
@@ -123,11 +132,7 @@ pub async fn fly(
     // The writer owns the record; its counters are read from this handle at the end.
     let record_file = record.as_ref().map(record::ControllerCsv::file);
     let signing = signing_config(&opts)?;
-    if signing.is_none() && opts.require_signed.any() {
-        return Err(Error::Refused(
-            "--require-signed needs a --signing-key to check the signatures with".into(),
-        ));
-    }
+    let require_signed = required_signatures(&opts, &team.config.security, signing.is_some())?;
     let me = Endpoint::new(opts.system_id, opts.component_id);
     let mut set = LinkSet::new(signing.clone(), tlog.clone());
     let mut links = Vec::with_capacity(opts.mavlink.len());
@@ -139,11 +144,7 @@ pub async fn fly(
                 address: addr.clone(),
                 error,
             })?
-            .with_peer_rule(rx::peer_rule(
-                me,
-                &opts.allowed_systems,
-                opts.require_signed.px4,
-            ));
+            .with_peer_rule(rx::peer_rule(me, &opts.allowed_systems, require_signed.px4));
         tracing::info!("link {}: {addr}", links.len());
         links.push(Arc::new(l));
     }
@@ -156,6 +157,20 @@ pub async fn fly(
             Some(side)
         }
     };
+    tracing::info!(
+        "wiring: {}; clock {} ({})",
+        opts.mavlink
+            .iter()
+            .enumerate()
+            .map(|(k, a)| format!("link {k} {a}"))
+            .collect::<Vec<_>>()
+            .join(", "),
+        opts.clock.name(),
+        match opts.clock {
+            Clock::Monotonic => "real flight, or `scratchteam sitl` in real time, its default",
+            Clock::Link => "lockstep: `scratchteam sitl --lockstep`",
+        }
+    );
     let shared = Arc::new(Shared::new(opts.clock));
     let metrics = Arc::new(Mutex::new(Metrics::default()));
     let (events_tx, events_rx) = mpsc::channel(1024);
@@ -174,7 +189,7 @@ pub async fn fly(
             clock: opts.clock,
             require_signed: signing.is_some(),
             allowed_systems: opts.allowed_systems.clone(),
-            sources_signed: opts.require_signed,
+            sources_signed: require_signed,
             px4_events: dds.is_none(),
         };
         rx_tasks.push(tokio::spawn(rx.run()));
@@ -262,6 +277,12 @@ pub async fn fly(
         snapshots: Some(snap_tx),
         dds,
         me,
+        recorders: tlog
+            .iter()
+            .map(|t| t.file().clone())
+            .chain(record_file.clone())
+            .map(recorders::RecorderWatch::new)
+            .collect(),
     };
 
     let (tick_thread, tick_rx) = match opts.clock {
@@ -313,6 +334,8 @@ pub async fn fly(
                 link_peer_moves: links.iter().map(|l| l.peer_changes()).sum(),
                 tlog_dropped: tlog.as_ref().map_or(0, |t| t.dropped()),
                 tlog_errors: tlog.as_ref().map_or(0, |t| t.errors()),
+                tlog_capped: tlog.as_ref().map_or(0, |t| t.file().capped()),
+                controller_csv_capped: record_file.as_ref().map_or(0, |f| f.capped()),
                 controller_csv_dropped: record_file.as_ref().map_or(0, |f| f.dropped()),
                 controller_csv_errors: record_file.as_ref().map_or(0, |f| f.errors()),
                 rejected: shared.rejections(),
@@ -328,14 +351,39 @@ pub async fn fly(
         report.compute_time_us,
         report.late_robot_results
     );
-    if let Some(path) = &opts.summary {
-        let text = serde_json::to_string_pretty(&report).expect("a FlightReport serializes");
-        std::fs::write(path, text + "\n").map_err(|error| Error::Summary {
-            path: path.clone(),
-            error,
-        })?;
-    }
     Ok(report)
+}
+
+/// Which sources must sign: `--require-signed` joined with the config's `[security]
+/// require_signed`, the one place both are checked (a requirement without a key to check
+/// it with is a start-up error naming where it came from).
+fn required_signatures(
+    opts: &FlyOptions,
+    config: &team::SecurityConfig,
+    have_key: bool,
+) -> Result<RequireSigned, Error> {
+    let required = opts.require_signed.join(config);
+    if required.any() && !have_key {
+        let from = match (opts.require_signed.any(), !config.require_signed.is_empty()) {
+            (true, true) => format!(
+                "--require-signed and [security] require_signed in {}",
+                opts.config.display()
+            ),
+            (true, false) => "--require-signed".to_owned(),
+            _ => format!("[security] require_signed in {}", opts.config.display()),
+        };
+        return Err(Error::Refused(format!(
+            "{from} needs a --signing-key to check the signatures with"
+        )));
+    }
+    if required.any() {
+        tracing::info!(
+            "signatures required of: {}{}",
+            if required.px4 { "PX4 " } else { "" },
+            if required.mocap { "mocap" } else { "" }
+        );
+    }
+    Ok(required)
 }
 
 /// The links' signing set-up from `--signing-key` (an error names the file), and the

@@ -95,8 +95,6 @@ pub struct FlyOptions {
     pub component_id: u8,
     /// System id of the motion-capture bridge; pose from anyone else is ignored.
     pub mocap_system: u8,
-    /// Write the [`crate::FlightReport`] as JSON here on exit.
-    pub summary: Option<PathBuf>,
     /// Handshake timing.
     pub handshake: HandshakeOptions,
     /// Failsafe rules in place of the team config's `[failsafe]` (docs/safety.md).
@@ -120,6 +118,11 @@ pub struct FlyOptions {
     pub tlog: Option<PathBuf>,
     /// Write the controller's internals per tick here (CSV, docs/operations.md).
     pub controller_csv: Option<PathBuf>,
+    /// Write every n-th flying tick's row of the controller CSV (1 = every tick).
+    pub controller_csv_every: u32,
+    /// Cap of each flight record (tlog, controller CSV) [bytes]; records beyond it are
+    /// counted, not written. `None`: no cap.
+    pub record_max_bytes: Option<u64>,
     /// A stop request while flying lands the team; if it is not down this long after the
     /// request, the motors are cut (docs/safety.md).
     pub stop_descent_max: Duration,
@@ -132,8 +135,9 @@ pub const DEFAULT_STOP_DESCENT_MAX: Duration = Duration::from_secs(30);
 /// Default `--allow-system`: the ground station.
 pub const DEFAULT_ALLOWED_SYSTEMS: [u8; 1] = [255];
 
-/// Default `--mavlink`.
-pub const DEFAULT_MAVLINK: &str = "udpin:0.0.0.0:14540";
+/// Default `--mavlink`: PX4 and the mocap bridge on 14540 (where `sitl` and PX4 SITL's
+/// offboard link send), ground stations and `scratchteam status` / `inject` on 14541.
+pub const DEFAULT_MAVLINK: [&str; 2] = ["udpin:0.0.0.0:14540", "udpin:0.0.0.0:14541"];
 
 impl FlyOptions {
     /// Defaults for everything but the two files.
@@ -141,7 +145,7 @@ impl FlyOptions {
         Self {
             config: config.into(),
             gains: gains.into(),
-            mavlink: vec![DEFAULT_MAVLINK.to_owned()],
+            mavlink: DEFAULT_MAVLINK.iter().map(|a| a.to_string()).collect(),
             robots: None,
             clock: Clock::Monotonic,
             output: MotorOutput::ActuatorControlTarget { group: 0 },
@@ -149,7 +153,6 @@ impl FlyOptions {
             system_id: 1,
             component_id: link::MAV_COMP_ID_ONBOARD_COMPUTER,
             mocap_system: 200,
-            summary: None,
             handshake: HandshakeOptions::default(),
             failsafe: None,
             angular_accel_cutoff_hz: crate::estimator::DEFAULT_CUTOFF_HZ,
@@ -159,6 +162,8 @@ impl FlyOptions {
             require_signed: RequireSigned::default(),
             tlog: None,
             controller_csv: None,
+            controller_csv_every: 1,
+            record_max_bytes: None,
             stop_descent_max: DEFAULT_STOP_DESCENT_MAX,
         }
     }
@@ -176,5 +181,15 @@ pub struct RequireSigned {
 impl RequireSigned {
     pub fn any(self) -> bool {
         self.px4 || self.mocap
+    }
+
+    /// What either requires: `--require-signed` joined with the team config's
+    /// `[security] require_signed`.
+    pub fn join(self, config: &team::SecurityConfig) -> Self {
+        let has = |s| config.require_signed.contains(&s);
+        Self {
+            px4: self.px4 || has(team::SignedSource::Px4),
+            mocap: self.mocap || has(team::SignedSource::Mocap),
+        }
     }
 }

@@ -2,6 +2,8 @@
 //! the [`FlightReport`] returned (and written as JSON) at shutdown.
 
 use std::collections::BTreeMap;
+use std::io::Write as _;
+use std::path::Path;
 
 use serde::Serialize;
 
@@ -58,6 +60,12 @@ pub struct FlightReport {
     /// `--controller-csv` rows dropped because the writer was behind, and its write errors.
     pub controller_csv_dropped: u64,
     pub controller_csv_errors: u64,
+    /// Records not written because the file reached `--record-max-mb` (tlog, CSV).
+    pub tlog_capped: u64,
+    pub controller_csv_capped: u64,
+    /// Announcements (STATUSTEXT + log line) of a failing record: write errors or drops
+    /// of the tlog or the controller CSV, at most one per record every 5 s.
+    pub recorder_faults: u64,
     /// Motor messages sent to PX4.
     pub motor_messages: u64,
     /// Motor messages that could not be encoded or sent.
@@ -73,6 +81,8 @@ pub struct FlightReport {
     pub failsafe_events: Vec<FailsafeEvent>,
     /// Commands addressed to this daemon.
     pub commands: u64,
+    /// DISARMs refused because the payload was airborne and the force flag was not set.
+    pub disarms_refused: u64,
     /// Ground-station messages (COMMAND_LONG, SET_POSITION_TARGET_LOCAL_NED) dropped
     /// because they were unsigned while a signing key is set; with `--require-signed`,
     /// also PX4's or the mocap bridge's unsigned frames.
@@ -100,6 +110,42 @@ pub struct FlightReport {
     pub px4_disarms_held: u64,
 }
 
+impl FlightReport {
+    /// Write the report as JSON to `path`, atomically: into a temporary file beside it,
+    /// synced, then renamed over `path`. A reader sees the old file or the whole new one,
+    /// never an empty or a partial one (a full disk fails the write and leaves `path` as
+    /// it was).
+    pub fn write_json(&self, path: &Path) -> Result<(), crate::Error> {
+        let text = serde_json::to_string_pretty(self).expect("a FlightReport serializes") + "\n";
+        write_atomically(path, text.as_bytes()).map_err(|error| crate::Error::Summary {
+            path: path.to_path_buf(),
+            error,
+        })
+    }
+}
+
+/// `bytes` to `path` through `.<name>.tmp` beside it, synced, renamed; the temporary file
+/// is removed on failure.
+fn write_atomically(path: &Path, bytes: &[u8]) -> std::io::Result<()> {
+    let name = path
+        .file_name()
+        .ok_or_else(|| std::io::Error::other("not a file name"))?;
+    let mut tmp_name = std::ffi::OsString::from(".");
+    tmp_name.push(name);
+    tmp_name.push(".tmp");
+    let tmp = path.with_file_name(tmp_name);
+    let written = (|| {
+        let mut f = std::fs::File::create(&tmp)?;
+        f.write_all(bytes)?;
+        f.sync_all()?;
+        std::fs::rename(&tmp, path)
+    })();
+    if written.is_err() {
+        let _ = std::fs::remove_file(&tmp);
+    }
+    written
+}
+
 /// The authentication counters of [`FlightReport`].
 #[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
 pub struct Rejections {
@@ -125,6 +171,8 @@ pub(crate) struct Outside {
     pub tlog_errors: u64,
     pub controller_csv_dropped: u64,
     pub controller_csv_errors: u64,
+    pub tlog_capped: u64,
+    pub controller_csv_capped: u64,
     pub rejected: Rejections,
     pub failsafe_events: Vec<FailsafeEvent>,
 }
@@ -152,6 +200,8 @@ pub(crate) struct Metrics {
     pub px4_heartbeat_losses: u64,
     pub gcs_losses: u64,
     pub commands: u64,
+    pub recorder_faults: u64,
+    pub disarms_refused: u64,
 }
 
 impl Metrics {
@@ -202,6 +252,8 @@ impl Metrics {
             tlog_errors,
             controller_csv_dropped,
             controller_csv_errors,
+            tlog_capped,
+            controller_csv_capped,
             rejected,
             failsafe_events,
         } = outside;
@@ -230,6 +282,9 @@ impl Metrics {
             tlog_errors,
             controller_csv_dropped,
             controller_csv_errors,
+            tlog_capped,
+            controller_csv_capped,
+            recorder_faults: self.recorder_faults,
             motor_messages: self.motor_messages,
             motor_send_errors: self.motor_send_errors,
             handshakes_completed: self.handshakes_completed,
@@ -238,6 +293,7 @@ impl Metrics {
             gcs_losses: self.gcs_losses,
             failsafe_events,
             commands: self.commands,
+            disarms_refused: self.disarms_refused,
             rejected_unsigned: rejected.unsigned,
             rejected_bad_signature: rejected.bad_signature,
             rejected_replay: rejected.replay,
@@ -249,5 +305,30 @@ impl Metrics {
             held_attitude_jumps: rejected.attitude_jumps,
             px4_disarms_held: rejected.disarms_held,
         }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::write_atomically;
+
+    #[test]
+    fn an_atomic_write_replaces_the_whole_file_or_leaves_it() {
+        let dir = std::env::temp_dir().join(format!("daemon-summary-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let path = dir.join("daemon.json");
+        std::fs::write(&path, "{\"old\": 1}\n").unwrap();
+        write_atomically(&path, b"{\"new\": 2}\n").unwrap();
+        assert_eq!(std::fs::read_to_string(&path).unwrap(), "{\"new\": 2}\n");
+        assert!(
+            !dir.join(".daemon.json.tmp").exists(),
+            "no temporary file left"
+        );
+        // The temporary file cannot be made (a directory holds its name): the write
+        // fails and the old file is whole.
+        std::fs::create_dir(dir.join(".daemon.json.tmp")).unwrap();
+        assert!(write_atomically(&path, b"{\"newer\": 3}\n").is_err());
+        assert_eq!(std::fs::read_to_string(&path).unwrap(), "{\"new\": 2}\n");
+        std::fs::remove_dir_all(&dir).ok();
     }
 }

@@ -13,6 +13,7 @@ use crate::clock::Tick;
 use crate::core::{Core, Input, Level, Output, StopRequest};
 use crate::dds::Px4DdsSide;
 use crate::options::Clock;
+use crate::recorders::RecorderWatch;
 use crate::report::Metrics;
 use crate::robot::{RobotCmd, Snapshot};
 use crate::rx::{Event, Shared};
@@ -38,6 +39,8 @@ pub(crate) struct Shell {
     pub dds: Option<Arc<Px4DdsSide>>,
     /// The daemon's id (the VehicleCommand's source).
     pub me: Endpoint,
+    /// The flight records, polled for failures at the housekeeping beat.
+    pub recorders: Vec<RecorderWatch>,
 }
 
 async fn next_tick(rx: &mut Option<watch::Receiver<Option<Tick>>>) -> Option<Tick> {
@@ -83,7 +86,7 @@ impl Shell {
                     Some(ev) => self.event(ev).await,
                     None => self.handle(Input::InputsClosed).await,
                 },
-                _ = housekeeping.tick() => self.handle(Input::Housekeeping).await,
+                _ = housekeeping.tick() => self.housekeeping().await,
             }
         }
         self
@@ -132,6 +135,19 @@ impl Shell {
             },
         };
         self.handle(input).await;
+    }
+
+    async fn housekeeping(&mut self) {
+        let now = Instant::now();
+        let faults: Vec<_> = self
+            .recorders
+            .iter_mut()
+            .filter_map(|r| r.poll(now))
+            .collect();
+        for f in faults {
+            self.handle(Input::RecorderFault(f)).await;
+        }
+        self.handle(Input::Housekeeping).await;
     }
 
     async fn handle(&mut self, input: Input<'_>) {

@@ -426,10 +426,16 @@ fn every_robot_of_a_quadrant_failed_cuts_and_disarms() {
 fn an_unacknowledged_disarm_is_retried_then_given_up() {
     let mut b = Bench::new();
     b.fly();
-    let out = b.command(Command::Arm(false));
+    let out = b.command(Command::ForceDisarm);
     assert_eq!(acks(&out), [(ARM, CommandResult::Accepted)]);
     assert_eq!(px4_commands(&out), [Command::Arm(false)]);
-    assert_eq!(alerts(&out), ["disarmed: motors off"]);
+    assert_eq!(
+        alerts(&out),
+        [
+            "forced disarm in the air: motors off",
+            "disarmed: motors off"
+        ]
+    );
     assert_eq!(px4_commands(&b.run(200)), [Command::Arm(false)]);
     assert_eq!(px4_commands(&b.run(200)), [Command::Arm(false)]);
     let out = b.run(200);
@@ -443,7 +449,7 @@ fn an_unacknowledged_disarm_is_retried_then_given_up() {
 fn an_acknowledged_disarm_is_not_retried() {
     let mut b = Bench::new();
     b.fly();
-    b.command(Command::Arm(false));
+    b.command(Command::ForceDisarm);
     b.ack(ARM, CommandResult::Accepted);
     assert!(px4_commands(&b.run(1000)).is_empty());
 }
@@ -548,4 +554,252 @@ fn a_stop_request_mid_handshake_fails_the_arm_and_stops() {
     let out = b.input(Input::Stop(StopRequest::Land));
     assert_eq!(acks(&out), [(ARM, CommandResult::Failed)]);
     assert!(b.core.finished());
+}
+
+fn info_lines(out: &[Output], prefix: &str) -> Vec<String> {
+    out.iter()
+        .filter_map(|o| match o {
+            Output::Log {
+                level: Level::Info,
+                text,
+            } if text.starts_with(prefix) => Some(text.clone()),
+            _ => None,
+        })
+        .collect()
+}
+
+#[test]
+fn a_flood_of_valid_commands_is_answered_but_logged_once_a_second() {
+    let mut b = Bench::new();
+    b.px4_heartbeat();
+    b.run(20);
+    // 60 000 valid commands and 60 000 references in 3 s, one of each every 50 us.
+    let (mut acked, mut out) = (0, Vec::new());
+    for k in 0..60_000u64 {
+        let now = b.t0 + Duration::from_millis(20) + Duration::from_micros(50 * k);
+        let o = b.core.handle(
+            Input::Command {
+                link: GCS_LINK,
+                cmd: Addressed {
+                    from: gcs(),
+                    target: Endpoint::new(1, 191),
+                    body: Command::Other(31011),
+                },
+            },
+            now,
+        );
+        acked += acks(&o).len();
+        out.extend(o);
+        out.extend(b.core.handle(
+            Input::Reference(Addressed {
+                from: gcs(),
+                target: Endpoint::new(1, 191),
+                body: ReferenceCmd {
+                    position: nalgebra::Vector3::new(0.0, 0.0, 1.0),
+                    yaw: None,
+                },
+            }),
+            now,
+        ));
+    }
+    assert_eq!(acked, 60_000, "every command is answered");
+    assert_eq!(b.metrics().commands, 60_000, "and counted");
+    let commands = info_lines(&out, "command ");
+    let references = info_lines(&out, "reference from");
+    // At 0, 1, 2 s (and the last 50 us short of 3 s is not due): three lines per cause.
+    assert_eq!(commands.len(), 3, "{commands:?}");
+    assert_eq!(references.len(), 3, "{references:?}");
+    assert!(
+        commands[1].ends_with("(+19999 suppressed)"),
+        "{}",
+        commands[1]
+    );
+    assert!(
+        references[2].ends_with("(+19999 suppressed)"),
+        "{}",
+        references[2]
+    );
+    // Another cause has its own limit: the first LatchU0 is logged at once.
+    let out = b.command(Command::LatchU0);
+    assert_eq!(info_lines(&out, "command LatchU0").len(), 1, "{out:?}");
+}
+
+#[test]
+fn a_failing_record_is_announced_and_counted_and_the_flight_goes_on() {
+    let mut b = Bench::new();
+    b.fly();
+    let out = b.input(Input::RecorderFault(crate::recorders::RecorderFault {
+        what: "tlog",
+        path: "/dev/full".into(),
+        first_error: Some("write: No space left on device (os error 28)".into()),
+        errors: 3,
+        dropped: 0,
+    }));
+    let status: Vec<_> = out
+        .iter()
+        .filter_map(|o| match o {
+            Output::Status {
+                severity: Severity::Error,
+                text,
+            } => Some(text.as_str()),
+            _ => None,
+        })
+        .collect();
+    assert_eq!(
+        status,
+        [
+            "tlog /dev/full: 3 write errors (write: No space left on device (os error 28)), 0 records dropped: the record is incomplete"
+        ]
+    );
+    assert!(out.iter().any(
+        |o| matches!(o, Output::Log { level: Level::Error, text } if text.ends_with("the flight goes on"))
+    ));
+    assert_eq!(b.metrics().recorder_faults, 1);
+    assert!(b.core.flying());
+    assert!(snapshots(&b.run(20)).iter().all(|s| s.flying));
+}
+
+fn statuses(out: &[Output]) -> Vec<String> {
+    out.iter()
+        .filter_map(|o| match o {
+            Output::Status { text, .. } => Some(text.clone()),
+            _ => None,
+        })
+        .collect()
+}
+
+#[test]
+fn a_disarm_in_the_air_is_refused_unless_forced() {
+    let mut b = Bench::new();
+    b.fly();
+    b.run(50);
+    let out = b.command(Command::Arm(false));
+    assert_eq!(acks(&out), [(ARM, CommandResult::Denied)]);
+    assert!(px4_commands(&out).is_empty(), "PX4 stays armed");
+    assert_eq!(
+        statuses(&out),
+        [
+            "disarm refused: airborne at z 2.00 m; land first (MAV_CMD_NAV_LAND) or force it (param2 21196)"
+        ]
+    );
+    assert!(b.core.flying());
+    assert!(snapshots(&b.run(20)).iter().all(|s| s.flying));
+    assert_eq!(b.metrics().disarms_refused, 1);
+    let out = b.command(Command::ForceDisarm);
+    assert_eq!(acks(&out), [(ARM, CommandResult::Accepted)]);
+    assert_eq!(px4_commands(&out), [Command::Arm(false)]);
+    assert!(!b.core.flying());
+}
+
+#[test]
+fn a_disarm_on_the_floor_is_accepted() {
+    let mut b = Bench::new();
+    b.z = 0.02; // within land_height (0.05 m) of the floor
+    b.fly();
+    b.run(50);
+    let out = b.command(Command::Arm(false));
+    assert_eq!(acks(&out), [(ARM, CommandResult::Accepted)]);
+    assert_eq!(alerts(&out), ["disarmed: motors off"], "not a forced one");
+    assert!(!b.core.flying());
+}
+
+#[test]
+fn land_descends_at_the_rate_to_touchdown_then_disarms() {
+    let mut b = Bench::new();
+    let out = b.command(Command::Land);
+    assert_eq!(
+        acks(&out),
+        [(link::MAV_CMD_NAV_LAND, CommandResult::Denied)]
+    );
+    b.fly();
+    b.follow = true;
+    b.run(100);
+    let out = b.command(Command::Land);
+    assert_eq!(
+        acks(&out),
+        [(link::MAV_CMD_NAV_LAND, CommandResult::Accepted)]
+    );
+    assert_eq!(
+        statuses(&out),
+        ["landing: descent at 0.40 m/s to z 0.00 m, then disarm"]
+    );
+    let out = b.run(1000);
+    assert!(
+        alerts(&out).is_empty(),
+        "a landing is not an alarm: {out:?}"
+    );
+    let critical_heartbeat = out.iter().any(|o| match o {
+        Output::SendAll(m) => matches!(**m, link::mav::MavMessage::HEARTBEAT(ref h)
+            if h.system_status == link::mav::MavState::MAV_STATE_CRITICAL),
+        _ => false,
+    });
+    assert!(!critical_heartbeat, "nor a critical state");
+    let z: Vec<f64> = snapshots(&out)
+        .iter()
+        .filter_map(|s| s.reference.map(|r| r.position.z))
+        .collect();
+    // 0.4 m/s: 0.4 m lower after a second (one tick of slack).
+    let sunk = z[0] - z.last().unwrap();
+    assert!((sunk - 0.4).abs() < 0.005, "sank {sunk} m in 1 s");
+    let out = b.run(5000);
+    assert!(!b.core.flying(), "landed");
+    assert!(!b.core.finished(), "the daemon runs on after a landing");
+    // Then disarmed (retried, as the bench's PX4 does not acknowledge).
+    let sent = px4_commands(&out);
+    assert!(
+        !sent.is_empty() && sent.iter().all(|c| *c == Command::Arm(false)),
+        "{sent:?}"
+    );
+    assert_eq!(
+        b.events(),
+        [
+            (Rule::Land, crate::failsafe::Action::Descend),
+            (Rule::Land, crate::failsafe::Action::Landed)
+        ]
+    );
+    assert!(
+        statuses(&out)
+            .iter()
+            .any(|t| t.starts_with("landing: landed at z"))
+    );
+}
+
+#[test]
+fn take_off_climbs_at_the_rate_and_holds_the_height() {
+    let mut b = Bench::new();
+    let takeoff = |mm| Command::Takeoff {
+        height_mm: Some(mm),
+    };
+    let tk = link::MAV_CMD_NAV_TAKEOFF;
+    let out = b.command(takeoff(1500));
+    assert_eq!(acks(&out), [(tk, CommandResult::Denied)], "not armed");
+    assert_eq!(statuses(&out), ["take-off refused: arm first"]);
+    b.z = 0.0; // on the floor: the first pose is the reference
+    b.fly();
+    b.follow = true;
+    b.run(100);
+    let out = b.command(takeoff(1500));
+    assert_eq!(acks(&out), [(tk, CommandResult::Accepted)]);
+    let z = |out: &[Output]| -> Vec<f64> {
+        snapshots(out)
+            .iter()
+            .filter_map(|s| s.reference.map(|r| r.position.z))
+            .collect()
+    };
+    let first = z(&b.run(1000));
+    assert!(
+        (first.last().unwrap() - 0.4).abs() < 0.005,
+        "{:?}",
+        first.last()
+    );
+    assert!(first.windows(2).all(|w| w[1] >= w[0]), "only climbs");
+    let out = b.run(3000);
+    assert!(statuses(&out).contains(&"take-off: at z 1.50 m".to_string()));
+    let held = z(&b.run(500));
+    assert!(held.iter().all(|&h| (h - 1.5).abs() < 1e-9), "holds 1.5 m");
+    // During a landing a take-off is refused.
+    b.command(Command::Land);
+    b.run(20);
+    let out = b.command(takeoff(1000));
+    assert_eq!(acks(&out), [(tk, CommandResult::Denied)]);
 }

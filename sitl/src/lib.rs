@@ -11,6 +11,8 @@
 //! - [`faults`]: link faults per stream (loss, latency, jitter, duplicates, reordering,
 //!   drop-outs) from a faults file; `link_faults`: the fault channel of every stream;
 //! - `outbound`: the state messages of a step, the PX4 heartbeat, the stamps;
+//! - [`px4_face`]: the telemetry and autopilot commands standard clients (MAVSDK, QGC,
+//!   MAVProxy) expect; [`params`]: the PX4 parameters the shim keeps;
 //! - [`run`] / [`run_full`]: the shim itself, lockstep or realtime.
 //!
 //! All frame conversion happens in `link` (`link::encode` builds every outbound message
@@ -21,6 +23,8 @@ pub mod faults;
 mod link_faults;
 pub mod motors;
 mod outbound;
+pub mod params;
+pub mod px4_face;
 mod shim;
 pub mod streams;
 pub mod vehicle;
@@ -33,15 +37,18 @@ use serde::Serialize;
 
 pub use error::Error;
 
-/// Default MAVLink links: the offboard side (the daemon) and the ground station.
-pub const DEFAULT_MAVLINK: [&str; 2] = ["udpout:127.0.0.1:14540", "udpout:127.0.0.1:14550"];
+/// Default offboard link (the daemon's side, PX4's 14540).
+pub const DEFAULT_MAVLINK: [&str; 1] = ["udpout:127.0.0.1:14540"];
+/// Default ground-station link (PX4's 14550).
+pub const DEFAULT_GCS: [&str; 1] = ["udpout:127.0.0.1:14550"];
 /// The PX4 face.
 pub const PX4_SYSTEM: u8 = 1;
 pub const PX4_COMPONENT: u8 = link::MAV_COMP_ID_AUTOPILOT1;
 /// The mocap bridge (`MAV_COMP_ID_VISUAL_INERTIAL_ODOMETRY`).
 pub const MOCAP_SYSTEM: u8 = 200;
 pub const MOCAP_COMPONENT: u8 = 197;
-/// A motor stream is live while its last message is younger than this (wall clock).
+/// A motor stream is live while its last message is younger than this (wall clock): the
+/// default of the COM_OF_LOSS_T parameter ([`params`]).
 pub const STREAM_TIMEOUT: Duration = Duration::from_millis(500);
 /// Lockstep: the frozen t = 0 state is republished this often before the team is armed.
 pub const FROZEN_REPUBLISH: Duration = Duration::from_millis(20);
@@ -61,9 +68,13 @@ pub enum Mode {
 pub struct SitlOptions {
     /// Scenario file (`sitl/scenarios/*.toml`).
     pub scenario: PathBuf,
-    /// MAVLink addresses in rust-mavlink syntax; each carries both the PX4 face and the
-    /// mocap bridge. Default [`DEFAULT_MAVLINK`].
+    /// Offboard MAVLink addresses in rust-mavlink syntax: their motor messages drive the
+    /// plant. Each carries both the PX4 face and the mocap bridge on one socket. Default
+    /// [`DEFAULT_MAVLINK`].
     pub mavlink: Vec<String>,
+    /// Ground-station addresses: the PX4 face and the mocap bridge too, but motor
+    /// messages on them are ignored (PX4's offboard rule). Default [`DEFAULT_GCS`].
+    pub gcs: Vec<String>,
     pub mode: Mode,
     /// The motor message the daemon is configured for. HIL_ACTUATOR_CONTROLS is always
     /// read; SET_ACTUATOR_CONTROL_TARGET is read with this base group (0 for HIL).
@@ -94,6 +105,7 @@ impl Default for SitlOptions {
         Self {
             scenario: PathBuf::new(),
             mavlink: DEFAULT_MAVLINK.iter().map(|s| s.to_string()).collect(),
+            gcs: DEFAULT_GCS.iter().map(|s| s.to_string()).collect(),
             mode: Mode::Lockstep,
             output: link::MotorOutput::HilActuatorControls,
             mocap_rate_hz: 200.0,
@@ -130,6 +142,8 @@ pub struct MotorCounts {
     pub not_for_us: u64,
     /// Channels left alone because the robot already had a newer command.
     pub stale_channels: u64,
+    /// Motor messages that came in on a ground-station link (ignored).
+    pub from_gcs_link: u64,
 }
 
 /// COMMAND_LONGs seen.
@@ -174,8 +188,11 @@ pub struct SitlReport {
     pub commands: CommandCounts,
     /// Messages that failed `link::decode` (implausible or non-finite fields).
     pub undecodable_messages: u64,
-    /// Frames the links skipped (bad CRC / unknown id / garbage) as counted by `link`.
+    /// Frames the links skipped (bad CRC / unknown id / garbage / MAVLink 1) as counted
+    /// by `link`.
     pub skipped_frames: u64,
+    /// MAVLink 1 frames received (among the skipped ones): never acted on.
+    pub mavlink1_frames: u64,
     /// Times the motor stream was lost while flying (each disarmed the vehicle).
     pub stream_losses: u64,
     pub injected_failures: Vec<InjectedFailure>,

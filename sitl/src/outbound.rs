@@ -1,12 +1,13 @@
 //! What the PX4 face and the mocap bridge send, built from the plant's state: the state
-//! streams of one step, the PX4 heartbeat, and the stamps read back from messages. Pure:
+//! streams of one step, the PX4 heartbeat, and the stamps read back from messages (the
+//! telemetry for standard clients is `px4_face`'s). Pure:
 //! the shim decides when and to which face (all frame conversion is in `link::encode`).
 
 use link::encode::{self, VehicleType};
 use link::mav::MavMessage;
 use link::{AttitudeSample, ImuSample, PoseSample, PositionSample};
 
-use crate::vehicle::{self, Vehicle};
+use crate::vehicle::Vehicle;
 
 /// Sim time [s] as a MAVLink stamp [us].
 pub(crate) fn stamp_us(t: f64) -> u64 {
@@ -28,13 +29,15 @@ pub(crate) fn heartbeat_bits(v: &Vehicle) -> u8 {
 pub(crate) const HB_ARMED: u8 = 1;
 pub(crate) const HB_OFFBOARD: u8 = 2;
 
-pub(crate) fn heartbeat(state: u8) -> MavMessage {
-    let main_mode = if state & HB_OFFBOARD != 0 {
-        link::PX4_MAIN_MODE_OFFBOARD
-    } else {
-        vehicle::MAIN_MODE_MANUAL
+/// The PX4 heartbeat of a multirotor of `rotors` rotors in the state `state`
+/// ([`heartbeat_bits`]): OFFBOARD or HOLD, armed or not.
+pub(crate) fn heartbeat(state: u8, rotors: usize) -> MavMessage {
+    let v = Vehicle {
+        armed: state & HB_ARMED != 0,
+        offboard: state & HB_OFFBOARD != 0,
     };
-    encode::heartbeat_px4(VehicleType::Generic, state & HB_ARMED != 0, main_mode)
+    let (main, sub) = v.mode();
+    encode::heartbeat_px4_mode(VehicleType::Multirotor(rotors), v.armed, main, sub)
 }
 
 /// The state messages of one step at `t_us`, for the streams `enabled` (ATTITUDE_QUATERNION,
@@ -96,6 +99,7 @@ pub(crate) fn motor_stamp(msg: &MavMessage) -> Option<u64> {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::vehicle;
     use nalgebra::{UnitQuaternion, Vector3};
 
     fn hover() -> sim::Measurement {
@@ -130,20 +134,22 @@ mod tests {
             armed: true,
             offboard: true,
         };
-        let hb = heartbeat(heartbeat_bits(&v));
+        let hb = heartbeat(heartbeat_bits(&v), 10);
         let MavMessage::HEARTBEAT(d) = &hb else {
             panic!("{hb:?}")
         };
+        assert_eq!(d.mavtype, link::mav::MavType::MAV_TYPE_DECAROTOR);
         let main_mode = (d.custom_mode >> 16) & 0xff;
         assert_eq!(main_mode, u32::from(link::PX4_MAIN_MODE_OFFBOARD));
-        let idle = heartbeat(heartbeat_bits(&Vehicle::default()));
+        let idle = heartbeat(heartbeat_bits(&Vehicle::default()), 10);
         let MavMessage::HEARTBEAT(d0) = &idle else {
             panic!("{idle:?}")
         };
         assert_ne!(d.base_mode, d0.base_mode, "the armed flag is in base_mode");
         assert_eq!(
-            (d0.custom_mode >> 16) & 0xff,
-            u32::from(vehicle::MAIN_MODE_MANUAL)
+            d0.custom_mode,
+            link::px4_custom_mode(vehicle::MAIN_MODE_AUTO, vehicle::SUB_MODE_LOITER),
+            "HOLD"
         );
     }
 

@@ -25,26 +25,42 @@ use crate::faults::{FaultReport, Stream};
 use crate::link_faults::{LinkFaults, Received};
 use crate::motors::{MotorCommands, MotorUpdate};
 use crate::outbound::{self, stamp_us};
+use crate::params::Params;
+use crate::px4_face::{self, FaceCommand, Px4Face, Snapshot};
 use crate::streams::{DEFAULT_INTERVAL, Rate};
-use crate::vehicle::{self, Effect, Vehicle};
+use crate::vehicle::{self, Conditions, Effect, Vehicle};
 use crate::{
     CommandCounts, FROZEN_REPUBLISH, InjectedFailure, MOCAP_COMPONENT, MOCAP_SYSTEM, Mode,
-    MotorCounts, PX4_COMPONENT, PX4_SYSTEM, STREAM_TIMEOUT, SitlOptions, SitlReport, SitlRun,
+    MotorCounts, PX4_COMPONENT, PX4_SYSTEM, SitlOptions, SitlReport, SitlRun,
 };
 
 const PX4: Endpoint = Endpoint::new(PX4_SYSTEM, PX4_COMPONENT);
+const MOCAP: Endpoint = Endpoint::new(MOCAP_SYSTEM, MOCAP_COMPONENT);
 /// How often a wait re-checks the stream timeout when nothing arrives.
 const STREAM_CHECK: Duration = Duration::from_millis(20);
 const HEARTBEAT_PERIOD: Duration = Duration::from_secs(1);
 
-/// One MAVLink address: the PX4 face and the mocap bridge, each its own socket.
+/// What a link is for.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+enum Role {
+    /// An offboard link (`--mavlink`, PX4's 14540): its motor messages drive the plant and
+    /// are the stream OFFBOARD needs.
+    Offboard,
+    /// A ground-station link (`--gcs`, PX4's 14550): commands and telemetry; motor
+    /// messages on it are counted and ignored, so no client there can take the vehicle
+    /// over behind the daemon.
+    Gcs,
+}
+
+/// One MAVLink address: one socket, for both the PX4 face (1/1) and the mocap bridge
+/// (200/197), so that every peer gets each message and sends each command once.
 struct Face {
-    px4: Arc<Link>,
-    mocap: Arc<Link>,
-    /// Motor commands have come in on this face: it is an offboard link. Lockstep sends
-    /// every step's state only to those; a ground-station face gets every
-    /// [`GCS_LOCKSTEP_DECIMATION`]-th step, as fast lockstep would flood it.
-    offboard: bool,
+    link: Arc<Link>,
+    role: Role,
+    /// Motor commands have come in on this (offboard) face. Lockstep sends every step's
+    /// state only to those; any other face gets every [`GCS_LOCKSTEP_DECIMATION`]-th step,
+    /// as fast lockstep would flood it.
+    streaming: bool,
 }
 
 /// In lockstep, a face that has sent no motor command gets one step in this many (20 Hz
@@ -87,7 +103,9 @@ pub(crate) async fn run(
         );
     }
     if opts.mavlink.is_empty() {
-        return Err(Error::Refused("no MAVLink address given".into()));
+        return Err(Error::Refused(
+            "no offboard MAVLink address given (--mavlink)".into(),
+        ));
     }
     let flight = Flight::new(&file, &team, opts.rk4_step)?;
     if let Some(f) = &opts.faults {
@@ -122,37 +140,29 @@ pub(crate) async fn run(
         }
         None => None,
     };
-    // One replay state for all the links; a link id per socket (two per address).
+    // One replay state for all the links; a link id per socket.
     let mut links = link::LinkSet::new(signing, tlog);
     let failed = |address: &String| {
         let address = address.clone();
         move |error| Error::Link { address, error }
     };
-    for (i, address) in opts.mavlink.iter().enumerate() {
-        let px4 = links
-            .open(address, Endpoint::new(PX4_SYSTEM, PX4_COMPONENT))
-            .await
-            .map_err(failed(address))?;
-        let mocap = links
-            .open(address, Endpoint::new(MOCAP_SYSTEM, MOCAP_COMPONENT))
-            .await
-            .map_err(failed(address))?;
-        let (px4, mocap) = (Arc::new(px4), Arc::new(mocap));
-        // A udpin peer answers whichever socket sent to it last, so both faces listen.
-        for link in [px4.clone(), mocap.clone()] {
-            tasks.push(tokio::spawn(receive(i, link, tx.clone())));
-        }
-        info!(%address, "MAVLink link open (PX4 1/1, mocap 200/197)");
+    let addresses = (opts.mavlink.iter().map(|a| (a, Role::Offboard)))
+        .chain(opts.gcs.iter().map(|a| (a, Role::Gcs)));
+    for (i, (address, role)) in addresses.enumerate() {
+        let link = Arc::new(links.open(address, PX4).await.map_err(failed(address))?);
+        tasks.push(tokio::spawn(receive(i, link.clone(), tx.clone())));
+        info!(%address, ?role, "MAVLink link open (PX4 1/1, mocap 200/197)");
         faces.push(Face {
-            px4,
-            mocap,
-            offboard: false,
+            link,
+            role,
+            streaming: false,
         });
     }
     let hb_state = Arc::new(AtomicU8::new(0));
     tasks.push(tokio::spawn(heartbeats(
-        faces.iter().map(|f| f.px4.clone()).collect(),
+        faces.iter().map(|f| f.link.clone()).collect(),
         hb_state.clone(),
+        team.robots.len(),
     )));
 
     let now = Instant::now();
@@ -180,6 +190,7 @@ pub(crate) async fn run(
             commands: CommandCounts::default(),
             undecodable_messages: 0,
             skipped_frames: 0,
+            mavlink1_frames: 0,
             stream_losses: 0,
             injected_failures: Vec::new(),
             armed_at_s: None,
@@ -195,6 +206,9 @@ pub(crate) async fn run(
         _tx: tx,
         hb_state,
         vehicle: Vehicle::default(),
+        params: Params::default(),
+        face: Px4Face::new(link::autopilot::PX4_SITL_HOME, now),
+        warned_gcs_motors: false,
         motors,
         last_motor: None,
         flight_start: None,
@@ -242,12 +256,12 @@ async fn receive(face: usize, link: Arc<Link>, tx: mpsc::UnboundedSender<Receive
     }
 }
 
-/// HEARTBEAT at 1 Hz (wall clock) on every PX4 face.
-async fn heartbeats(links: Vec<Arc<Link>>, state: Arc<AtomicU8>) {
+/// HEARTBEAT at 1 Hz (wall clock) on every face: a multirotor of `rotors` rotors.
+async fn heartbeats(links: Vec<Arc<Link>>, state: Arc<AtomicU8>, rotors: usize) {
     let mut tick = tokio::time::interval(HEARTBEAT_PERIOD);
     loop {
         tick.tick().await;
-        let msg = outbound::heartbeat(state.load(Ordering::Relaxed));
+        let msg = outbound::heartbeat(state.load(Ordering::Relaxed), rotors);
         for l in &links {
             if let Err(e) = l.send(&msg).await {
                 debug!("heartbeat: {e}");
@@ -266,6 +280,12 @@ struct Shim<'a> {
     _tx: mpsc::UnboundedSender<Received>,
     hb_state: Arc<AtomicU8>,
     vehicle: Vehicle,
+    /// COM_OF_LOSS_T, SYS_FAILURE_EN, ...
+    params: Params,
+    /// The telemetry for standard clients.
+    face: Px4Face,
+    /// A motor message came in on a ground-station link (logged once).
+    warned_gcs_motors: bool,
     /// The commands the plant flies: motor messages as delivered through the `motors`
     /// faults.
     motors: MotorCommands,
@@ -292,9 +312,11 @@ impl Shim<'_> {
         self.opts.mode == Mode::Lockstep
     }
 
+    /// A motor message from an offboard link was delivered within COM_OF_LOSS_T.
     fn stream_live(&self, now: Instant) -> bool {
+        let timeout = self.params.offboard_loss_timeout();
         self.last_motor
-            .is_some_and(|t| now.saturating_duration_since(t) <= STREAM_TIMEOUT)
+            .is_some_and(|t| now.saturating_duration_since(t) <= timeout)
     }
 
     /// The frozen phase, then one control period at a time until the scenario is over.
@@ -515,12 +537,12 @@ impl Shim<'_> {
 
     /// Stream loss while flying: PX4's offboard-loss failsafe (leave offboard, disarm).
     /// Lockstep also counts the stream lost when no motor message has been delivered for
-    /// [`STREAM_TIMEOUT`] of simulated time (as PX4 SITL in lockstep would), so that a
+    /// COM_OF_LOSS_T of simulated time (as PX4 SITL in lockstep would), so that a
     /// motor drop-out the shim flies through quickly still ends in the failsafe.
     async fn check_stream(&mut self, now: Instant) {
         let sim_lost = self.lockstep()
             && stamp_us(self.flight.time()).saturating_sub(self.last_motor_sim_us)
-                > STREAM_TIMEOUT.as_micros() as u64;
+                > self.params.offboard_loss_timeout().as_micros() as u64;
         if self.vehicle.flying()
             && (!self.stream_live(now) || sim_lost)
             && self.vehicle.stream_lost()
@@ -548,6 +570,12 @@ impl Shim<'_> {
         let t_us = stamp_us(self.flight.time());
         let m = self.flight.measure();
         let now = Instant::now();
+        let telemetry = self.face.due(now, &self.snapshot(t_us, &m));
+        for msg in &telemetry {
+            for face in &self.faces {
+                send(&face.link, msg).await;
+            }
+        }
         let [att, imu, pos, mocap] = if self.lockstep() {
             [
                 self.streams[0].enabled(),
@@ -598,17 +626,19 @@ impl Shim<'_> {
         let [attitude, position, odometry, imu] = &batch;
         let step = (self.flight.time() / self.flight.period()).round() as u64;
         for face in &self.faces {
-            if self.lockstep() && !face.offboard && step % GCS_LOCKSTEP_DECIMATION != 0 {
+            if self.lockstep() && !face.streaming && step % GCS_LOCKSTEP_DECIMATION != 0 {
                 continue;
             }
             for msg in attitude.iter().chain(position) {
-                send(&face.px4, msg).await;
+                send(&face.link, msg).await;
             }
             for msg in odometry {
-                send(&face.mocap, msg).await;
+                if let Err(e) = face.link.send_as(MOCAP, msg).await {
+                    debug!("MAVLink send: {e}");
+                }
             }
             for msg in imu {
-                send(&face.px4, msg).await;
+                send(&face.link, msg).await;
             }
         }
         imu.iter().filter_map(outbound::imu_stamp).max()
@@ -617,8 +647,29 @@ impl Shim<'_> {
     async fn statustext(&self, severity: Severity, text: &str) {
         for msg in encode::statustext(severity, text) {
             for face in &self.faces {
-                send(&face.px4, &msg).await;
+                send(&face.link, &msg).await;
             }
+        }
+    }
+
+    /// What the telemetry for standard clients reports at `t_us`: on the ground until
+    /// the plant runs (the frozen t = 0 state stands for the team before take-off) or
+    /// when it rests on the floor, a motor output unhealthy while a robot is failed.
+    fn snapshot<'m>(&self, t_us: u64, m: &'m sim::Measurement) -> Snapshot<'m> {
+        let landed = if self.flight_start.is_none() || m.resting {
+            link::autopilot::Landed::OnGround
+        } else {
+            link::autopilot::Landed::InAir
+        };
+        let plant = self.flight.plant();
+        Snapshot {
+            t_us,
+            measurement: m,
+            landed,
+            health: link::autopilot::Health {
+                motors_ok: (0..self.team.robots.len()).all(|j| !plant.is_failed(j)),
+                armable: true,
+            },
         }
     }
 
@@ -626,17 +677,42 @@ impl Shim<'_> {
     async fn state_changed(&self) {
         let bits = outbound::heartbeat_bits(&self.vehicle);
         self.hb_state.store(bits, Ordering::Relaxed);
-        let msg = outbound::heartbeat(bits);
+        let msg = outbound::heartbeat(bits, self.team.robots.len());
         for face in &self.faces {
-            send(&face.px4, &msg).await;
+            send(&face.link, &msg).await;
         }
     }
 
     async fn handle(&mut self, r: Received) {
         let now = Instant::now();
+        if self.faces[r.face].role == Role::Gcs && outbound::motor_stamp(&r.message).is_some() {
+            self.report.motor_messages.from_gcs_link += 1;
+            if !self.warned_gcs_motors {
+                self.warned_gcs_motors = true;
+                warn!(
+                    from = ?(r.header.system_id, r.header.component_id),
+                    "motor message on a ground-station link ignored: only an offboard link \
+                     (--mavlink) drives the motors (further ones are counted)"
+                );
+            }
+            return;
+        }
+        if let Some(reply) = self.params.handle(PX4, &r.message) {
+            for msg in &reply.values {
+                send(&self.faces[r.face].link, msg).await;
+            }
+            if let Some(why) = reply.refused {
+                warn!("{why}");
+                self.statustext(Severity::Warning, &why).await;
+            }
+            if let Some((name, value)) = reply.changed {
+                info!(name, ?value, "parameter set");
+            }
+            return;
+        }
         let heard = self.heard.apply(PX4, &r.message);
         if !matches!(heard, MotorUpdate::NotMotor) {
-            self.faces[r.face].offboard = true;
+            self.faces[r.face].streaming = true;
             let counts = &mut self.report.motor_messages;
             counts.received += 1;
             if heard == MotorUpdate::NotForUs {
@@ -671,10 +747,35 @@ impl Shim<'_> {
                     return;
                 }
                 let live = self.stream_live(now);
-                let (result, effect) = self.vehicle.command(c.body, live, self.team);
+                let (result, effect) = match c.body {
+                    link::Command::Other(_) => self.face_command(&r, live).await,
+                    link::Command::SetMessageInterval {
+                        message_id,
+                        interval,
+                    } if Px4Face::streams(message_id) => {
+                        self.face.set_interval(message_id, interval, now);
+                        (CommandResult::Accepted, Effect::None)
+                    }
+                    body => {
+                        let when = Conditions {
+                            stream_live: live,
+                            failure_injection: self.params.failure_injection_enabled(),
+                            team: self.team,
+                        };
+                        self.vehicle.command(body, when)
+                    }
+                };
                 debug!(command = ?c.body, ?result, from = ?c.from, "COMMAND_LONG");
                 self.answer(r.face, c.from, c.body.id(), result).await;
+                if matches!(c.body, link::Command::InjectFailure { .. })
+                    && !self.params.failure_injection_enabled()
+                {
+                    let text = "Failure injection disabled: set SYS_FAILURE_EN to 1";
+                    warn!("{text}");
+                    self.statustext(Severity::Warning, text).await;
+                }
                 self.apply(effect).await;
+                self.answer_request(r.face, &r.message).await;
             }
             Ok(_) => {}
             Err(e) => {
@@ -693,6 +794,50 @@ impl Shim<'_> {
                             .await;
                     }
                 }
+            }
+        }
+    }
+
+    /// A COMMAND_LONG that `link` leaves to the autopilot: MAV_CMD_REQUEST_MESSAGE and
+    /// its kin (answered by [`Shim::answer_request`] after the ACK), DO_SET_MODE to a
+    /// mode other than OFFBOARD; anything else is unsupported.
+    async fn face_command(&mut self, r: &Received, live: bool) -> (CommandResult, Effect) {
+        let MavMessage::COMMAND_LONG(d) = &r.message else {
+            return (CommandResult::Unsupported, Effect::None);
+        };
+        match px4_face::face_command(d) {
+            Ok(Some(FaceCommand::RequestMessage(id))) => {
+                let m = self.flight.measure();
+                let known = self.face.message(id, &self.snapshot(0, &m)).is_some();
+                if known {
+                    (CommandResult::Accepted, Effect::None)
+                } else {
+                    (CommandResult::Unsupported, Effect::None)
+                }
+            }
+            Ok(Some(FaceCommand::SetMode { main, sub })) => self.vehicle.set_mode(main, sub, live),
+            Ok(None) => (CommandResult::Unsupported, Effect::None),
+            Err(why) => {
+                warn!(
+                    "COMMAND_LONG {} from {}/{} denied: {why}",
+                    d.command as u16, r.header.system_id, r.header.component_id
+                );
+                (CommandResult::Denied, Effect::None)
+            }
+        }
+    }
+
+    /// After the ACK of a MAV_CMD_REQUEST_MESSAGE (or REQUEST_AUTOPILOT_CAPABILITIES,
+    /// GET_HOME_POSITION) for a message the face produces: the message, to the asker.
+    async fn answer_request(&self, face: usize, msg: &MavMessage) {
+        let MavMessage::COMMAND_LONG(d) = msg else {
+            return;
+        };
+        if let Ok(Some(FaceCommand::RequestMessage(id))) = px4_face::face_command(d) {
+            let t_us = stamp_us(self.flight.time());
+            let m = self.flight.measure();
+            if let Some(reply) = self.face.message(id, &self.snapshot(t_us, &m)) {
+                send(&self.faces[face].link, &reply).await;
             }
         }
     }
@@ -737,7 +882,7 @@ impl Shim<'_> {
             _ => c.unsupported += 1,
         }
         match encode::command_ack(to, command, result) {
-            Ok(ack) => send(&self.faces[face].px4, &ack).await,
+            Ok(ack) => send(&self.faces[face].link, &ack).await,
             Err(e) => debug!("no COMMAND_ACK for {command}: {e}"),
         }
     }
@@ -750,6 +895,11 @@ impl Shim<'_> {
                 info!(t, "offboard");
                 self.state_changed().await;
                 self.statustext(Severity::Info, "Offboard mode").await;
+            }
+            Effect::Hold => {
+                info!(t, "hold");
+                self.state_changed().await;
+                self.statustext(Severity::Info, "Hold mode").await;
             }
             Effect::Armed => {
                 info!(t, "armed");
@@ -811,7 +961,7 @@ impl Shim<'_> {
         for t in &tasks {
             t.abort();
         }
-        if let Some(t) = self.faces.first().and_then(|f| f.px4.tlog()) {
+        if let Some(t) = self.faces.first().and_then(|f| f.link.tlog()) {
             match t.flush() {
                 Ok(()) => info!(frames = t.frames(), path = %t.path().display(), "tlog written"),
                 Err(e) => warn!("tlog {}: {e}", t.path().display()),
@@ -845,11 +995,8 @@ impl Shim<'_> {
             0.0
         };
         self.links.report(&mut r.faults);
-        r.skipped_frames = self
-            .faces
-            .iter()
-            .map(|f| f.px4.skipped() + f.mocap.skipped())
-            .sum();
+        r.skipped_frames = self.faces.iter().map(|f| f.link.skipped()).sum();
+        r.mavlink1_frames = self.faces.iter().map(|f| f.link.mavlink1_frames()).sum();
         info!(
             steps = r.steps,
             missed = r.missed_steps,

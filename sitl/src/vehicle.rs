@@ -1,11 +1,17 @@
 //! The PX4 face's rules: which COMMAND_LONG is accepted when (docs/sitl.md, "What the shim
-//! accepts, as PX4 would"). Pure: the caller says whether the motor stream is live.
+//! accepts, as PX4 would"). Pure: the caller says whether the motor stream of an offboard
+//! link is live and whether failure injection is enabled (SYS_FAILURE_EN).
 
 use link::{Command, CommandResult, MessageInterval};
 use team::Team;
 
-/// PX4 main mode reported while not in offboard (`PX4_CUSTOM_MAIN_MODE_MANUAL`).
-pub const MAIN_MODE_MANUAL: u8 = 1;
+/// The mode outside offboard: HOLD (`PX4_CUSTOM_MAIN_MODE_AUTO`, sub mode
+/// `PX4_CUSTOM_SUB_MODE_AUTO_LOITER`), where PX4 SITL without RC starts and may arm.
+pub const MAIN_MODE_AUTO: u8 = link::PX4_MAIN_MODE_AUTO;
+pub const SUB_MODE_LOITER: u8 = 3;
+/// PX4 main modes that need manual control input (sticks): MANUAL, ALTCTL, POSCTL,
+/// ACRO, STABILIZED, RATTITUDE.
+const STICK_MODES: [u8; 6] = [1, 2, 3, 5, 7, 8];
 
 /// Message ids of the PX4 streams the shim produces (ATTITUDE_QUATERNION, HIGHRES_IMU,
 /// LOCAL_POSITION_NED).
@@ -26,6 +32,8 @@ pub enum Effect {
     None,
     /// The vehicle switched to offboard.
     Offboard,
+    /// The vehicle left offboard for HOLD.
+    Hold,
     /// The vehicle armed.
     Armed,
     /// The vehicle disarmed (it was armed).
@@ -42,13 +50,23 @@ pub enum Effect {
     },
 }
 
+/// What a command may depend on besides the vehicle.
+#[derive(Debug, Clone, Copy)]
+pub struct Conditions<'a> {
+    /// A motor message from an offboard link arrived within COM_OF_LOSS_T.
+    pub stream_live: bool,
+    /// SYS_FAILURE_EN = 1.
+    pub failure_injection: bool,
+    pub team: &'a Team,
+}
+
 impl Vehicle {
-    /// PX4 main mode for the heartbeat.
-    pub fn main_mode(&self) -> u8 {
+    /// PX4 (main mode, sub mode) for the heartbeat: OFFBOARD, or HOLD.
+    pub fn mode(&self) -> (u8, u8) {
         if self.offboard {
-            link::PX4_MAIN_MODE_OFFBOARD
+            (link::PX4_MAIN_MODE_OFFBOARD, 0)
         } else {
-            MAIN_MODE_MANUAL
+            (MAIN_MODE_AUTO, SUB_MODE_LOITER)
         }
     }
 
@@ -57,28 +75,50 @@ impl Vehicle {
         self.armed && self.offboard
     }
 
-    /// The answer to `cmd` and its effect; `stream_live`: a motor message arrived within
-    /// the stream timeout.
-    pub fn command(
-        &mut self,
-        cmd: Command,
-        stream_live: bool,
-        team: &Team,
-    ) -> (CommandResult, Effect) {
+    /// MAV_CMD_DO_SET_MODE to PX4's (`main`, `sub`) mode (custom mode flag set): OFFBOARD
+    /// needs a live stream; HOLD is allowed while the plant is not driven (the shim has no
+    /// position controller to hold with); modes that need sticks are denied (the shim has
+    /// no manual control input); other AUTO modes are not implemented.
+    pub fn set_mode(&mut self, main: u8, sub: u8, stream_live: bool) -> (CommandResult, Effect) {
         use CommandResult::{Accepted, Denied, Unsupported};
+        if main == link::PX4_MAIN_MODE_OFFBOARD {
+            return if !stream_live {
+                (Denied, Effect::None)
+            } else if self.offboard {
+                (Accepted, Effect::None)
+            } else {
+                self.offboard = true;
+                (Accepted, Effect::Offboard)
+            };
+        }
+        if main == MAIN_MODE_AUTO && sub == SUB_MODE_LOITER {
+            return if self.flying() {
+                (Denied, Effect::None)
+            } else if self.offboard {
+                self.offboard = false;
+                (Accepted, Effect::Hold)
+            } else {
+                (Accepted, Effect::None)
+            };
+        }
+        if STICK_MODES.contains(&main) {
+            (Denied, Effect::None)
+        } else {
+            (Unsupported, Effect::None)
+        }
+    }
+
+    /// The answer to `cmd` and its effect under `when`.
+    pub fn command(&mut self, cmd: Command, when: Conditions) -> (CommandResult, Effect) {
+        use CommandResult::{Accepted, Denied, Unsupported};
+        let stream_live = when.stream_live;
+        let team = when.team;
         match cmd {
-            Command::SetOffboard => {
-                if !stream_live {
-                    (Denied, Effect::None)
-                } else if self.offboard {
-                    (Accepted, Effect::None)
-                } else {
-                    self.offboard = true;
-                    (Accepted, Effect::Offboard)
-                }
-            }
+            Command::SetOffboard => self.set_mode(link::PX4_MAIN_MODE_OFFBOARD, 0, stream_live),
             Command::Arm(true) => {
-                if !(self.offboard && stream_live) {
+                // HOLD arms at once (PX4 SITL's pre-arm checks pass); OFFBOARD needs the
+                // stream.
+                if self.offboard && !stream_live {
                     (Denied, Effect::None)
                 } else if self.armed {
                     (Accepted, Effect::None)
@@ -111,6 +151,7 @@ impl Vehicle {
                     (Denied, Effect::None)
                 }
             }
+            Command::InjectFailure { .. } if !when.failure_injection => (Denied, Effect::None),
             Command::InjectFailure { instance, off } => {
                 let robots: Vec<usize> = if instance == 0 {
                     (0..team.robots.len()).collect()
@@ -131,7 +172,8 @@ impl Vehicle {
         }
     }
 
-    /// The motor stream was lost while flying: PX4 leaves offboard and disarms.
+    /// The motor stream was lost while flying: PX4 leaves offboard and disarms (the shim
+    /// has no position controller to hold with).
     /// Returns whether anything changed.
     pub fn stream_lost(&mut self) -> bool {
         let was = self.flying();
@@ -152,38 +194,77 @@ mod tests {
         Team::load(path).expect("rectangle team").team
     }
 
+    fn when(team: &Team, stream_live: bool) -> Conditions<'_> {
+        Conditions {
+            stream_live,
+            failure_injection: true,
+            team,
+        }
+    }
+
     #[test]
     fn offboard_and_arming_need_a_live_stream() {
+        let team = team();
+        let (live, dead) = (when(&team, true), when(&team, false));
+        let mut v = Vehicle::default();
+        use CommandResult::*;
+        assert_eq!(v.mode(), (MAIN_MODE_AUTO, SUB_MODE_LOITER), "HOLD");
+        assert_eq!(v.command(Command::SetOffboard, dead).0, Denied);
+        assert_eq!(
+            v.command(Command::SetOffboard, live),
+            (Accepted, Effect::Offboard)
+        );
+        assert_eq!(v.mode().0, link::PX4_MAIN_MODE_OFFBOARD);
+        assert_eq!(v.command(Command::Arm(true), dead).0, Denied, "no stream");
+        assert_eq!(
+            v.command(Command::Arm(true), live),
+            (Accepted, Effect::Armed)
+        );
+        assert!(v.flying());
+        assert_eq!(v.set_mode(MAIN_MODE_AUTO, SUB_MODE_LOITER, true).0, Denied);
+        assert!(v.stream_lost());
+        assert!(!v.armed && !v.offboard);
+        assert_eq!(v.mode(), (MAIN_MODE_AUTO, SUB_MODE_LOITER));
+        assert_eq!(
+            v.command(Command::Arm(false), dead),
+            (Accepted, Effect::None)
+        );
+    }
+
+    #[test]
+    fn hold_arms_without_a_stream_and_stick_modes_are_denied() {
         let team = team();
         let mut v = Vehicle::default();
         use CommandResult::*;
         assert_eq!(
-            v.command(Command::Arm(true), true, &team).0,
-            Denied,
-            "not offboard"
-        );
-        assert_eq!(v.command(Command::SetOffboard, false, &team).0, Denied);
-        assert_eq!(
-            v.command(Command::SetOffboard, true, &team),
-            (Accepted, Effect::Offboard)
-        );
-        assert_eq!(v.main_mode(), link::PX4_MAIN_MODE_OFFBOARD);
-        assert_eq!(
-            v.command(Command::Arm(true), false, &team).0,
-            Denied,
-            "no stream"
-        );
-        assert_eq!(
-            v.command(Command::Arm(true), true, &team),
+            v.command(Command::Arm(true), when(&team, false)),
             (Accepted, Effect::Armed)
         );
+        assert!(
+            v.armed && !v.flying(),
+            "armed in HOLD: the plant is not driven"
+        );
+        for stick_mode in STICK_MODES {
+            assert_eq!(v.set_mode(stick_mode, 0, true).0, Denied, "{stick_mode}");
+        }
+        assert_eq!(v.set_mode(MAIN_MODE_AUTO, 6, true).0, Unsupported, "LAND");
+        assert_eq!(v.set_mode(6, 0, true), (Accepted, Effect::Offboard));
         assert!(v.flying());
-        assert!(v.stream_lost());
-        assert!(!v.armed && !v.offboard);
-        assert_eq!(v.main_mode(), MAIN_MODE_MANUAL);
+        v.command(Command::Arm(false), when(&team, true));
         assert_eq!(
-            v.command(Command::Arm(false), false, &team),
-            (Accepted, Effect::None)
+            v.set_mode(MAIN_MODE_AUTO, SUB_MODE_LOITER, true),
+            (Accepted, Effect::Hold)
+        );
+        let mut no_injection = when(&team, true);
+        no_injection.failure_injection = false;
+        let inject = Command::InjectFailure {
+            instance: 0,
+            off: true,
+        };
+        assert_eq!(
+            v.command(inject, no_injection).0,
+            Denied,
+            "SYS_FAILURE_EN 0"
         );
     }
 
@@ -199,8 +280,7 @@ mod tests {
                     instance: id,
                     off: true
                 },
-                false,
-                &team
+                when(&team, false)
             ),
             (
                 Accepted,
@@ -216,8 +296,7 @@ mod tests {
                     instance: 0,
                     off: false
                 },
-                false,
-                &team
+                when(&team, false)
             )
             .1,
             Effect::Failure {
@@ -231,8 +310,7 @@ mod tests {
                     instance: 99,
                     off: true
                 },
-                false,
-                &team
+                when(&team, false)
             )
             .0,
             Denied
@@ -244,8 +322,7 @@ mod tests {
                     message_id: HIGHRES_IMU,
                     interval
                 },
-                false,
-                &team
+                when(&team, false)
             ),
             (
                 Accepted,
@@ -261,13 +338,18 @@ mod tests {
                     message_id: 0,
                     interval
                 },
-                false,
-                &team
+                when(&team, false)
             )
             .0,
             Denied
         );
-        assert_eq!(v.command(Command::Other(22), true, &team).0, Unsupported);
-        assert_eq!(v.command(Command::LatchU0, true, &team).0, Unsupported);
+        assert_eq!(
+            v.command(Command::Other(22), when(&team, true)).0,
+            Unsupported
+        );
+        assert_eq!(
+            v.command(Command::LatchU0, when(&team, true)).0,
+            Unsupported
+        );
     }
 }

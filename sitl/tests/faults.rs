@@ -105,6 +105,7 @@ async fn fly(
     let d = tokio::spawn(daemon(port, team, log.clone()));
     let mut opts = SitlOptions {
         mavlink: vec![format!("udpout:127.0.0.1:{port}")],
+        gcs: Vec::new(),
         out: Some(dir.clone()),
         rk4_step: 1e-4,
         faults: Some(faults),

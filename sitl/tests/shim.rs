@@ -195,15 +195,14 @@ async fn daemon(port: u16, plan: Plan, log: Arc<Mutex<Log>>) {
     }
 }
 
-/// A ground station that only learns where the shim's sockets are and throws garbage at
-/// them.
+/// A ground station that only learns where the shim's socket is and throws garbage at it.
 async fn garbage(port: u16, sent: Arc<Mutex<u64>>) {
     let socket = tokio::net::UdpSocket::bind(("127.0.0.1", port))
         .await
         .unwrap();
     let mut peers = Vec::new();
     let mut buf = [0u8; 512];
-    while peers.len() < 2 {
+    while peers.is_empty() {
         let (_, from) = socket.recv_from(&mut buf).await.unwrap();
         if !peers.contains(&from) {
             peers.push(from);
@@ -235,6 +234,7 @@ fn options(scenario: PathBuf, ports: &[u16], out: &Path) -> SitlOptions {
             .iter()
             .map(|p| format!("udpout:127.0.0.1:{p}"))
             .collect(),
+        gcs: Vec::new(),
         out: Some(out.to_path_buf()),
         // A coarser RK4 step than the paper's 10 us keeps the debug-build test quick.
         rk4_step: 1e-4,
@@ -270,7 +270,10 @@ async fn lockstep_flight_with_handshake_failure_injection_and_garbage() {
     let junk_sent = Arc::new(Mutex::new(0));
     let g = tokio::spawn(garbage(gcs_port, junk_sent.clone()));
     let out = dir.join("out");
-    let opts = options(scenario, &[daemon_port, gcs_port], &out);
+    let opts = SitlOptions {
+        gcs: vec![format!("udpout:127.0.0.1:{gcs_port}")],
+        ..options(scenario, &[daemon_port], &out)
+    };
     let started = Instant::now();
     let run = tokio::time::timeout(
         Duration::from_secs(60),
@@ -285,9 +288,10 @@ async fn lockstep_flight_with_handshake_failure_injection_and_garbage() {
     let log = log.lock().unwrap();
     eprintln!("report: {:#?}", run.report);
 
-    // Handshake: denied before a stream is live, accepted after.
+    // Handshake: arming in HOLD is accepted at once (the plant stays frozen), OFFBOARD is
+    // denied before a stream is live and accepted after.
     let acks = &log.acks;
-    assert_eq!(acks[0], (400, CommandResult::Denied), "{acks:?}");
+    assert_eq!(acks[0], (400, CommandResult::Accepted), "{acks:?}");
     assert_eq!(acks[1], (176, CommandResult::Denied), "{acks:?}");
     assert_eq!(acks[2], (176, CommandResult::Accepted), "{acks:?}");
     assert_eq!(acks[3], (400, CommandResult::Accepted), "{acks:?}");
@@ -308,8 +312,8 @@ async fn lockstep_flight_with_handshake_failure_injection_and_garbage() {
         r.flight_sim_time_s
     );
     assert!(wall < Duration::from_secs(30));
-    assert_eq!(r.commands.accepted, 3);
-    assert_eq!(r.commands.denied, 2);
+    assert_eq!(r.commands.accepted, 4);
+    assert_eq!(r.commands.denied, 1);
     assert!(r.motor_messages.applied >= r.steps);
     assert_eq!(r.injected_failures.len(), 1);
     assert_eq!(r.injected_failures[0].robot, failed_robot);

@@ -1,4 +1,4 @@
-//! `scratchteam sitl --scenario S [--mavlink CONN]... [--lockstep|--realtime] [--out DIR]
+//! `scratchteam sitl --scenario S [--mavlink CONN]... [--gcs CONN]... [--lockstep|--realtime] [--out DIR]
 //! [--faults FILE [--fault-seed N]]`:
 //! the SITL shim (crate `sitl`): the team plant behind a PX4-like MAVLink face and a mocap
 //! bridge (docs/sitl.md).
@@ -14,10 +14,15 @@ pub struct Args {
     /// Scenario file (sitl/scenarios/*.toml).
     #[arg(long)]
     scenario: PathBuf,
-    /// MAVLink address (rust-mavlink syntax), repeatable; default udpout:127.0.0.1:14540
-    /// (offboard side) and udpout:127.0.0.1:14550 (ground stations).
+    /// Offboard MAVLink address (rust-mavlink syntax), repeatable; default
+    /// udpout:127.0.0.1:14540. Only motor messages on these links drive the plant and let
+    /// the PX4 face enter OFFBOARD (PX4's rule).
     #[arg(long)]
     mavlink: Vec<String>,
+    /// Ground-station MAVLink address, repeatable; default udpout:127.0.0.1:14550. The
+    /// same PX4 face (telemetry, commands, parameters), but motor messages are ignored.
+    #[arg(long)]
+    gcs: Vec<String>,
     /// Advance one control period per set of motor commands (fast, repeatable).
     #[arg(long, conflicts_with = "realtime")]
     lockstep: bool,
@@ -63,6 +68,9 @@ pub fn run(args: &Args) -> anyhow::Result<ExitCode> {
     let mut opts = sitl::SitlOptions::new(args.scenario.clone());
     if !args.mavlink.is_empty() {
         opts.mavlink = args.mavlink.clone();
+    }
+    if !args.gcs.is_empty() {
+        opts.gcs = args.gcs.clone();
     }
     opts.mode = if args.realtime {
         sitl::Mode::Realtime

@@ -4,6 +4,7 @@
 //! peer pinned by identity and authentication ([`crate::peer`]), and an optional `.tlog`
 //! recorder.
 
+use std::collections::HashSet;
 use std::io;
 use std::net::SocketAddr;
 use std::sync::Mutex;
@@ -78,6 +79,9 @@ pub struct Link {
     /// Rate limits of the log lines about peer moves and dropped frames.
     peer_log: Mutex<LogLimit>,
     drop_log: Mutex<LogLimit>,
+    /// MAVLink 1 frames received (skipped), and the senders already logged.
+    mavlink1: AtomicU64,
+    mavlink1_senders: Mutex<HashSet<Endpoint>>,
 }
 
 impl Link {
@@ -128,6 +132,8 @@ impl Link {
             tlog: None,
             peer_log: Mutex::new(LogLimit::new()),
             drop_log: Mutex::new(LogLimit::new()),
+            mavlink1: AtomicU64::new(0),
+            mavlink1_senders: Mutex::new(HashSet::new()),
         })
     }
 
@@ -212,11 +218,24 @@ impl Link {
         self.skipped.load(Ordering::Relaxed)
     }
 
+    /// MAVLink 1 frames received since the link opened (counted in [`Link::skipped`] too):
+    /// the links speak MAVLink 2 only, a MAVLink 1 frame is never acted on nor answered.
+    pub fn mavlink1_frames(&self) -> u64 {
+        self.mavlink1.load(Ordering::Relaxed)
+    }
+
     /// Send one message as a MAVLink 2 frame with the next sequence number, signed if
     /// configured. Returns the bytes written: 0 on a `udpin` link that has no peer yet (it
     /// has nowhere to send to).
     pub async fn send(&self, msg: &MavMessage) -> Result<usize, LinkError> {
-        self.send_frame(msg, None).await
+        self.send_frame(self.me, msg, None).await
+    }
+
+    /// [`Link::send`] with `from` in the frame header instead of the link's own endpoint:
+    /// for a process that is two MAVLink components on one socket (the SITL shim's PX4
+    /// face and mocap bridge), so that a peer gets each message once.
+    pub async fn send_as(&self, from: Endpoint, msg: &MavMessage) -> Result<usize, LinkError> {
+        self.send_frame(from, msg, None).await
     }
 
     /// Send one message to the peer and to every sender heard within `within` that passed
@@ -229,18 +248,19 @@ impl Link {
         msg: &MavMessage,
         within: Duration,
     ) -> Result<usize, LinkError> {
-        self.send_frame(msg, Some(within)).await
+        self.send_frame(self.me, msg, Some(within)).await
     }
 
     async fn send_frame(
         &self,
+        from: Endpoint,
         msg: &MavMessage,
         recent: Option<Duration>,
     ) -> Result<usize, LinkError> {
         let _order = self.send_order.lock().await;
         let header = MavHeader {
-            system_id: self.me.system,
-            component_id: self.me.component,
+            system_id: from.system,
+            component_id: from.component,
             sequence: self.sequence.fetch_add(1, Ordering::Relaxed),
         };
         let raw = wire::serialize(header, msg, self.signing.as_ref());
@@ -292,6 +312,9 @@ impl Link {
             if let Some(t) = &self.tlog {
                 t.record(wire::raw_bytes(&raw));
             }
+            if let MAVLinkMessageRaw::V1(v1) = &raw {
+                self.note_mavlink1(Endpoint::new(v1.system_id(), v1.component_id()));
+            }
             match wire::receive_raw(&raw, self.signing.as_ref()) {
                 Some(r) => {
                     if let (Transport::Udp(u), Some(from)) = (&self.transport, from) {
@@ -303,6 +326,27 @@ impl Link {
                     self.skipped.fetch_add(1, Ordering::Relaxed);
                 }
             }
+        }
+    }
+
+    /// Counts a MAVLink 1 frame, and says so once per sender: a client that speaks
+    /// MAVLink 1 (pymavlink without `MAVLINK20=1`) otherwise only sees its commands go
+    /// unanswered.
+    fn note_mavlink1(&self, sender: Endpoint) {
+        self.mavlink1.fetch_add(1, Ordering::Relaxed);
+        let first = self
+            .mavlink1_senders
+            .lock()
+            .unwrap_or_else(|p| p.into_inner())
+            .insert(sender);
+        if first {
+            tracing::warn!(
+                "MAVLink 1 frame from {}/{} ignored: the daemon speaks MAVLink 2 only \
+                 (pymavlink: set MAVLINK20=1; MAVProxy: --mav20); further ones from it are \
+                 counted, not logged",
+                sender.system,
+                sender.component
+            );
         }
     }
 

@@ -113,28 +113,55 @@ pub fn heartbeat_gcs() -> MavMessage {
 pub enum VehicleType {
     Quadrotor,
     Generic,
+    /// A multirotor of this many rotors (a team of single-rotor robots flies as one):
+    /// MAV_TYPE_QUADROTOR, _HEXAROTOR, _OCTOROTOR, _DECAROTOR, _DODECAROTOR, otherwise
+    /// MAV_TYPE_GENERIC_MULTIROTOR.
+    Multirotor(usize),
+}
+
+impl VehicleType {
+    fn mav_type(self) -> mav::MavType {
+        use mav::MavType as T;
+        match self {
+            VehicleType::Quadrotor | VehicleType::Multirotor(4) => T::MAV_TYPE_QUADROTOR,
+            VehicleType::Generic => T::MAV_TYPE_GENERIC,
+            VehicleType::Multirotor(6) => T::MAV_TYPE_HEXAROTOR,
+            VehicleType::Multirotor(8) => T::MAV_TYPE_OCTOROTOR,
+            VehicleType::Multirotor(10) => T::MAV_TYPE_DECAROTOR,
+            VehicleType::Multirotor(12) => T::MAV_TYPE_DODECAROTOR,
+            VehicleType::Multirotor(_) => T::MAV_TYPE_GENERIC_MULTIROTOR,
+        }
+    }
 }
 
 /// A PX4-like HEARTBEAT for the SITL shim: MAV_AUTOPILOT_PX4, custom mode flag always set,
 /// SAFETY_ARMED when armed, `custom_mode` with `main_mode` in bits 16..23 (and sub mode 0).
 /// In OFFBOARD PX4 also sets the AUTO, GUIDED and STABILIZE flags, and so does this.
 pub fn heartbeat_px4(vehicle: VehicleType, armed: bool, main_mode: u8) -> MavMessage {
+    heartbeat_px4_mode(vehicle, armed, main_mode, 0)
+}
+
+/// [`heartbeat_px4`] with a PX4 sub mode (bits 24..31 of `custom_mode`, e.g. AUTO's
+/// LOITER); the AUTO modes carry the AUTO, GUIDED and STABILIZE flags, as OFFBOARD does.
+pub fn heartbeat_px4_mode(
+    vehicle: VehicleType,
+    armed: bool,
+    main_mode: u8,
+    sub_mode: u8,
+) -> MavMessage {
     use mav::MavModeFlag as B;
     let mut base = B::MAV_MODE_FLAG_CUSTOM_MODE_ENABLED;
     if armed {
         base |= B::MAV_MODE_FLAG_SAFETY_ARMED;
     }
-    if main_mode == PX4_MAIN_MODE_OFFBOARD {
+    if main_mode == PX4_MAIN_MODE_OFFBOARD || main_mode == PX4_MAIN_MODE_AUTO {
         base |= B::MAV_MODE_FLAG_AUTO_ENABLED
             | B::MAV_MODE_FLAG_GUIDED_ENABLED
             | B::MAV_MODE_FLAG_STABILIZE_ENABLED;
     }
     MavMessage::HEARTBEAT(mav::HEARTBEAT_DATA {
-        custom_mode: px4_custom_mode(main_mode, 0),
-        mavtype: match vehicle {
-            VehicleType::Quadrotor => mav::MavType::MAV_TYPE_QUADROTOR,
-            VehicleType::Generic => mav::MavType::MAV_TYPE_GENERIC,
-        },
+        custom_mode: px4_custom_mode(main_mode, sub_mode),
+        mavtype: vehicle.mav_type(),
         autopilot: mav::MavAutopilot::MAV_AUTOPILOT_PX4,
         base_mode: base,
         system_status: if armed {

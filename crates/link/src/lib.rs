@@ -6,6 +6,7 @@
 //! - [`types`]: domain values (no MAVLink type in them);
 //! - [`decode()`]: MAVLink message -> [`Inbound`], every float checked;
 //! - [`encode`]: outbound message builders and telemetry; [`motor`]: the motor output;
+//!   [`autopilot`]: what a PX4-like autopilot sends to standard clients (the SITL shim);
 //! - [`wire`]: MAVLink 2 framing without a socket (message <-> frame bytes,
 //!   [`parse_frames`]); [`signing`]: the key and the replay protection;
 //! - [`connection`]: the async [`Link`], whose reply peer [`peer`] pins; [`setup`]: the
@@ -19,6 +20,7 @@
 //!
 //! The MAVLink dialect is rust-mavlink's `common`, re-exported as [`mav`].
 
+pub mod autopilot;
 pub mod connection;
 pub mod decode;
 pub mod encode;

@@ -9,6 +9,8 @@ pub const MAV_COMP_ID_ONBOARD_COMPUTER: u8 = 191;
 pub const MAV_COMP_ID_AUTOPILOT1: u8 = 1;
 /// PX4 custom main mode OFFBOARD (`PX4_CUSTOM_MAIN_MODE_OFFBOARD`).
 pub const PX4_MAIN_MODE_OFFBOARD: u8 = 6;
+/// PX4 custom main mode AUTO (`PX4_CUSTOM_MAIN_MODE_AUTO`; HOLD is its sub mode LOITER).
+pub const PX4_MAIN_MODE_AUTO: u8 = 4;
 /// `MAV_AUTOPILOT_PX4`.
 pub const MAV_AUTOPILOT_PX4: u8 = 12;
 /// `MAV_MODE_FLAG_SAFETY_ARMED`.

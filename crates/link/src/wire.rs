@@ -52,7 +52,7 @@ pub(crate) fn raw_bytes(raw: &MAVLinkMessageRaw) -> &[u8] {
 /// message id, invalid enum value).
 pub(crate) fn receive_raw(raw: &MAVLinkMessageRaw, signing: Option<&Signing>) -> Option<Received> {
     let MAVLinkMessageRaw::V2(raw) = raw else {
-        // The connection is set to MAVLink 2 only; be defensive all the same.
+        // MAVLink 1: no signing, no extensions; the link logs its sender and skips it.
         return None;
     };
     let signed = raw.incompatibility_flags() & mavlink::consts::v2::IFLAG_SIGNED != 0;
@@ -125,9 +125,10 @@ pub fn parse_frames<'a>(bytes: &'a [u8], signing: Option<&SigningConfig>) -> Fra
     }
 }
 
-/// The CRC-valid MAVLink 2 frames in a byte buffer, in order (rust-mavlink's frame
-/// decoder); stretches that hold none (bad CRC, MAVLink 1, garbage) are counted. A partial
-/// frame at the end is dropped.
+/// The CRC-valid MAVLink frames in a byte buffer, in order (rust-mavlink's frame decoder,
+/// MAVLink 1 frames included so that the link can name their sender before skipping them);
+/// stretches that hold none (bad CRC, garbage) are counted. A partial frame at the end is
+/// dropped.
 pub(crate) struct RawFrames<'a> {
     reader: MavlinkReader<&'a [u8]>,
     skipped: u64,
@@ -152,10 +153,7 @@ impl Iterator for RawFrames<'_> {
 
     fn next(&mut self) -> Option<MAVLinkMessageRaw> {
         loop {
-            match self
-                .reader
-                .read_raw_message::<MavMessage>(MavlinkVersion::V2)
-            {
+            match self.reader.read_any_raw_message::<MavMessage>() {
                 Ok(raw) => return Some(raw),
                 // The end of the bytes.
                 Err(mavlink::error::MessageReadError::Io(_)) => return None,

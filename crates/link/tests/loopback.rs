@@ -313,3 +313,32 @@ async fn status(l: &Link) -> SignatureStatus {
         .unwrap()
         .signature
 }
+
+#[tokio::test(flavor = "current_thread")]
+async fn mavlink1_frames_are_counted_and_skipped() {
+    let daemon = Link::connect("udpin:127.0.0.1:0", 1, 191).await.unwrap();
+    let port = port_of(&daemon);
+    let client = std::net::UdpSocket::bind("127.0.0.1:0").unwrap();
+    let header = |sequence| mavlink::MavHeader {
+        system_id: 255,
+        component_id: 190,
+        sequence,
+    };
+    let arm = encode::command_long(Endpoint::new(1, 191), Command::Arm(true)).unwrap();
+    for seq in 0..3 {
+        let mut v1 = mavlink::MAVLinkV1MessageRaw::new();
+        v1.serialize_message(header(seq), &arm);
+        client.send_to(v1.raw_bytes(), ("127.0.0.1", port)).unwrap();
+    }
+    let v2 = frame_bytes(header(3), &encode::heartbeat_gcs(), None);
+    client.send_to(&v2, ("127.0.0.1", port)).unwrap();
+    let (from, inbound) = recv_decoded(&daemon).await;
+    assert_eq!(from, Endpoint::new(255, 190));
+    assert!(matches!(inbound, Inbound::Heartbeat(_)), "{inbound:?}");
+    assert_eq!(
+        daemon.mavlink1_frames(),
+        3,
+        "the MAVLink 1 ARM was not taken"
+    );
+    assert_eq!(daemon.skipped(), 3);
+}

@@ -43,7 +43,13 @@ enum Command {
     Demo(cmd::demo::Args),
     /// Inject (or clear) a robot failure through the daemon: MAV_CMD_INJECT_FAILURE.
     Inject(cmd::inject::Args),
-    /// Live view of the team from the daemon's ground-station link.
+    /// Live view of the team from the daemon's ground-station link (a listener).
+    ///
+    /// Not an operator: its heartbeat is MAV_TYPE_GENERIC, not a ground station's, so it
+    /// neither holds off nor starts the daemon's ground-station-loss failsafe (closing it
+    /// starts no descent; a ground station must still be there). A robot's state is shown
+    /// only while its telemetry is fresh ("stale" after 1 s), "flying" only while the
+    /// daemon's heartbeat says armed (STANDBY after a disarm or a motor cut).
     Status(cmd::status::Args),
 }
 

@@ -1,7 +1,13 @@
 //! `scratchteam status --mavlink CONN`: a live view of the team from the daemon's
-//! ground-station link: the daemon's heartbeat, per-robot thrust and integrator (its
-//! NAMED_VALUE_FLOAT telemetry `u<id>`, `phi<id>`), failed robots and the last events
-//! (STATUSTEXT).
+//! ground-station link: the daemon's heartbeat (armed or standby, failsafe), per-robot
+//! thrust and integrator (its NAMED_VALUE_FLOAT telemetry `u<id>`, `phi<id>`) with their
+//! age, failed robots and the last events (STATUSTEXT).
+//!
+//! A listener, not an operator: its heartbeat is MAV_TYPE_GENERIC, which the daemon's
+//! ground-station-loss failsafe does not count (only MAV_TYPE_GCS heartbeats are), so
+//! closing it starts no descent. It still tells the daemon's `udpin` link where to send:
+//! on a port a ground station uses too, the replies follow whichever spoke last
+//! (docs/operations.md).
 
 use std::collections::BTreeMap;
 use std::io::Write;
@@ -9,6 +15,9 @@ use std::process::ExitCode;
 use std::time::{Duration, Instant};
 
 use link::Inbound;
+
+/// Telemetry older than this is shown as stale, not as the robot's state [s].
+const STALE_S: f64 = 1.0;
 
 #[derive(clap::Args)]
 pub struct Args {
@@ -32,12 +41,15 @@ struct View {
     daemon_heartbeat: Option<Instant>,
     /// MAV_STATE of the daemon's last heartbeat: CRITICAL while a failsafe holds or descends.
     daemon_state: u8,
+    /// The daemon's last heartbeat says armed (it flies the team).
+    daemon_armed: bool,
     /// The last failsafe STATUSTEXT.
     failsafe: Option<String>,
     /// Largest tick lateness of the daemon's last telemetry interval [us].
     late_us: Option<f64>,
     late_worst_us: f64,
-    robots: BTreeMap<u32, (f64, f64, u32)>,
+    /// Per robot id: thrust [N], integrator, when its telemetry last came.
+    robots: BTreeMap<u32, (f64, f64, Instant)>,
     events: Vec<String>,
 }
 
@@ -47,6 +59,7 @@ impl View {
             Inbound::Heartbeat(h) if h.component == link::MAV_COMP_ID_ONBOARD_COMPUTER => {
                 self.daemon_heartbeat = Some(Instant::now());
                 self.daemon_state = h.system_status;
+                self.daemon_armed = h.armed;
             }
             Inbound::Telemetry(t) if t.name.as_str() == "late_us" => {
                 self.late_us = Some(t.value);
@@ -59,13 +72,14 @@ impl View {
                         .unwrap_or(name.len()),
                 );
                 if let Ok(id) = id.parse::<u32>() {
-                    let e = self.robots.entry(id).or_insert((f64::NAN, f64::NAN, 0));
+                    let now = Instant::now();
+                    let e = self.robots.entry(id).or_insert((f64::NAN, f64::NAN, now));
                     match key {
                         "u" => e.0 = t.value,
                         "phi" => e.1 = t.value,
                         _ => {}
                     }
-                    e.2 = t.time_ms;
+                    e.2 = now;
                 }
             }
             Inbound::Status(s) => {
@@ -85,13 +99,17 @@ impl View {
     fn render(&self) -> String {
         let mut out = String::new();
         let hb = match self.daemon_heartbeat {
+            Some(t) if t.elapsed().as_secs_f64() > 3.0 * STALE_S => format!(
+                "heartbeat {:.1} s ago: STALE, state unknown",
+                t.elapsed().as_secs_f64()
+            ),
             Some(t) => format!(
                 "heartbeat {:.1} s ago, {}",
                 t.elapsed().as_secs_f64(),
-                if self.robots.is_empty() {
-                    "not flying (no telemetry)"
+                if self.daemon_armed {
+                    "armed, flying"
                 } else {
-                    "flying"
+                    "standby, not flying"
                 }
             ),
             None => "no heartbeat yet".into(),
@@ -100,6 +118,7 @@ impl View {
         let state = match self.daemon_state {
             link::MAV_STATE_CRITICAL => "ACTIVE (holding or descending)",
             _ if self.daemon_heartbeat.is_none() => "unknown",
+            _ if self.failsafe.is_some() => "none now",
             _ => "none",
         };
         out += &format!("failsafe: {state}\n");
@@ -113,8 +132,17 @@ impl View {
             );
         }
         out += "  robot  thrust [N]      phi   state\n";
-        for (id, (u, phi, _)) in &self.robots {
-            let state = if *u == 0.0 { "off / failed" } else { "flying" };
+        for (id, (u, phi, at)) in &self.robots {
+            let age = at.elapsed().as_secs_f64();
+            let state = if age > STALE_S {
+                format!("stale ({age:.1} s)")
+            } else if *u == 0.0 {
+                "off / failed".into()
+            } else if self.daemon_armed {
+                "flying".into()
+            } else {
+                "commanded, daemon not armed".into()
+            };
             out += &format!("  {id:5}  {u:10.3}  {phi:7.3}   {state}\n");
         }
         out += "events:\n";
@@ -143,9 +171,10 @@ pub fn run(args: &Args) -> anyhow::Result<ExitCode> {
             {
                 break;
             }
-            // Our heartbeat tells the daemon where its ground station is.
+            // Our heartbeat tells the daemon's udpin link where we are; a listener's
+            // heartbeat, not a ground station's (no link-loss failsafe hangs on it).
             if Instant::now() >= next_heartbeat {
-                link.send(&link::encode::heartbeat_gcs()).await?;
+                link.send(&link::encode::heartbeat_listener()).await?;
                 next_heartbeat += Duration::from_secs(1);
             }
             if let Ok(r) = tokio::time::timeout(Duration::from_millis(100), link.recv()).await {

@@ -117,7 +117,7 @@ def main():
         sitl = subprocess.Popen(
             [exe, "sitl", "--scenario", SCENARIO, "--realtime", "--skip-scenario-failures",
              "--mavlink", f"udpout:127.0.0.1:{offboard}",
-             "--mavlink", f"udpout:127.0.0.1:{shim_gcs}",
+             "--gcs", f"udpout:127.0.0.1:{shim_gcs}",
              "--out", os.path.join(work, "sitl"), "--tlog", shim_tlog],
             stdout=logs["sitl"], stderr=subprocess.STDOUT)
         procs.append(sitl)

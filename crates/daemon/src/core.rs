@@ -648,12 +648,14 @@ impl Core {
             .is_none_or(|t| now.saturating_duration_since(t) >= HEARTBEAT_PERIOD)
         {
             self.last_heartbeat = Some(now);
-            let state = if self.flying && self.c.failsafe.state() != State::Normal {
-                link::mav::MavState::MAV_STATE_CRITICAL
-            } else {
-                link::mav::MavState::MAV_STATE_ACTIVE
+            // Armed and ACTIVE while flying (CRITICAL in a failsafe), STANDBY on the ground
+            // (after a disarm or a motor cut too).
+            let state = match (self.flying, self.c.failsafe.state()) {
+                (true, State::Normal) => link::mav::MavState::MAV_STATE_ACTIVE,
+                (true, _) => link::mav::MavState::MAV_STATE_CRITICAL,
+                (false, _) => link::mav::MavState::MAV_STATE_STANDBY,
             };
-            let hb = encode::heartbeat_onboard_in(state);
+            let hb = encode::heartbeat_onboard_armed(state, self.flying);
             self.out.push(Output::SendAll(Box::new(hb)));
         }
         if let Some(p) = &mut self.px4 {

@@ -86,12 +86,35 @@ pub fn heartbeat_onboard() -> MavMessage {
 /// The daemon's HEARTBEAT with a MAV_STATE: ACTIVE, or CRITICAL while a failsafe holds or
 /// descends (docs/safety.md).
 pub fn heartbeat_onboard_in(state: mav::MavState) -> MavMessage {
+    heartbeat_onboard_armed(state, false)
+}
+
+/// [`heartbeat_onboard_in`] with MAV_MODE_FLAG_SAFETY_ARMED set while `armed` (the daemon
+/// flies the team).
+pub fn heartbeat_onboard_armed(state: mav::MavState, armed: bool) -> MavMessage {
     MavMessage::HEARTBEAT(mav::HEARTBEAT_DATA {
         custom_mode: 0,
         mavtype: mav::MavType::MAV_TYPE_ONBOARD_CONTROLLER,
         autopilot: mav::MavAutopilot::MAV_AUTOPILOT_INVALID,
-        base_mode: mav::MavModeFlag::empty(),
+        base_mode: if armed {
+            mav::MavModeFlag::MAV_MODE_FLAG_SAFETY_ARMED
+        } else {
+            mav::MavModeFlag::empty()
+        },
         system_status: state,
+        mavlink_version: 3,
+    })
+}
+
+/// The HEARTBEAT of a listener (`scratchteam status`): MAV_TYPE_GENERIC, not a ground
+/// station, so that the daemon's ground-station-loss failsafe does not count on it.
+pub fn heartbeat_listener() -> MavMessage {
+    MavMessage::HEARTBEAT(mav::HEARTBEAT_DATA {
+        custom_mode: 0,
+        mavtype: mav::MavType::MAV_TYPE_GENERIC,
+        autopilot: mav::MavAutopilot::MAV_AUTOPILOT_INVALID,
+        base_mode: mav::MavModeFlag::empty(),
+        system_status: mav::MavState::MAV_STATE_ACTIVE,
         mavlink_version: 3,
     })
 }

@@ -1,0 +1,150 @@
+#!/usr/bin/env python3
+"""Interop with MAVProxy (PyPI), non-interactive: it connects to the daemon and arms it.
+
+Usage: python3 tests/interop/test_mavproxy.py path/to/scratchteam
+
+Starts `scratchteam fly` (monotonic clock) and `scratchteam sitl --realtime` on free ports,
+then the recipe of docs/operations.md:
+
+    mavproxy.py --master=udpout:127.0.0.1:<daemon gcs port> --mav20 --source-system=255 \
+        --target-system=1 --target-component=191 --non-interactive --cmd="arm throttle"
+
+MAVProxy must see the daemon's heartbeat (1/191) and get COMMAND_ACK ACCEPTED for the ARM
+(the daemon's offboard handshake with the shim behind it); its telemetry log must hold the
+daemon's heartbeat armed and ACTIVE (MAV_MODE_FLAG_SAFETY_ARMED while it flies). Then MAVProxy is stopped, a one-shot
+pymavlink ground station disarms, and the daemon exits cleanly on SIGTERM.
+Exit status 0 on success; an AssertionError (status 1) names what failed.
+"""
+
+import os
+import signal
+import socket
+import subprocess
+import sys
+import tempfile
+import time
+
+os.environ.setdefault("MAVLINK20", "1")
+from pymavlink import mavutil  # noqa: E402
+
+ROOT = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
+SCENARIO = os.path.join(ROOT, "sitl/scenarios/l_shape_fluctuation.toml")
+CONFIG = os.path.join(ROOT, "config/l_shape.toml")
+GAINS = os.path.join(ROOT, "config/l_shape.gains.toml")
+
+
+def free_udp_port():
+    s = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    s.bind(("127.0.0.1", 0))
+    port = s.getsockname()[1]
+    s.close()
+    return port
+
+
+def wait_for(path, words, timeout):
+    """Until the file at `path` holds every one of `words`; its text."""
+    deadline = time.time() + timeout
+    text = ""
+    while time.time() < deadline:
+        with open(path) as f:
+            text = f.read()
+        if all(w in text for w in words):
+            return text
+        time.sleep(0.2)
+    raise AssertionError(f"{words} not all in {path} within {timeout} s")
+
+
+def disarm(port):
+    """A one-shot pymavlink ground station: DISARM, its ACK."""
+    gcs = mavutil.mavlink_connection(f"udpout:127.0.0.1:{port}", source_system=255,
+                                     source_component=190)
+    deadline = time.time() + 10
+    while time.time() < deadline:
+        gcs.mav.heartbeat_send(mavutil.mavlink.MAV_TYPE_GCS,
+                               mavutil.mavlink.MAV_AUTOPILOT_INVALID, 0, 0, 0)
+        gcs.mav.command_long_send(1, 191, mavutil.mavlink.MAV_CMD_COMPONENT_ARM_DISARM, 0,
+                                  0, 0, 0, 0, 0, 0, 0)
+        ack = gcs.recv_match(type="COMMAND_ACK", blocking=True, timeout=1.0)
+        if ack is not None and ack.command == mavutil.mavlink.MAV_CMD_COMPONENT_ARM_DISARM:
+            return ack.result
+    raise AssertionError("no ACK for DISARM")
+
+
+def main():
+    exe = os.path.abspath(sys.argv[1])
+    t_start = time.time()
+    work = tempfile.mkdtemp(prefix="scratchteam-mavproxy-")
+    offboard, daemon_gcs, shim_gcs = free_udp_port(), free_udp_port(), free_udp_port()
+    logs = {n: os.path.join(work, n + ".log") for n in ("daemon", "sitl", "mavproxy")}
+    files = {n: open(p, "w") for n, p in logs.items()}
+    procs = []
+    try:
+        daemon = subprocess.Popen(
+            [exe, "fly", "--config", CONFIG, "--gains", GAINS,
+             "--mavlink", f"udpin:127.0.0.1:{offboard}",
+             "--mavlink", f"udpin:127.0.0.1:{daemon_gcs}", "--clock", "monotonic"],
+            stdout=files["daemon"], stderr=subprocess.STDOUT)
+        procs.append(daemon)
+        time.sleep(1.0)  # the daemon's start-up checks, then it binds its ports
+        sitl = subprocess.Popen(
+            [exe, "sitl", "--scenario", SCENARIO, "--realtime", "--skip-scenario-failures",
+             "--mavlink", f"udpout:127.0.0.1:{offboard}", "--gcs", f"udpout:127.0.0.1:{shim_gcs}"],
+            stdout=files["sitl"], stderr=subprocess.STDOUT)
+        procs.append(sitl)
+
+        recipe = ["mavproxy.py", f"--master=udpout:127.0.0.1:{daemon_gcs}", "--mav20",
+                  "--source-system=255", "--target-system=1", "--target-component=191",
+                  "--non-interactive", f"--state-basedir={work}", "--cmd=arm throttle"]
+        mavproxy = subprocess.Popen(recipe, stdout=files["mavproxy"], stderr=subprocess.STDOUT,
+                                    stdin=subprocess.DEVNULL, cwd=work)
+        procs.append(mavproxy)
+        text = wait_for(logs["mavproxy"], ["COMPONENT_ARM_DISARM: ACCEPTED"], 30)
+        lines = [ln for ln in text.splitlines() if "ARM" in ln]
+        print(f"mavproxy: {lines}")
+        t_armed = time.time() - t_start
+        time.sleep(2.5)  # two more daemon heartbeats into MAVProxy's telemetry log
+        mavproxy.send_signal(signal.SIGTERM)
+        try:
+            mavproxy.wait(timeout=10)
+        except subprocess.TimeoutExpired:
+            mavproxy.kill()
+            mavproxy.wait()
+        print(f"mavproxy: armed the daemon {t_armed:.1f} s after start")
+        # The daemon's heartbeat as MAVProxy recorded it: armed and ACTIVE while it flies.
+        tlog = mavutil.mavlink_connection(os.path.join(work, "mav.tlog"))
+        beats = []
+        while True:
+            m = tlog.recv_match(type="HEARTBEAT")
+            if m is None:
+                break
+            if (m.get_srcSystem(), m.get_srcComponent()) == (1, 191):
+                beats.append((m.base_mode, m.system_status))
+        armed = [b for b in beats
+                 if b[0] & mavutil.mavlink.MAV_MODE_FLAG_SAFETY_ARMED
+                 and b[1] == mavutil.mavlink.MAV_STATE_ACTIVE]
+        print(f"mavproxy tlog: {len(beats)} daemon heartbeats, {len(armed)} armed + ACTIVE")
+        assert armed, f"the daemon's heartbeat says armed while flying: {beats}"
+
+        r = disarm(daemon_gcs)
+        assert r == mavutil.mavlink.MAV_RESULT_ACCEPTED, f"DISARM: result {r}"
+        daemon.send_signal(signal.SIGTERM)
+        assert daemon.wait(timeout=10) == 0, "daemon exit status"
+        sitl.send_signal(signal.SIGTERM)
+        sitl.wait(timeout=10)
+        print(f"mavproxy interop OK in {time.time() - t_start:.1f} s ({work})")
+    except BaseException:
+        for n, f in files.items():
+            f.flush()
+            print(f"---- {n}.log (tail)", file=sys.stderr)
+            with open(logs[n]) as f:
+                print("".join(f.readlines()[-25:]), file=sys.stderr)
+        raise
+    finally:
+        for p in procs:
+            if p.poll() is None:
+                p.kill()
+                p.wait()
+
+
+if __name__ == "__main__":
+    main()

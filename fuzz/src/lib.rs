@@ -219,6 +219,11 @@ fn check_inbound(msg: &Inbound) {
             | Command::Other(_) => {}
         },
         Inbound::Telemetry(t) => finite("NAMED_VALUE_FLOAT value", t.value),
+        Inbound::EscRpm(e) => assert!(
+            e.rpm.iter().all(|r| *r >= 0),
+            "ESC_STATUS rpm {:?}: negative",
+            e.rpm
+        ),
         Inbound::Heartbeat(_)
         | Inbound::CommandAck(_)
         | Inbound::Status(_)

@@ -22,15 +22,22 @@ pub const BATTERY_STATUS: u32 = 147;
 pub const AUTOPILOT_VERSION: u32 = 148;
 pub const HOME_POSITION: u32 = 242;
 pub const EXTENDED_SYS_STATE: u32 = 245;
+pub const ESC_STATUS: u32 = 291;
+
+/// Rotor speed at full thrust [rpm]. The plant has no rotor-speed model: ESC_STATUS reports
+/// `NOMINAL_RPM * sqrt(thrust / max_thrust)` (thrust grows with the square of the speed),
+/// a stand-in whose point is that a motor that gives no thrust reports 0 rpm.
+pub const NOMINAL_RPM: f64 = 10_000.0;
 
 /// The periodic telemetry and its default rate [Hz].
-const STREAMS: [(u32, f64); 6] = [
+const STREAMS: [(u32, f64); 7] = [
     (ATTITUDE, 20.0),
     (GLOBAL_POSITION_INT, 10.0),
     (SYS_STATUS, 1.0),
     (BATTERY_STATUS, 1.0),
     (EXTENDED_SYS_STATE, 2.0),
     (HOME_POSITION, 0.5),
+    (ESC_STATUS, 10.0),
 ];
 
 /// `MAV_CMD_GET_HOME_POSITION`, `MAV_CMD_REQUEST_AUTOPILOT_CAPABILITIES`,
@@ -46,12 +53,23 @@ pub const BATTERY: Battery = Battery {
 };
 
 /// The state of the plant and the vehicle the telemetry reports.
-#[derive(Debug, Clone, Copy)]
+#[derive(Debug, Clone)]
 pub struct Snapshot<'a> {
     pub t_us: u64,
     pub measurement: &'a sim::Measurement,
     pub landed: Landed,
     pub health: Health,
+    /// Rotor speed per output channel [rpm] (0 for a channel without a robot).
+    pub esc_rpm: Vec<i32>,
+}
+
+/// The speed [rpm] of a rotor giving `thrust` of `max_thrust` ([`NOMINAL_RPM`]).
+pub fn rpm(thrust: f64, max_thrust: f64) -> i32 {
+    if thrust > 0.0 && max_thrust > 0.0 {
+        (NOMINAL_RPM * (thrust / max_thrust).min(1.0).sqrt()).round() as i32
+    } else {
+        0
+    }
 }
 
 /// A COMMAND_LONG for the autopilot that `link` passes on as `Command::Other`.
@@ -153,11 +171,15 @@ impl Px4Face {
                 out.push(*id);
             }
         }
-        let out: Vec<MavMessage> = out
-            .into_iter()
-            .filter_map(|id| self.message(id, s))
-            .collect();
-        out
+        let mut msgs: Vec<MavMessage> = Vec::new();
+        for id in out {
+            if id == ESC_STATUS {
+                msgs.extend(autopilot::esc_status(s.t_us, &s.esc_rpm));
+            } else {
+                msgs.extend(self.message(id, s));
+            }
+        }
+        msgs
     }
 
     /// `message_id` now (MAV_CMD_REQUEST_MESSAGE); `None` for a message the face does not
@@ -267,11 +289,14 @@ mod tests {
                 motors_ok: true,
                 armable: true,
             },
+            esc_rpm: vec![rpm(2.0, 8.0), 0, 0, 0, rpm(8.0, 8.0)],
         };
+        assert_eq!(s.esc_rpm[0], 5000);
         let first = face.due(t0, &s);
+        // Two ESC_STATUS for five channels.
         assert_eq!(
             first.len(),
-            STREAMS.len(),
+            STREAMS.len() + 1,
             "everything at once at the start"
         );
         let mut attitude = 0;

@@ -654,7 +654,8 @@ impl Shim<'_> {
 
     /// What the telemetry for standard clients reports at `t_us`: on the ground until
     /// the plant runs (the frozen t = 0 state stands for the team before take-off) or
-    /// when it rests on the floor, a motor output unhealthy while a robot is failed.
+    /// when it rests on the floor, a motor output unhealthy while a robot is failed, the
+    /// rotor speeds of the thrusts the plant is given (0 for a failed motor).
     fn snapshot<'m>(&self, t_us: u64, m: &'m sim::Measurement) -> Snapshot<'m> {
         let landed = if self.flight_start.is_none() || m.resting {
             link::autopilot::Landed::OnGround
@@ -662,6 +663,11 @@ impl Shim<'_> {
             link::autopilot::Landed::InAir
         };
         let plant = self.flight.plant();
+        let channels = self.team.robots.iter().map(|r| r.channel as usize + 1);
+        let mut esc_rpm = vec![0; channels.max().unwrap_or(0)];
+        for (r, thrust) in self.team.robots.iter().zip(self.thrusts()) {
+            esc_rpm[r.channel as usize] = px4_face::rpm(thrust, r.kind.max_thrust);
+        }
         Snapshot {
             t_us,
             measurement: m,
@@ -670,6 +676,7 @@ impl Shim<'_> {
                 motors_ok: (0..self.team.robots.len()).all(|j| !plant.is_failed(j)),
                 armable: true,
             },
+            esc_rpm,
         }
     }
 

@@ -9,7 +9,7 @@
 //! on a port a ground station uses too, the replies follow whichever spoke last
 //! (docs/operations.md).
 
-use std::collections::BTreeMap;
+use std::collections::{BTreeMap, BTreeSet};
 use std::io::Write;
 use std::process::ExitCode;
 use std::time::{Duration, Instant};
@@ -50,6 +50,9 @@ struct View {
     late_worst_us: f64,
     /// Per robot id: thrust [N], integrator, when its telemetry last came.
     robots: BTreeMap<u32, (f64, f64, Instant)>,
+    /// Robots the daemon reported with a motor at 0 rpm while commanded (PX4's ESC
+    /// telemetry: a motor failed outside the daemon).
+    dead: BTreeSet<u32>,
     events: Vec<String>,
 }
 
@@ -83,6 +86,9 @@ impl View {
                 }
             }
             Inbound::Status(s) => {
+                if let Some(id) = dead_motor(s.text.as_str()) {
+                    self.dead.insert(id);
+                }
                 if s.text.as_str().starts_with("failsafe ") {
                     self.failsafe = Some(s.text.as_str().to_owned());
                 }
@@ -138,6 +144,8 @@ impl View {
                 format!("stale ({age:.1} s)")
             } else if *u == 0.0 {
                 "off / failed".into()
+            } else if self.dead.contains(id) {
+                "MOTOR DEAD (0 rpm while commanded)".into()
             } else if self.daemon_armed {
                 "flying".into()
             } else {
@@ -151,6 +159,17 @@ impl View {
         }
         out
     }
+}
+
+/// The robot id of the daemon's dead-motor STATUSTEXT ("robot 7: motor at 0 rpm while
+/// commanded 4.2 N").
+fn dead_motor(text: &str) -> Option<u32> {
+    let rest = text.strip_prefix("robot ")?;
+    let (id, what) = rest.split_once(':')?;
+    what.trim_start()
+        .starts_with("motor at 0 rpm")
+        .then(|| id.parse().ok())
+        .flatten()
 }
 
 pub fn run(args: &Args) -> anyhow::Result<ExitCode> {
@@ -192,4 +211,43 @@ pub fn run(args: &Args) -> anyhow::Result<ExitCode> {
         print!("{}", view.render());
         Ok(ExitCode::SUCCESS)
     })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn dead_motors_stale_telemetry_and_a_standby_daemon_are_not_flying() {
+        assert_eq!(
+            dead_motor("robot 7: motor at 0 rpm while commanded 4.2 N"),
+            Some(7)
+        );
+        assert_eq!(dead_motor("robot 7 motor off"), None);
+        let now = Instant::now();
+        let mut v = View {
+            daemon_heartbeat: Some(now),
+            daemon_armed: true,
+            ..View::default()
+        };
+        v.robots.insert(1, (4.0, 0.1, now));
+        v.robots.insert(2, (4.0, 0.1, now));
+        v.robots.insert(3, (4.0, 0.1, now - Duration::from_secs(3)));
+        v.dead.insert(2);
+        let text = v.render();
+        assert!(text.contains("armed, flying"), "{text}");
+        let row = |id: &str| {
+            text.lines()
+                .find(|l| l.trim_start().starts_with(id))
+                .unwrap()
+                .to_owned()
+        };
+        assert!(row("1 ").ends_with("flying"), "{text}");
+        assert!(row("2 ").contains("MOTOR DEAD"), "{text}");
+        assert!(row("3 ").contains("stale"), "{text}");
+        v.daemon_armed = false;
+        let text = v.render();
+        assert!(text.contains("standby, not flying"), "{text}");
+        assert!(!text.contains("  flying"), "{text}");
+    }
 }

@@ -11,11 +11,16 @@ then the recipe of docs/operations.md:
 
 MAVProxy must see the daemon's heartbeat (1/191) and get COMMAND_ACK ACCEPTED for the ARM
 (the daemon's offboard handshake with the shim behind it); its telemetry log must hold the
-daemon's heartbeat armed and ACTIVE (MAV_MODE_FLAG_SAFETY_ARMED while it flies). Then MAVProxy is stopped, a one-shot
-pymavlink ground station disarms, and the daemon exits cleanly on SIGTERM.
+daemon's heartbeat armed and ACTIVE (MAV_MODE_FLAG_SAFETY_ARMED while it flies). Then
+MAVProxy is stopped and pymavlink, on the shim's ground-station port, fails robot 7's motor
+at the shim (PX4's MAV_CMD_INJECT_FAILURE): the daemon, which still commands that robot,
+must report it from PX4's ESC telemetry (STATUSTEXT "robot 7: motor at 0 rpm while
+commanded ...", once, and `dead_motor_reports` in its flight report). A one-shot pymavlink
+ground station disarms, and the daemon exits cleanly on SIGTERM.
 Exit status 0 on success; an AssertionError (status 1) names what failed.
 """
 
+import json
 import os
 import signal
 import socket
@@ -29,6 +34,7 @@ from pymavlink import mavutil  # noqa: E402
 
 ROOT = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
 SCENARIO = os.path.join(ROOT, "sitl/scenarios/l_shape_fluctuation.toml")
+ROBOT = 7
 CONFIG = os.path.join(ROOT, "config/l_shape.toml")
 GAINS = os.path.join(ROOT, "config/l_shape.gains.toml")
 
@@ -52,6 +58,23 @@ def wait_for(path, words, timeout):
             return text
         time.sleep(0.2)
     raise AssertionError(f"{words} not all in {path} within {timeout} s")
+
+
+def fail_at_the_shim(port, robot):
+    """As a ground station on the shim's port: MAV_CMD_INJECT_FAILURE (motor off) to the
+    PX4 face 1/1, its result."""
+    gcs = mavutil.mavlink_connection(f"udpin:127.0.0.1:{port}", source_system=255,
+                                     source_component=190)
+    hb = gcs.recv_match(type="HEARTBEAT", blocking=True, timeout=5)
+    assert hb is not None and hb.get_srcSystem() == 1, f"the shim's heartbeat: {hb}"
+    gcs.mav.command_long_send(1, 1, mavutil.mavlink.MAV_CMD_INJECT_FAILURE, 0,
+                              101, 1, robot, 0, 0, 0, 0)
+    deadline = time.time() + 5
+    while time.time() < deadline:
+        ack = gcs.recv_match(type="COMMAND_ACK", blocking=True, timeout=0.5)
+        if ack is not None and ack.command == mavutil.mavlink.MAV_CMD_INJECT_FAILURE:
+            return ack.result
+    raise AssertionError("no ACK for the shim's failure injection")
 
 
 def disarm(port):
@@ -82,7 +105,8 @@ def main():
         daemon = subprocess.Popen(
             [exe, "fly", "--config", CONFIG, "--gains", GAINS,
              "--mavlink", f"udpin:127.0.0.1:{offboard}",
-             "--mavlink", f"udpin:127.0.0.1:{daemon_gcs}", "--clock", "monotonic"],
+             "--mavlink", f"udpin:127.0.0.1:{daemon_gcs}", "--clock", "monotonic",
+             "--summary", os.path.join(work, "daemon.json")],
             stdout=files["daemon"], stderr=subprocess.STDOUT)
         procs.append(daemon)
         time.sleep(1.0)  # the daemon's start-up checks, then it binds its ports
@@ -125,10 +149,21 @@ def main():
         print(f"mavproxy tlog: {len(beats)} daemon heartbeats, {len(armed)} armed + ACTIVE")
         assert armed, f"the daemon's heartbeat says armed while flying: {beats}"
 
+        r = fail_at_the_shim(shim_gcs, ROBOT)
+        assert r == mavutil.mavlink.MAV_RESULT_ACCEPTED, f"shim INJECT_FAILURE: result {r}"
+        t_fail = time.time()
+        notice = f"robot {ROBOT}: motor at 0 rpm while commanded"
+        wait_for(logs["daemon"], [notice], 5)
+        print(f"daemon: noticed the shim's motor failure of robot {ROBOT} after "
+              f"{time.time() - t_fail:.2f} s")
+
         r = disarm(daemon_gcs)
         assert r == mavutil.mavlink.MAV_RESULT_ACCEPTED, f"DISARM: result {r}"
         daemon.send_signal(signal.SIGTERM)
         assert daemon.wait(timeout=10) == 0, "daemon exit status"
+        with open(os.path.join(work, "daemon.json")) as f:
+            dead = json.load(f)["dead_motor_reports"]
+        assert dead == {str(ROBOT): 1}, f"dead_motor_reports: {dead}"
         sitl.send_signal(signal.SIGTERM)
         sitl.wait(timeout=10)
         print(f"mavproxy interop OK in {time.time() - t_start:.1f} s ({work})")

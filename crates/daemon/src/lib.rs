@@ -22,6 +22,7 @@ pub mod failsafe;
 mod handshake;
 pub mod hist;
 pub mod inbound;
+mod motor_check;
 pub mod options;
 mod record;
 pub mod report;
@@ -199,6 +200,7 @@ pub async fn fly(
         result_wait: result_wait(opts.clock, period),
         metrics: metrics.clone(),
         record,
+        shared: shared.clone(),
     };
     let writer_task = tokio::spawn(writer.run(snap_tx.subscribe(), results_rx));
 

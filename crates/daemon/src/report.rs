@@ -40,6 +40,9 @@ pub struct FlightReport {
     /// Robot results that missed the writer's deadline (their last value was sent).
     pub late_robot_results: u64,
     pub late_results_by_robot: BTreeMap<u32, u64>,
+    /// Per robot id: how often PX4's ESC telemetry reported its motor at 0 rpm while the
+    /// daemon commanded it thrust (a motor failed outside the daemon: `motor_check`).
+    pub dead_motor_reports: BTreeMap<u32, u64>,
     /// Flying ticks without a current pose: the last snapshot was held.
     pub stale_ticks: u64,
     /// Ticks whose position came from LOCAL_POSITION_NED (mocap stale or absent).
@@ -152,6 +155,8 @@ pub(crate) struct Metrics {
     pub px4_heartbeat_losses: u64,
     pub gcs_losses: u64,
     pub commands: u64,
+    /// Per robot id: episodes of its motor at 0 rpm while commanded (`motor_check`).
+    pub dead_motors: BTreeMap<u32, u64>,
 }
 
 impl Metrics {
@@ -221,6 +226,7 @@ impl Metrics {
             imu_age_us: self.imu_age.total.stats(),
             late_robot_results: self.late_results.values().sum(),
             late_results_by_robot: self.late_results.clone(),
+            dead_motor_reports: self.dead_motors.clone(),
             stale_ticks: self.stale_ticks,
             fallback_ticks: self.fallback_ticks,
             decode_errors,

@@ -16,6 +16,7 @@ use tokio::sync::mpsc;
 
 use crate::clock::Tick;
 use crate::inbound::{self, Armed, DisarmConfirm, Sample, Stored};
+use crate::motor_check::EscReadings;
 use crate::options::Clock;
 use crate::options::RequireSigned;
 use crate::report::Rejections;
@@ -80,6 +81,8 @@ pub(crate) struct Shared {
     /// (`usize::MAX`: not yet).
     pub px4_link: AtomicUsize,
     pub mocap_link: AtomicUsize,
+    /// PX4's ESC telemetry (ESC_STATUS), for the writer's dead-motor check.
+    pub esc: Mutex<EscReadings>,
 }
 
 impl Shared {
@@ -99,6 +102,7 @@ impl Shared {
             disarms_held: AtomicU64::new(0),
             px4_link: AtomicUsize::new(usize::MAX),
             mocap_link: AtomicUsize::new(usize::MAX),
+            esc: Mutex::new(EscReadings::default()),
         }
     }
 
@@ -116,6 +120,11 @@ impl Shared {
             attitude_jumps: n(&self.held[3]),
             disarms_held: n(&self.disarms_held),
         }
+    }
+
+    pub fn esc(&self) -> std::sync::MutexGuard<'_, EscReadings> {
+        // Every update is one assignment per channel: a poisoned lock is still usable.
+        self.esc.lock().unwrap_or_else(|p| p.into_inner())
     }
 
     pub fn latest(&self) -> std::sync::MutexGuard<'_, Latest> {
@@ -507,6 +516,10 @@ impl Rx {
                     link: self.index,
                     hb,
                 })
+            }
+            Inbound::EscRpm(e) if inbound::is_px4(h, self.me) => {
+                self.shared.esc().put(e.first, e.rpm, received);
+                None
             }
             Inbound::Reference(r) if r.is_for(self.me) => Some(Event::Reference(r)),
             Inbound::Command(c) if c.is_for(self.me) => Some(Event::Command {

@@ -16,10 +16,11 @@ use link::{Link, MotorOutput, encode};
 use team::thrust::ThrustCurve;
 use tokio::sync::{broadcast, mpsc};
 
+use crate::motor_check::MotorCheck;
 use crate::record::ControllerCsv;
 use crate::report::Metrics;
 use crate::robot::{RobotResult, Snapshot};
-use crate::rx::RateLimited;
+use crate::rx::{RateLimited, Shared};
 
 /// Per-robot telemetry interval [us of tick time].
 pub(crate) const TELEMETRY_INTERVAL_US: u64 = 100_000;
@@ -39,6 +40,8 @@ pub(crate) struct Writer {
     pub metrics: Arc<Mutex<Metrics>>,
     /// The controller record (`--controller-csv`), written after the motor message.
     pub record: Option<ControllerCsv>,
+    /// PX4's ESC telemetry, for the dead-motor check ([`MotorCheck`]).
+    pub shared: Arc<Shared>,
 }
 
 fn lock(m: &Mutex<Metrics>) -> std::sync::MutexGuard<'_, Metrics> {
@@ -173,6 +176,7 @@ impl Writer {
         let mut warn = RateLimited::new(Duration::from_secs(1));
         let mut sent_any = false;
         let mut record = self.record.take();
+        let mut motors = MotorCheck::new(self.robots.len());
         loop {
             let s = match snapshots.recv().await {
                 Ok(s) => s,
@@ -216,7 +220,11 @@ impl Writer {
             if s.last {
                 break;
             }
-            for m in gather.telemetry(&self.robots, &s, &cmds) {
+            let mut out = gather.telemetry(&self.robots, &s, &cmds);
+            if s.flying {
+                out.extend(self.dead_motors(&mut motors, &cmds));
+            }
+            for m in out {
                 for l in &self.links {
                     let _ = l.send(&m).await;
                 }
@@ -225,6 +233,29 @@ impl Writer {
         if let Some(r) = &mut record {
             r.finish();
         }
+    }
+
+    /// Robots commanded thrust whose motor PX4's ESC telemetry reports at 0 rpm: a warning,
+    /// a count in the flight report and a STATUSTEXT (returned) per episode.
+    fn dead_motors(
+        &self,
+        check: &mut MotorCheck,
+        cmds: &[(u32, ThrustCurve, f64)],
+    ) -> Vec<MavMessage> {
+        let commanded: Vec<(u32, f64)> = cmds.iter().map(|&(c, _, t)| (c, t)).collect();
+        let dead = check.observe(&commanded, &self.shared.esc(), Instant::now());
+        let mut out = Vec::new();
+        for k in dead {
+            let r = &self.robots[k];
+            let text = format!(
+                "robot {}: motor at 0 rpm while commanded {:.1} N",
+                r.id, commanded[k].1
+            );
+            tracing::warn!("{text} (PX4 ESC telemetry, channel {})", r.channel);
+            *lock(&self.metrics).dead_motors.entry(r.id).or_default() += 1;
+            out.extend(encode::statustext(link::Severity::Critical, &text));
+        }
+        out
     }
 
     /// Wait up to `result_wait` for every robot's result of tick `index`; count the late.

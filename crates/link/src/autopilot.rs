@@ -215,6 +215,25 @@ pub fn autopilot_version(flight_sw_version: (u8, u8, u8), uid: u64) -> MavMessag
     })
 }
 
+/// ESC_STATUS messages for the motor outputs' speeds `rpm` (one per channel, from channel
+/// 0 on), four channels per message; voltage and current unknown (NaN).
+pub fn esc_status(time_us: u64, rpm: &[i32]) -> Vec<MavMessage> {
+    rpm.chunks(4)
+        .enumerate()
+        .map(|(k, chunk)| {
+            let mut four = [0; 4];
+            four[..chunk.len()].copy_from_slice(chunk);
+            MavMessage::ESC_STATUS(mav::ESC_STATUS_DATA {
+                time_usec: time_us,
+                rpm: four,
+                voltage: [f32::NAN; 4],
+                current: [f32::NAN; 4],
+                index: (4 * k) as u8,
+            })
+        })
+        .collect()
+}
+
 /// A parameter's value as PX4 keeps it.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub enum ParamValue {
@@ -309,6 +328,24 @@ mod tests {
             "{a:?}"
         );
         assert!((a.pitchspeed + 0.2).abs() < 1e-6);
+    }
+
+    #[test]
+    fn esc_status_goes_four_channels_a_message_and_decodes() {
+        let msgs = esc_status(5, &[1, 2, 3, 4, 5, 6]);
+        assert_eq!(msgs.len(), 2);
+        let h = mavlink::MavHeader {
+            system_id: 1,
+            component_id: 1,
+            sequence: 0,
+        };
+        assert_eq!(
+            crate::decode(&h, &msgs[1]),
+            Ok(Inbound::EscRpm(EscRpm {
+                first: 4,
+                rpm: [5, 6, 0, 0]
+            }))
+        );
     }
 
     #[test]

@@ -222,6 +222,20 @@ pub fn decode(header: &MavHeader, msg: &MavMessage) -> Result<Inbound, DecodeErr
             severity: severity(d.severity),
             text: ShortText::from_bytes(&d.text.into()),
         })),
+        MavMessage::ESC_STATUS(d) => {
+            if let Some(&bad) = d.rpm.iter().find(|r| **r < 0) {
+                return Err(DecodeError::OutOfRange {
+                    message: "ESC_STATUS",
+                    field: "rpm",
+                    value: f64::from(bad),
+                    limit: 0.0,
+                });
+            }
+            Ok(Inbound::EscRpm(EscRpm {
+                first: d.index,
+                rpm: d.rpm,
+            }))
+        }
         other => Ok(Inbound::Ignored(mavlink::Message::message_id(other))),
     }
 }

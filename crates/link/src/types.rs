@@ -299,8 +299,18 @@ pub enum Inbound {
     Telemetry(Telemetry),
     /// STATUSTEXT (one chunk).
     Status(StatusText),
+    /// ESC_STATUS: the measured speed of four motor outputs.
+    EscRpm(EscRpm),
     /// A message id this crate does not handle.
     Ignored(u32),
+}
+
+/// ESC_STATUS: the speed [rpm] of the motor outputs `first .. first + 4` (PX4 output
+/// channels, 0-based), as the ESCs report them.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct EscRpm {
+    pub first: u8,
+    pub rpm: [i32; 4],
 }
 
 /// A short text in a fixed buffer (MAVLink char arrays), so that [`Inbound`] stays `Copy`.

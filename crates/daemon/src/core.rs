@@ -718,15 +718,17 @@ impl Core {
             .is_none_or(|t| now.saturating_duration_since(t) >= HEARTBEAT_PERIOD)
         {
             self.last_heartbeat = Some(now);
-            // The operator's own landing is not a critical state; a failsafe's hold or
-            // descent is.
+            // Armed and ACTIVE while flying (CRITICAL in a failsafe's hold or descent; the
+            // operator's own landing is not critical), STANDBY on the ground (after a disarm
+            // or a motor cut too).
             let landing = self.c.failsafe.descent_rule() == Some(Rule::Land);
-            let state = if self.flying && self.c.failsafe.state() != State::Normal && !landing {
-                link::mav::MavState::MAV_STATE_CRITICAL
-            } else {
-                link::mav::MavState::MAV_STATE_ACTIVE
+            let state = match (self.flying, self.c.failsafe.state()) {
+                (true, State::Normal) => link::mav::MavState::MAV_STATE_ACTIVE,
+                (true, _) if landing => link::mav::MavState::MAV_STATE_ACTIVE,
+                (true, _) => link::mav::MavState::MAV_STATE_CRITICAL,
+                (false, _) => link::mav::MavState::MAV_STATE_STANDBY,
             };
-            let hb = encode::heartbeat_onboard_in(state);
+            let hb = encode::heartbeat_onboard_armed(state, self.flying);
             self.out.push(Output::SendAll(Box::new(hb)));
         }
         if let Some(p) = &mut self.px4 {

@@ -23,6 +23,7 @@ pub mod failsafe;
 mod handshake;
 pub mod hist;
 pub mod inbound;
+mod motor_check;
 pub mod options;
 mod record;
 mod recorders;
@@ -241,6 +242,7 @@ pub async fn fly(
             }),
             None => None,
         },
+        shared: shared.clone(),
     };
     let writer_task = tokio::spawn(writer.run(snap_tx.subscribe(), results_rx));
 

@@ -86,12 +86,35 @@ pub fn heartbeat_onboard() -> MavMessage {
 /// The daemon's HEARTBEAT with a MAV_STATE: ACTIVE, or CRITICAL while a failsafe holds or
 /// descends (docs/safety.md).
 pub fn heartbeat_onboard_in(state: mav::MavState) -> MavMessage {
+    heartbeat_onboard_armed(state, false)
+}
+
+/// [`heartbeat_onboard_in`] with MAV_MODE_FLAG_SAFETY_ARMED set while `armed` (the daemon
+/// flies the team).
+pub fn heartbeat_onboard_armed(state: mav::MavState, armed: bool) -> MavMessage {
     MavMessage::HEARTBEAT(mav::HEARTBEAT_DATA {
         custom_mode: 0,
         mavtype: mav::MavType::MAV_TYPE_ONBOARD_CONTROLLER,
         autopilot: mav::MavAutopilot::MAV_AUTOPILOT_INVALID,
-        base_mode: mav::MavModeFlag::empty(),
+        base_mode: if armed {
+            mav::MavModeFlag::MAV_MODE_FLAG_SAFETY_ARMED
+        } else {
+            mav::MavModeFlag::empty()
+        },
         system_status: state,
+        mavlink_version: 3,
+    })
+}
+
+/// The HEARTBEAT of a listener (`scratchteam status`): MAV_TYPE_GENERIC, not a ground
+/// station, so that the daemon's ground-station-loss failsafe does not count on it.
+pub fn heartbeat_listener() -> MavMessage {
+    MavMessage::HEARTBEAT(mav::HEARTBEAT_DATA {
+        custom_mode: 0,
+        mavtype: mav::MavType::MAV_TYPE_GENERIC,
+        autopilot: mav::MavAutopilot::MAV_AUTOPILOT_INVALID,
+        base_mode: mav::MavModeFlag::empty(),
+        system_status: mav::MavState::MAV_STATE_ACTIVE,
         mavlink_version: 3,
     })
 }
@@ -113,28 +136,55 @@ pub fn heartbeat_gcs() -> MavMessage {
 pub enum VehicleType {
     Quadrotor,
     Generic,
+    /// A multirotor of this many rotors (a team of single-rotor robots flies as one):
+    /// MAV_TYPE_QUADROTOR, _HEXAROTOR, _OCTOROTOR, _DECAROTOR, _DODECAROTOR, otherwise
+    /// MAV_TYPE_GENERIC_MULTIROTOR.
+    Multirotor(usize),
+}
+
+impl VehicleType {
+    fn mav_type(self) -> mav::MavType {
+        use mav::MavType as T;
+        match self {
+            VehicleType::Quadrotor | VehicleType::Multirotor(4) => T::MAV_TYPE_QUADROTOR,
+            VehicleType::Generic => T::MAV_TYPE_GENERIC,
+            VehicleType::Multirotor(6) => T::MAV_TYPE_HEXAROTOR,
+            VehicleType::Multirotor(8) => T::MAV_TYPE_OCTOROTOR,
+            VehicleType::Multirotor(10) => T::MAV_TYPE_DECAROTOR,
+            VehicleType::Multirotor(12) => T::MAV_TYPE_DODECAROTOR,
+            VehicleType::Multirotor(_) => T::MAV_TYPE_GENERIC_MULTIROTOR,
+        }
+    }
 }
 
 /// A PX4-like HEARTBEAT for the SITL shim: MAV_AUTOPILOT_PX4, custom mode flag always set,
 /// SAFETY_ARMED when armed, `custom_mode` with `main_mode` in bits 16..23 (and sub mode 0).
 /// In OFFBOARD PX4 also sets the AUTO, GUIDED and STABILIZE flags, and so does this.
 pub fn heartbeat_px4(vehicle: VehicleType, armed: bool, main_mode: u8) -> MavMessage {
+    heartbeat_px4_mode(vehicle, armed, main_mode, 0)
+}
+
+/// [`heartbeat_px4`] with a PX4 sub mode (bits 24..31 of `custom_mode`, e.g. AUTO's
+/// LOITER); the AUTO modes carry the AUTO, GUIDED and STABILIZE flags, as OFFBOARD does.
+pub fn heartbeat_px4_mode(
+    vehicle: VehicleType,
+    armed: bool,
+    main_mode: u8,
+    sub_mode: u8,
+) -> MavMessage {
     use mav::MavModeFlag as B;
     let mut base = B::MAV_MODE_FLAG_CUSTOM_MODE_ENABLED;
     if armed {
         base |= B::MAV_MODE_FLAG_SAFETY_ARMED;
     }
-    if main_mode == PX4_MAIN_MODE_OFFBOARD {
+    if main_mode == PX4_MAIN_MODE_OFFBOARD || main_mode == PX4_MAIN_MODE_AUTO {
         base |= B::MAV_MODE_FLAG_AUTO_ENABLED
             | B::MAV_MODE_FLAG_GUIDED_ENABLED
             | B::MAV_MODE_FLAG_STABILIZE_ENABLED;
     }
     MavMessage::HEARTBEAT(mav::HEARTBEAT_DATA {
-        custom_mode: px4_custom_mode(main_mode, 0),
-        mavtype: match vehicle {
-            VehicleType::Quadrotor => mav::MavType::MAV_TYPE_QUADROTOR,
-            VehicleType::Generic => mav::MavType::MAV_TYPE_GENERIC,
-        },
+        custom_mode: px4_custom_mode(main_mode, sub_mode),
+        mavtype: vehicle.mav_type(),
         autopilot: mav::MavAutopilot::MAV_AUTOPILOT_PX4,
         base_mode: base,
         system_status: if armed {

@@ -138,10 +138,10 @@ pub async fn fly(
         let rx = link.clone();
         tasks.push(tokio::spawn(async move {
             while let Ok((header, m)) = rx.recv().await {
-                if let Ok(Inbound::CommandAck(ack)) = link::decode::decode(&header, &m) {
-                    if tx.send(ack.body).is_err() {
-                        break;
-                    }
+                if let Ok(Inbound::CommandAck(ack)) = link::decode::decode(&header, &m)
+                    && tx.send(ack.body).is_err()
+                {
+                    break;
                 }
             }
         }));

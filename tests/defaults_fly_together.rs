@@ -37,11 +37,11 @@ async fn command(gcs: &Link, cmd: Cmd, within: Duration) -> Option<CommandResult
         gcs.send(&msg).await.unwrap();
         let wait = tokio::time::Instant::now() + Duration::from_millis(1500);
         while let Ok(Ok((h, m))) = tokio::time::timeout_at(wait, gcs.recv()).await {
-            if let Ok(Inbound::CommandAck(a)) = link::decode::decode(&h, &m) {
-                if a.body.command == cmd.id() {
-                    last = Some(a.body.result);
-                    break;
-                }
+            if let Ok(Inbound::CommandAck(a)) = link::decode::decode(&h, &m)
+                && a.body.command == cmd.id()
+            {
+                last = Some(a.body.result);
+                break;
             }
         }
         if last.is_some_and(|r| r != CommandResult::Failed) {

@@ -102,11 +102,10 @@ fn a_ned_target_is_reached_at_the_same_physical_place() {
                     _ = &mut wait => break,
                     r = daemon.recv() => {
                         let (h, m) = r.unwrap();
-                        if let Ok(Inbound::CommandAck(a)) = link::decode::decode(&h, &m) {
-                            if a.body.result == CommandResult::Accepted {
+                        if let Ok(Inbound::CommandAck(a)) = link::decode::decode(&h, &m)
+                            && a.body.result == CommandResult::Accepted {
                                 break 'arm;
                             }
-                        }
                     }
                 }
             }

@@ -136,13 +136,13 @@ impl Flight {
             self.daemon.send(&arm).await.unwrap();
             let wait = tokio::time::Instant::now() + Duration::from_millis(2500);
             while let Ok(Ok((h, m))) = tokio::time::timeout_at(wait, self.daemon.recv()).await {
-                if let Ok(Inbound::CommandAck(a)) = link::decode::decode(&h, &m) {
-                    if a.body.command == link::MAV_CMD_COMPONENT_ARM_DISARM {
-                        if a.body.result == link::CommandResult::Accepted {
-                            return;
-                        }
-                        break;
+                if let Ok(Inbound::CommandAck(a)) = link::decode::decode(&h, &m)
+                    && a.body.command == link::MAV_CMD_COMPONENT_ARM_DISARM
+                {
+                    if a.body.result == link::CommandResult::Accepted {
+                        return;
                     }
+                    break;
                 }
             }
             tokio::time::sleep(Duration::from_millis(300)).await;
@@ -456,10 +456,10 @@ impl Flight {
         self.daemon.send(&msg).await.unwrap();
         let wait = tokio::time::Instant::now() + Duration::from_secs(3);
         while let Ok(Ok((h, m))) = tokio::time::timeout_at(wait, self.daemon.recv()).await {
-            if let Ok(Inbound::CommandAck(a)) = link::decode::decode(&h, &m) {
-                if a.body.command == cmd.id() {
-                    return a.body.result;
-                }
+            if let Ok(Inbound::CommandAck(a)) = link::decode::decode(&h, &m)
+                && a.body.command == cmd.id()
+            {
+                return a.body.result;
             }
         }
         panic!("no COMMAND_ACK for {cmd:?}; see {}", self.out.display());

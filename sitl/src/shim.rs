@@ -643,7 +643,7 @@ impl Shim<'_> {
         let [attitude, position, odometry, imu] = &batch;
         let step = (self.flight.time() / self.flight.period()).round() as u64;
         for face in &self.faces {
-            if self.lockstep() && !face.streaming && step % GCS_LOCKSTEP_DECIMATION != 0 {
+            if self.lockstep() && !face.streaming && !step.is_multiple_of(GCS_LOCKSTEP_DECIMATION) {
                 continue;
             }
             for msg in attitude.iter().chain(position) {

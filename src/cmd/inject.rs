@@ -54,10 +54,10 @@ pub fn run(args: &Args) -> anyhow::Result<ExitCode> {
             let wait = tokio::time::timeout(Duration::from_secs_f64(args.timeout), async {
                 loop {
                     let (h, m) = link.recv().await?;
-                    if let Ok(Inbound::CommandAck(a)) = link::decode(&h, &m) {
-                        if a.body.command == cmd.id() {
-                            return Ok::<_, anyhow::Error>(a.body.result);
-                        }
+                    if let Ok(Inbound::CommandAck(a)) = link::decode(&h, &m)
+                        && a.body.command == cmd.id()
+                    {
+                        return Ok::<_, anyhow::Error>(a.body.result);
                     }
                 }
             });

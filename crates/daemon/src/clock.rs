@@ -92,10 +92,10 @@ fn tick_loop(
     while !stop.load(Ordering::Relaxed) {
         let deadline = start + Duration::from_micros(k * period_us);
         let now = Instant::now();
-        if let Some(until) = deadline.checked_sub(SPIN_MARGIN) {
-            if until > now {
-                std::thread::sleep(until - now);
-            }
+        if let Some(until) = deadline.checked_sub(SPIN_MARGIN)
+            && until > now
+        {
+            std::thread::sleep(until - now);
         }
         while Instant::now() < deadline {
             std::hint::spin_loop();

@@ -519,10 +519,10 @@ impl Core {
                 m.lateness.record_duration(t.lateness);
                 m.dispatch
                     .record_duration(now.saturating_duration_since(t.deadline));
-                if let Some(last) = self.last_tick {
-                    if t.index > last.index + 1 {
-                        m.skipped_ticks += t.index - last.index - 1;
-                    }
+                if let Some(last) = self.last_tick
+                    && t.index > last.index + 1
+                {
+                    m.skipped_ticks += t.index - last.index - 1;
                 }
             }
         }

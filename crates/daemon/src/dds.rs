@@ -363,10 +363,10 @@ impl Px4DdsSide {
             for input in inputs {
                 let ev = state.on_input(input, px4, me, link);
                 self.gate_open.store(state.gate_open(), Ordering::Relaxed);
-                if let Some(ev) = ev {
-                    if events.send(ev).await.is_err() {
-                        return;
-                    }
+                if let Some(ev) = ev
+                    && events.send(ev).await.is_err()
+                {
+                    return;
                 }
             }
         }

@@ -345,11 +345,12 @@ impl Failsafe {
             return Verdict::Cut(Rule::Attitude);
         }
 
-        if let Some(since) = self.mocap_stale_since {
-            if !self.mocap_acted && now_us.saturating_sub(since) >= us(c.mocap_hold) {
-                self.mocap_acted = true;
-                self.trigger(Rule::MocapStale);
-            }
+        if let Some(since) = self.mocap_stale_since
+            && !self.mocap_acted
+            && now_us.saturating_sub(since) >= us(c.mocap_hold)
+        {
+            self.mocap_acted = true;
+            self.trigger(Rule::MocapStale);
         }
         for rule in std::mem::take(&mut self.pending) {
             let action = match rule {

@@ -92,7 +92,7 @@ impl ControllerCsv {
             return;
         };
         self.seen += 1;
-        if (self.seen - 1) % u64::from(self.every) != 0 {
+        if !(self.seen - 1).is_multiple_of(u64::from(self.every)) {
             return;
         }
         let r = s.reference;

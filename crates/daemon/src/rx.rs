@@ -477,16 +477,16 @@ impl Rx {
             let stored = sample.store(&mut self.shared.latest(), received);
             if let Some(k) = stored.index() {
                 self.shared.held[k].fetch_add(1, Ordering::Relaxed);
-                if stored != Stored::Overtaken {
-                    if let Some(n) = lanes.held_warn.due(received) {
-                        tracing::warn!(
-                            "link {}: held a sample from {}/{}: {} (+{n} suppressed)",
-                            self.index,
-                            h.system_id,
-                            h.component_id,
-                            stored.reason()
-                        );
-                    }
+                if stored != Stored::Overtaken
+                    && let Some(n) = lanes.held_warn.due(received)
+                {
+                    tracing::warn!(
+                        "link {}: held a sample from {}/{}: {} (+{n} suppressed)",
+                        self.index,
+                        h.system_id,
+                        h.component_id,
+                        stored.reason()
+                    );
                 }
             }
             let Sample::Imu(s) = sample else {

@@ -218,10 +218,10 @@ impl Writer {
                     None => tracing::info!("motor stream to PX4 started ({:?})", self.output),
                 }
             }
-            if let Some(r) = &mut record {
-                if s.flying {
-                    r.row(&s, gather.steps());
-                }
+            if let Some(r) = &mut record
+                && s.flying
+            {
+                r.row(&s, gather.steps());
             }
             if s.last {
                 break;

@@ -269,10 +269,10 @@ impl Link {
             (Transport::Udp(u), None) => u.send(bytes).await?,
             (Transport::Udp(u), Some(within)) => {
                 let mut to = self.recent_peers(within);
-                if let Some(p) = u.peers().current() {
-                    if !to.contains(&p) {
-                        to.insert(0, p);
-                    }
+                if let Some(p) = u.peers().current()
+                    && !to.contains(&p)
+                {
+                    to.insert(0, p);
                 }
                 for addr in &to {
                     u.send_to(bytes, *addr).await?;

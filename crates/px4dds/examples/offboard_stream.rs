@@ -96,14 +96,14 @@ fn run(args: &Args) -> Result<(), Box<dyn std::error::Error>> {
         config.only_networks = vec![IpAddr::V4(Ipv4Addr::LOCALHOST)];
     }
     let mut dds = Px4Dds::new(&config)?;
-    if args.check_formats {
-        if let Err(e) = check_formats(&mut dds) {
-            println!(
-                "{{\"event\":\"format_error\",\"error\":{:?}}}",
-                e.to_string()
-            );
-            std::process::exit(3);
-        }
+    if args.check_formats
+        && let Err(e) = check_formats(&mut dds)
+    {
+        println!(
+            "{{\"event\":\"format_error\",\"error\":{:?}}}",
+            e.to_string()
+        );
+        std::process::exit(3);
     }
     let map = MotorMap::identity(args.robots)?;
     let commands: Vec<f32> = (0..args.robots).map(|r| 0.1 * (r as f32 + 1.0)).collect();

@@ -121,10 +121,10 @@ impl Bench {
         });
         if self.follow {
             for o in &out {
-                if let Output::Snapshot(s) = o {
-                    if let Some(r) = s.reference {
-                        self.z = r.position.z.max(0.0);
-                    }
+                if let Output::Snapshot(s) = o
+                    && let Some(r) = s.reference
+                {
+                    self.z = r.position.z.max(0.0);
                 }
             }
         }
@@ -171,7 +171,7 @@ impl Bench {
         let end = self.now_ms + ms;
         while self.now_ms < end && !self.core.finished() {
             self.now_ms += TICK_MS;
-            if self.now_ms % 500 == 0 {
+            if self.now_ms.is_multiple_of(500) {
                 if self.px4_alive {
                     out.extend(self.px4_heartbeat());
                 }
@@ -180,7 +180,7 @@ impl Bench {
                 }
             }
             out.extend(self.tick());
-            if self.now_ms % 20 == 0 {
+            if self.now_ms.is_multiple_of(20) {
                 out.extend(self.input(Input::Housekeeping));
             }
         }

@@ -151,7 +151,12 @@ fn sitl_and_fly_with_their_defaults_hover_and_land() {
         "the daemon prints its wiring"
     );
     let shim_log = std::fs::read_to_string(out.join("sitl.log")).unwrap();
-    assert!(shim_log.contains("wiring: udpout:127.0.0.1:14540, udpout:127.0.0.1:14550; real time"));
+    assert!(
+        shim_log.contains(
+            "wiring: offboard udpout:127.0.0.1:14540; ground stations udpout:127.0.0.1:14550; real time"
+        ),
+        "the shim prints its wiring:\n{shim_log}"
+    );
     let report: serde_json::Value =
         serde_json::from_str(&std::fs::read_to_string(out.join("daemon.out")).unwrap()).unwrap();
     assert_eq!(report["handshakes_completed"], 1, "{report}");

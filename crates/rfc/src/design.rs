@@ -1,12 +1,12 @@
-//! Offline RFC synthesis (feature `solver`): min-kappa solve, bisection
-//! fallback, certificate check, infeasibility diagnosis.
+//! Offline RFC synthesis (feature `solver`): min-kappa solve by vertex generation (or over
+//! all vertices at once), bisection fallback, certificate check, infeasibility diagnosis.
 
 use std::fmt;
 
 use clarabel::solver::SolverStatus;
 
 use crate::gains::{GainFile, Scale, SolverInfo};
-use crate::lmi::Vars;
+use crate::lmi::{Family, Vars};
 use crate::problem::{DesignProblem, ProblemError};
 use crate::solve::{self, FamilySet, Objective, SolveResult, SolverSettings};
 use crate::verify::{self, VerifyReport, VerifySettings};
@@ -27,6 +27,8 @@ pub struct DesignSettings {
     /// On failure, also solve every vertex alone (up to this many vertices; 0 = never).
     pub diagnose_vertices_max: usize,
     pub verify: VerifySettings,
+    /// Solve the min-kappa problem by vertex generation (`None`: over all vertices at once).
+    pub vertex_generation: Option<VertexGeneration>,
     /// The scale rule: `||G||_2` of the written G (see [`Scale`]).
     pub g_norm: f64,
     /// The scale rule: `phi_p - phi_n` of every robot's rho (see [`Scale`]).
@@ -44,16 +46,73 @@ impl Default for DesignSettings {
             diagnose: true,
             diagnose_vertices_max: 256,
             verify: VerifySettings::default(),
+            vertex_generation: Some(VertexGeneration::default()),
             g_norm: Scale::RULE.0,
             phi_range: Scale::RULE.1,
         }
     }
 }
 
+/// Vertex constraint generation for the min-kappa problem: solve on an active subset of
+/// the vertices, evaluate every vertex's LMIs at the point ([`verify::vertex_cone_margins`]),
+/// add the most violated vertices, repeat. The problem over a subset is a relaxation, so
+/// its optimal kappa is a lower bound; a point that satisfies every vertex is feasible for
+/// the full problem and hence optimal for it (docs/rfc.md, "Vertex generation").
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct VertexGeneration {
+    /// Generate only for polytopes of at least this many vertices; smaller ones are solved
+    /// over all vertices at once. The active set the committed teams end with is about the
+    /// same (~84 blocks, ~15 000 rows) for 32, 64 and 128 vertices, so the rounds pay only
+    /// when the full program is several times that (docs/performance.md).
+    pub min_vertices: usize,
+    /// The first round imposes every family at this many vertices, evenly spaced over the
+    /// vertex list.
+    pub initial: usize,
+    /// At most this many violated blocks join per round (the most violated first).
+    pub add_per_round: usize,
+    /// A block is violated when its scaled cone margin is below `-violation_tol`.
+    pub violation_tol: f64,
+    /// clarabel's gap and feasibility tolerances in the rounds before the last: a round
+    /// only has to show which blocks are violated. Once none is, the same set is solved
+    /// again at the design's tolerances ([`SolverSettings`]) and checked again.
+    pub round_tol: f64,
+    /// If `verify` rejects the converged point (an active block violated within the
+    /// solver's tolerance), the same blocks are solved once more with the margin `eps`
+    /// times this factor (`eps` floored at 1e-8) before falling back to all vertices.
+    pub retry_margin_factor: f64,
+    /// Give up (and solve over all vertices) after this many rounds.
+    pub max_rounds: usize,
+}
+
+impl Default for VertexGeneration {
+    fn default() -> Self {
+        VertexGeneration {
+            min_vertices: 100,
+            initial: 1,
+            add_per_round: 16,
+            violation_tol: 1e-9,
+            round_tol: 1e-5,
+            retry_margin_factor: 100.0,
+            max_rounds: 30,
+        }
+    }
+}
+
+/// How a vertex generation ended.
+enum Generation {
+    /// Every block holds at the relaxation's optimum (the last solve over these blocks).
+    Converged(SolveResult, Vec<(usize, Family)>),
+    /// A relaxation is infeasible, so the full problem is.
+    Infeasible(SolveResult),
+    /// A solve failed or the round limit was hit: solve over all vertices instead.
+    Stopped,
+}
+
 /// How the accepted solution was obtained.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum Method {
     Direct,
+    VertexGeneration,
     Bisection,
 }
 
@@ -61,6 +120,7 @@ impl fmt::Display for Method {
     fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
         f.write_str(match self {
             Method::Direct => "direct",
+            Method::VertexGeneration => "vertex generation",
             Method::Bisection => "bisection",
         })
     }
@@ -164,6 +224,10 @@ pub struct DesignOutcome {
     pub verify: VerifyReport,
     /// Rows of the full conic program (all families, all vertices).
     pub rows: usize,
+    /// Vertices in the last solve (all of them unless vertex generation converged).
+    pub active_vertices: usize,
+    /// Per-vertex LMI blocks in the last solve (4 per vertex when all are imposed).
+    pub active_blocks: usize,
     pub assembly_time_s: f64,
 }
 
@@ -172,8 +236,10 @@ impl fmt::Display for DesignOutcome {
         let g = &self.gains;
         writeln!(
             f,
-            "RFC design: {} vertices, {} conic rows, method {}, kappa = {:.6}, status {}, {} iterations ({} total), {:.2} s solver time",
+            "RFC design: {} vertices ({} with {} LMI blocks in the last solve), {} conic rows, method {}, kappa = {:.6}, status {}, {} iterations ({} total), {:.2} s solver time",
             g.vertices,
+            self.active_vertices,
+            self.active_blocks,
             self.rows,
             self.method,
             g.kappa,
@@ -279,27 +345,60 @@ struct Runner<'a> {
     attempts: Vec<SolveAttempt>,
     total_iter: u32,
     total_time: f64,
-    rows_full: usize,
+    /// Vertices and per-vertex blocks in the last solve.
+    last_vertices: usize,
+    last_blocks: usize,
     assembly_time: f64,
+}
+
+/// Which vertex blocks a solve imposes (`Q > I` and the gain LMI always).
+#[derive(Clone, Copy)]
+enum Scope<'a> {
+    /// The given families at every vertex.
+    All(FamilySet),
+    /// Every family at these vertices.
+    Vertices(&'a [usize]),
+    /// These `(vertex, family)` blocks.
+    Blocks(&'a [(usize, Family)]),
 }
 
 impl Runner<'_> {
     fn run(
         &mut self,
         purpose: &str,
-        fam: FamilySet,
+        scope: Scope<'_>,
         obj: Objective,
-        vids: Option<&[usize]>,
     ) -> Result<SolveResult, DesignError> {
-        let cp = match vids {
-            None => solve::assemble(self.problem, fam, obj, self.set.scale_blocks),
-            Some(v) => solve::assemble_vertices(self.problem, fam, obj, self.set.scale_blocks, v),
+        let (problem, solver) = (self.problem, &self.set.solver);
+        self.run_with(problem, purpose, scope, obj, solver)
+    }
+
+    fn run_with(
+        &mut self,
+        p: &DesignProblem,
+        purpose: &str,
+        scope: Scope<'_>,
+        obj: Objective,
+        solver: &SolverSettings,
+    ) -> Result<SolveResult, DesignError> {
+        let scale = self.set.scale_blocks;
+        let cp = match scope {
+            Scope::All(fam) => solve::assemble(p, fam, obj, scale),
+            Scope::Vertices(v) => solve::assemble_vertices(p, FamilySet::ALL, obj, scale, v),
+            Scope::Blocks(b) => solve::assemble_blocks(p, obj, scale, b),
         };
         self.assembly_time += cp.assembly_time_s;
-        if vids.is_none() && fam == FamilySet::ALL && self.rows_full == 0 {
-            self.rows_full = cp.rows() - usize::from(matches!(obj, Objective::FixedT(_)));
-        }
-        let res = solve::solve(&cp, &self.set.solver).map_err(DesignError::Setup)?;
+        self.last_vertices = match scope {
+            Scope::All(_) => p.vertices.len(),
+            Scope::Vertices(v) => v.len(),
+            Scope::Blocks(b) => {
+                let mut v: Vec<usize> = b.iter().map(|x| x.0).collect();
+                v.dedup();
+                v.len()
+            }
+        };
+        self.last_blocks = cp.blocks.len() - 2;
+        let res = solve::solve(&cp, solver).map_err(DesignError::Setup)?;
         self.total_iter += res.iterations;
         self.total_time += res.solve_time_s;
         self.attempts.push(SolveAttempt {
@@ -324,6 +423,15 @@ impl Runner<'_> {
         }
     }
 
+    fn note_more(&mut self, s: impl AsRef<str>) {
+        if let Some(a) = self.attempts.last_mut() {
+            if !a.outcome.is_empty() {
+                a.outcome.push_str("; ");
+            }
+            a.outcome.push_str(s.as_ref());
+        }
+    }
+
     /// Recover and verify; `Ok` only for a certificate that verify accepts.
     fn certify(
         &mut self,
@@ -343,6 +451,89 @@ impl Runner<'_> {
             None => Ok((gains, rep)),
             Some(c) => Err(format!("verify rejects the point: {c}")),
         }
+    }
+
+    /// Vertex generation (see [`VertexGeneration`]): rounds of `min t` over a growing set
+    /// of active `(vertex, family)` blocks until the point satisfies every block.
+    fn generate(&mut self, vg: &VertexGeneration) -> Result<Generation, DesignError> {
+        let nv = self.problem.vertices.len();
+        let first = vg.initial.clamp(1, nv);
+        // evenly spaced vertices (index floor(k nv / first)), all their families: deterministic
+        let mut active: Vec<(usize, Family)> = (0..first)
+            .flat_map(|k| Family::PER_VERTEX.map(|f| (k * nv / first, f)))
+            .collect();
+        let set = self.set;
+        let loose = SolverSettings {
+            tol_gap_abs: vg.round_tol,
+            tol_gap_rel: vg.round_tol,
+            tol_feas: vg.round_tol,
+            ..set.solver.clone()
+        };
+        // rounds at the loose tolerance until no block is violated, then the same set at
+        // the design's tolerance; a block violated there restarts the loose rounds
+        let mut tight = vg.round_tol <= set.solver.tol_feas;
+        for round in 1..=vg.max_rounds {
+            let (solver, tol_note) = if tight {
+                (&set.solver, String::new())
+            } else {
+                (&loose, format!(", tol {:.0e}", vg.round_tol))
+            };
+            let res = self.run_with(
+                self.problem,
+                &format!(
+                    "vertex generation {round}: {} blocks{tol_note}",
+                    active.len()
+                ),
+                Scope::Blocks(&active),
+                Objective::MinT,
+                solver,
+            )?;
+            if is_infeasible(res.status) {
+                self.note("infeasible (a relaxation: so is the full problem)");
+                return Ok(Generation::Infeasible(res));
+            }
+            if !is_solved(res.status) || res.x.iter().any(|v| !v.is_finite()) {
+                self.note("no solution: solving over all vertices");
+                return Ok(Generation::Stopped);
+            }
+            let vars = Vars::from_slice(&res.x);
+            let margins = verify::block_cone_margins(self.problem, &vars, self.problem.margin);
+            let margin = |&(v, f): &(usize, Family)| margins[v][f.vertex_index()];
+            let mut violated: Vec<(usize, Family)> = (0..nv)
+                .flat_map(|v| Family::PER_VERTEX.map(|f| (v, f)))
+                .filter(|b| margin(b) < -vg.violation_tol && !active.contains(b))
+                .collect();
+            if violated.is_empty() {
+                let worst = margins
+                    .iter()
+                    .flatten()
+                    .copied()
+                    .fold(f64::INFINITY, f64::min);
+                self.note(format!(
+                    "every block holds (worst scaled margin {worst:.1e})"
+                ));
+                if tight {
+                    return Ok(Generation::Converged(res, active));
+                }
+                self.note_more("again at the design tolerance");
+                tight = true;
+                continue;
+            }
+            tight = vg.round_tol <= set.solver.tol_feas;
+            // most violated first, ties by (vertex, family): deterministic
+            violated.sort_by(|a, b| margin(a).total_cmp(&margin(b)).then(a.cmp(b)));
+            let n_viol = violated.len();
+            violated.truncate(vg.add_per_round.max(1));
+            self.note(format!(
+                "{n_viol} blocks violated (worst {:.1e}): adding {}",
+                margin(&violated[0]),
+                violated.len()
+            ));
+            active.extend(violated);
+            active.sort_unstable();
+        }
+        self.note_more("round limit: solving over all vertices");
+        Ok(Generation::Stopped)
     }
 
     fn diagnose(&mut self) -> Result<Diagnosis, DesignError> {
@@ -383,9 +574,8 @@ impl Runner<'_> {
         for fs in cases {
             let res = self.run(
                 &format!("diagnose: without {}", fs.dropped()),
-                fs,
+                Scope::All(fs),
                 Objective::MinT,
-                None,
             )?;
             let feasible = if is_solved(res.status) {
                 Some(true)
@@ -411,9 +601,8 @@ impl Runner<'_> {
                 let label = &self.problem.vertices[i].label;
                 let res = self.run(
                     &format!("diagnose: vertex '{label}' alone"),
-                    FamilySet::ALL,
+                    Scope::Vertices(&[i]),
                     Objective::MinT,
-                    Some(&[i]),
                 )?;
                 self.note(if is_solved(res.status) {
                     "feasible alone"
@@ -469,7 +658,8 @@ impl Runner<'_> {
 /// Design the RFC: solve the LMIs of sec. 4.1.5 for all vertices, recover
 /// `F`, `G` and check the certificate with [`verify::verify_with`].
 ///
-/// 1. direct: `min t` over all LMIs;
+/// 1. `min t` by vertex generation ([`VertexGeneration`], for polytopes of at least
+///    `min_vertices` vertices), else (or if it yields no verified certificate) over all LMIs;
 /// 2. if that does not yield a verified certificate and `bisection` is on:
 ///    a feasibility solve with `t` free, then bisection on `t = kappa^2`
 ///    with feasibility solves at fixed `t`;
@@ -482,7 +672,8 @@ pub fn design(problem: &DesignProblem, set: &DesignSettings) -> Result<DesignOut
         attempts: Vec::new(),
         total_iter: 0,
         total_time: 0.0,
-        rows_full: 0,
+        last_vertices: 0,
+        last_blocks: 0,
         assembly_time: 0.0,
     };
 
@@ -496,17 +687,76 @@ pub fn design(problem: &DesignProblem, set: &DesignSettings) -> Result<DesignOut
             method,
             attempts: run.attempts,
             verify: rep,
-            rows: run.rows_full,
+            rows: solve::conic_rows(FamilySet::ALL, problem.vertices.len()),
+            active_vertices: run.last_vertices,
+            active_blocks: run.last_blocks,
             assembly_time_s: run.assembly_time,
         })
     };
 
-    // 1. direct min-kappa
-    let res = run.run("direct: min kappa", FamilySet::ALL, Objective::MinT, None)?;
+    // 1. min-kappa: by vertex generation; over all vertices at once if that is off, stops
+    //    or its point is rejected. An infeasible relaxation proves the full problem infeasible.
+    let mut relaxation_infeasible = None;
+    let generation = set
+        .vertex_generation
+        .as_ref()
+        .filter(|vg| problem.vertices.len() >= vg.min_vertices);
+    if let Some(vg) = generation {
+        match run.generate(vg)? {
+            Generation::Converged(res, active) => {
+                match run.certify(&res, Method::VertexGeneration) {
+                    Ok((g, rep)) => {
+                        run.note_more("certificate verified, accepted");
+                        return finish(run, g, rep, Method::VertexGeneration);
+                    }
+                    Err(e) => run.note_more(format!("rejected: {e}")),
+                }
+                // The point violates an active block by the solver's tolerance: once more
+                // over the same blocks with a wider margin, which leaves room for it.
+                let boosted = DesignProblem {
+                    margin: problem.margin.max(1e-8) * vg.retry_margin_factor,
+                    ..problem.clone()
+                };
+                let res = run.run_with(
+                    &boosted,
+                    &format!(
+                        "vertex generation: same blocks, margin {:.0e}",
+                        boosted.margin
+                    ),
+                    Scope::Blocks(&active),
+                    Objective::MinT,
+                    &set.solver,
+                )?;
+                if is_solved(res.status) {
+                    match run.certify(&res, Method::VertexGeneration) {
+                        Ok((g, rep)) => {
+                            run.note("certificate verified, accepted");
+                            return finish(run, g, rep, Method::VertexGeneration);
+                        }
+                        Err(e) => run.note(format!("rejected: {e}; solving over all vertices")),
+                    }
+                } else {
+                    run.note("no solution: solving over all vertices");
+                }
+            }
+            Generation::Infeasible(res) => relaxation_infeasible = Some(res),
+            Generation::Stopped => {}
+        }
+    }
+    let res = match relaxation_infeasible {
+        Some(res) => res,
+        None => run.run(
+            "direct: min kappa",
+            Scope::All(FamilySet::ALL),
+            Objective::MinT,
+        )?,
+    };
     let mut last_status = res.status;
     let mut reason;
     if is_infeasible(res.status) {
-        run.note("infeasible");
+        if run.last_vertices == problem.vertices.len() {
+            run.note("infeasible");
+        }
         let diagnosis = if set.diagnose {
             run.diagnose()?
         } else {
@@ -545,9 +795,8 @@ pub fn design(problem: &DesignProblem, set: &DesignSettings) -> Result<DesignOut
         // 2a. feasibility with t free
         let res = run.run(
             "bisection: feasibility, kappa free",
-            FamilySet::ALL,
+            Scope::All(FamilySet::ALL),
             Objective::Feasibility,
-            None,
         )?;
         last_status = res.status;
         let mut best = None;
@@ -594,9 +843,8 @@ pub fn design(problem: &DesignProblem, set: &DesignSettings) -> Result<DesignOut
                 let mid = if lo > 0.0 { (lo * hi).sqrt() } else { hi / 4.0 };
                 let res = run.run(
                     &format!("bisection step {}: kappa = {:.5}", step + 1, mid.sqrt()),
-                    FamilySet::ALL,
+                    Scope::All(FamilySet::ALL),
                     Objective::FixedT(mid),
-                    None,
                 )?;
                 if is_solved(res.status) {
                     match run.certify(&res, Method::Bisection) {

@@ -165,6 +165,14 @@ impl Family {
         }
     }
 
+    /// Position in [`Family::PER_VERTEX`] (panics for a global family).
+    pub fn vertex_index(self) -> usize {
+        Family::PER_VERTEX
+            .iter()
+            .position(|f| *f == self)
+            .expect("a per-vertex LMI family")
+    }
+
     pub fn is_per_vertex(self) -> bool {
         Family::PER_VERTEX.contains(&self)
     }

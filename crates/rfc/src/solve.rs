@@ -130,6 +130,17 @@ pub fn block_scaling(n: usize, coeffs: &[(usize, DMatrix<f64>)], iters: usize) -
     d
 }
 
+/// Rows of the conic program over `vertices` vertices with `families` and the objective
+/// `min t` (what [`assemble`] builds, without assembling it).
+pub fn conic_rows(families: FamilySet, vertices: usize) -> usize {
+    let per_vertex: usize = Family::PER_VERTEX
+        .iter()
+        .filter(|f| families.contains(**f))
+        .map(|f| svec_len(f.dim()))
+        .sum();
+    vertices * per_vertex + svec_len(Family::QLower.dim()) + svec_len(Family::Gain.dim())
+}
+
 /// Assemble the conic program for `families` and `objective`.
 pub fn assemble(
     problem: &DesignProblem,
@@ -153,6 +164,26 @@ pub fn assemble_vertices(
     objective: Objective,
     scale: bool,
     vertex_ids: &[usize],
+) -> ConicProblem {
+    let blocks: Vec<(usize, Family)> = vertex_ids
+        .iter()
+        .flat_map(|&vid| {
+            Family::PER_VERTEX
+                .into_iter()
+                .filter(|f| families.contains(*f))
+                .map(move |f| (vid, f))
+        })
+        .collect();
+    assemble_blocks(problem, objective, scale, &blocks)
+}
+
+/// The conic program with only the given per-vertex blocks `(vertex index, family)` (in
+/// that order), plus `Q > I` and the gain LMI.
+pub fn assemble_blocks(
+    problem: &DesignProblem,
+    objective: Objective,
+    scale: bool,
+    vertex_blocks: &[(usize, Family)],
 ) -> ConicProblem {
     let t0 = Instant::now();
     let eps = problem.margin;
@@ -212,12 +243,8 @@ pub fn assemble_vertices(
         });
     };
 
-    for &vid in vertex_ids {
-        for fam in Family::PER_VERTEX {
-            if families.contains(fam) {
-                push_block(fam, Some(vid));
-            }
-        }
+    for &(vid, fam) in vertex_blocks {
+        push_block(fam, Some(vid));
     }
     push_block(Family::QLower, None);
     push_block(Family::Gain, None);

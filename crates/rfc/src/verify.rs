@@ -293,6 +293,22 @@ fn dm<const R: usize, const C: usize>(m: &SMatrix<f64, R, C>) -> DMatrix<f64> {
     DMatrix::from_column_slice(R, C, m.as_slice())
 }
 
+/// Jacobi-scaled margins ([`posdef_margin`]) of the per-vertex LMI blocks at the solver
+/// point `vars`, as the conic program imposes them (with the margin `eps`, i.e. of
+/// [`lmi::cone_matrix`]): for every vertex of `problem`, one per family of
+/// [`Family::PER_VERTEX`], in that order. Non-negative means the block holds; the vertex
+/// generation of `design` adds the most negative ones.
+pub fn block_cone_margins(problem: &DesignProblem, vars: &Vars, eps: f64) -> Vec<[f64; 4]> {
+    problem
+        .vertices
+        .iter()
+        .map(|vx| {
+            Family::PER_VERTEX
+                .map(|fam| posdef_margin(&lmi::cone_matrix(fam, problem, Some(vx), vars, eps)).0)
+        })
+        .collect()
+}
+
 /// Verify with default tolerances.
 pub fn verify(problem: &DesignProblem, gains: &GainFile) -> VerifyReport {
     verify_with(problem, gains, &VerifySettings::default())

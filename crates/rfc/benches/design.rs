@@ -7,8 +7,9 @@
 //! ```
 //!
 //! For every shape (`--shape`, repeatable; default prototype, l_shape, rectangle) it runs
-//! `rfc::design` with vertex generation and/or over all vertices at once (`--mode
-//! generation | all | both`, default both), prints one table row per run (wall time,
+//! `rfc::design` with vertex generation (also for teams below the default's
+//! `min_vertices`) and/or over all vertices at once (`--mode generation | all | both`,
+//! default both), prints one table row per run (wall time,
 //! solver time, solves, iterations, vertices and LMI blocks of the last solve, kappa, the relative
 //! difference to the committed gain file's kappa, the verify verdict) and one
 //! `RESULT key=value ...` line per run for scripts (tools/rfc_vs_cvxpy.py). Each run's
@@ -20,7 +21,7 @@
 use std::path::{Path, PathBuf};
 use std::time::Instant;
 
-use rfc::design::{DesignSettings, design};
+use rfc::design::{DesignSettings, VertexGeneration, design};
 use rfc::lmi::{self, Family};
 use rfc::solve::block_scaling;
 use rfc::{DesignProblem, GainFile, verify};
@@ -182,10 +183,15 @@ fn main() {
         }
         let modes = [(args.generation, true), (args.all, false)];
         for (_, vg) in modes.iter().filter(|(on, _)| *on) {
-            let mut set = DesignSettings::default();
-            if !vg {
-                set.vertex_generation = None;
-            }
+            // generation mode: vertex generation for every team, also below the default's
+            // `min_vertices`, so the bench shows where it pays
+            let set = DesignSettings {
+                vertex_generation: vg.then(|| VertexGeneration {
+                    min_vertices: 1,
+                    ..VertexGeneration::default()
+                }),
+                ..DesignSettings::default()
+            };
             let t0 = Instant::now();
             let out = design(&problem, &set);
             let wall = t0.elapsed().as_secs_f64();

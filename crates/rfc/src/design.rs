@@ -76,6 +76,9 @@ pub struct VertexGeneration {
     /// only has to show which blocks are violated. Once none is, the same set is solved
     /// again at the design's tolerances ([`SolverSettings`]) and checked again.
     pub round_tol: f64,
+    /// A round whose worst violation is smaller than this is followed by a round at the
+    /// design's tolerances directly (it is likely the last one).
+    pub tight_below: f64,
     /// If `verify` rejects the converged point (an active block violated within the
     /// solver's tolerance), the same blocks are solved once more with the margin `eps`
     /// times this factor (`eps` floored at 1e-8) before falling back to all vertices.
@@ -92,6 +95,7 @@ impl Default for VertexGeneration {
             add_per_round: 16,
             violation_tol: 1e-9,
             round_tol: 1e-5,
+            tight_below: 2e-2,
             retry_margin_factor: 100.0,
             max_rounds: 30,
         }
@@ -519,7 +523,16 @@ impl Runner<'_> {
                 tight = true;
                 continue;
             }
-            tight = vg.round_tol <= set.solver.tol_feas;
+            // close to the end (only small violations left): the next round is likely the
+            // last, so it runs at the design tolerance and needs no repeat
+            let worst = margin(
+                &violated
+                    .iter()
+                    .copied()
+                    .min_by(|a, b| margin(a).total_cmp(&margin(b)))
+                    .expect("non-empty"),
+            );
+            tight = vg.round_tol <= set.solver.tol_feas || worst > -vg.tight_below;
             // most violated first, ties by (vertex, family): deterministic
             violated.sort_by(|a, b| margin(a).total_cmp(&margin(b)).then(a.cmp(b)));
             let n_viol = violated.len();

@@ -77,8 +77,11 @@ def fail_at_the_shim(port, robot):
     raise AssertionError("no ACK for the shim's failure injection")
 
 
-def disarm(port):
-    """A one-shot pymavlink ground station: DISARM, its ACK."""
+FORCE_DISARM = 21196  # PX4's param2 magic for a disarm in the air
+
+
+def disarm(port, force=False):
+    """A one-shot pymavlink ground station: DISARM (forced with PX4's magic), its ACK."""
     gcs = mavutil.mavlink_connection(f"udpout:127.0.0.1:{port}", source_system=255,
                                      source_component=190)
     deadline = time.time() + 10
@@ -86,7 +89,7 @@ def disarm(port):
         gcs.mav.heartbeat_send(mavutil.mavlink.MAV_TYPE_GCS,
                                mavutil.mavlink.MAV_AUTOPILOT_INVALID, 0, 0, 0)
         gcs.mav.command_long_send(1, 191, mavutil.mavlink.MAV_CMD_COMPONENT_ARM_DISARM, 0,
-                                  0, 0, 0, 0, 0, 0, 0)
+                                  0, FORCE_DISARM if force else 0, 0, 0, 0, 0, 0)
         ack = gcs.recv_match(type="COMMAND_ACK", blocking=True, timeout=1.0)
         if ack is not None and ack.command == mavutil.mavlink.MAV_CMD_COMPONENT_ARM_DISARM:
             return ack.result
@@ -157,8 +160,12 @@ def main():
         print(f"daemon: noticed the shim's motor failure of robot {ROBOT} after "
               f"{time.time() - t_fail:.2f} s")
 
+        # In the air a plain DISARM is refused (it would drop the payload); PX4's force
+        # flag disarms.
         r = disarm(daemon_gcs)
-        assert r == mavutil.mavlink.MAV_RESULT_ACCEPTED, f"DISARM: result {r}"
+        assert r == mavutil.mavlink.MAV_RESULT_DENIED, f"DISARM in the air: result {r}"
+        r = disarm(daemon_gcs, force=True)
+        assert r == mavutil.mavlink.MAV_RESULT_ACCEPTED, f"forced DISARM: result {r}"
         daemon.send_signal(signal.SIGTERM)
         assert daemon.wait(timeout=10) == 0, "daemon exit status"
         with open(os.path.join(work, "daemon.json")) as f:

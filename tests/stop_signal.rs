@@ -450,19 +450,26 @@ fn a_stalled_controller_csv_reader_drops_rows_and_the_flight_goes_on() {
 }
 
 impl Flight {
-    /// COMMAND_LONG to the daemon; its COMMAND_ACK result.
+    /// COMMAND_LONG to the daemon; its COMMAND_ACK result. Resent after 1 s without an
+    /// ACK, as the MAVLink command protocol does (this socket is not read between
+    /// commands, so on a loaded machine its queue of telemetry can crowd out one ACK).
     async fn command(&self, cmd: link::Command) -> link::CommandResult {
         let msg = link::encode::command_long(DAEMON, cmd).unwrap();
-        self.daemon.send(&msg).await.unwrap();
-        let wait = tokio::time::Instant::now() + Duration::from_secs(3);
-        while let Ok(Ok((h, m))) = tokio::time::timeout_at(wait, self.daemon.recv()).await {
-            if let Ok(Inbound::CommandAck(a)) = link::decode::decode(&h, &m)
-                && a.body.command == cmd.id()
-            {
-                return a.body.result;
+        for _ in 0..5 {
+            self.daemon.send(&msg).await.unwrap();
+            let wait = tokio::time::Instant::now() + Duration::from_secs(1);
+            while let Ok(Ok((h, m))) = tokio::time::timeout_at(wait, self.daemon.recv()).await {
+                if let Ok(Inbound::CommandAck(a)) = link::decode::decode(&h, &m)
+                    && a.body.command == cmd.id()
+                {
+                    return a.body.result;
+                }
             }
         }
-        panic!("no COMMAND_ACK for {cmd:?}; see {}", self.out.display());
+        panic!(
+            "no COMMAND_ACK for {cmd:?} in 5 tries; see {}",
+            self.out.display()
+        );
     }
 }
 

@@ -4,6 +4,7 @@
 
 pub mod controllers;
 pub mod file;
+pub mod hover;
 pub mod run;
 pub mod summary;
 pub mod sweep;

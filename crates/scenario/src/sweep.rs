@@ -65,6 +65,25 @@ pub struct CaseResult {
     /// Largest |p - p_ref| after the disturbance [m] (until the crash if any).
     pub worst_error_m: f64,
     pub final_error_m: f64,
+    /// The case's static hover headroom after the failure ([`crate::hover`]): negative
+    /// when no controller can hover it within the thrust limits; `None` when no hover
+    /// exists at all.
+    pub hover_headroom: Option<f64>,
+    /// The same on the design model's quadrants ([`crate::hover::quadrant_headroom`]).
+    pub quadrant_headroom: Option<f64>,
+}
+
+impl CaseResult {
+    /// The case satisfies the paper's assumption that a hover within the thrust limits
+    /// exists (sec. 4.1.2).
+    pub fn hover_feasible(&self) -> bool {
+        self.hover_headroom.is_some_and(|s| s >= 0.0)
+    }
+
+    /// The design model's quadrants can hover the case within their capacities.
+    pub fn quadrant_feasible(&self) -> bool {
+        self.quadrant_headroom.is_some_and(|s| s >= 0.0)
+    }
 }
 
 /// Every case, in a fixed order: controller x mass x COM x (no failure, each robot of a
@@ -195,10 +214,17 @@ pub fn run_case(
         crash_time_s: result.summary.crash_time_s,
         worst_error_m,
         final_error_m: result.samples.last().map_or(f64::NAN, error),
+        hover_headroom: crate::hover::static_hover(team, case.mass, case.com, case.robot)
+            .map(|h| h.headroom),
+        quadrant_headroom: crate::hover::quadrant_headroom(team, case.mass, case.com, case.robot),
     })
 }
 
-const HEADER: &str = "index,controller,mass,com_x,com_y,robot,failure_time,survived,crash_time,worst_error,final_error";
+const HEADER: &str = "index,controller,mass,com_x,com_y,robot,failure_time,survived,crash_time,worst_error,final_error,hover_headroom,quadrant_headroom";
+
+fn optional(v: Option<f64>) -> String {
+    v.map(|v| format!("{v:.6}")).unwrap_or_default()
+}
 
 /// Writes results as CSV (one shard's output, or a merged campaign).
 pub fn write_csv(mut w: impl Write, results: &[CaseResult]) -> std::io::Result<()> {
@@ -207,7 +233,7 @@ pub fn write_csv(mut w: impl Write, results: &[CaseResult]) -> std::io::Result<(
         let c = &r.case;
         writeln!(
             w,
-            "{},{},{},{},{},{},{},{},{},{:.6},{:.6}",
+            "{},{},{},{},{},{},{},{},{},{:.6},{:.6},{},{}",
             c.index,
             c.controller.name(),
             c.mass,
@@ -220,7 +246,9 @@ pub fn write_csv(mut w: impl Write, results: &[CaseResult]) -> std::io::Result<(
                 .map(|t| format!("{t:.3}"))
                 .unwrap_or_default(),
             r.worst_error_m,
-            r.final_error_m
+            r.final_error_m,
+            optional(r.hover_headroom),
+            optional(r.quadrant_headroom),
         )?;
     }
     Ok(())
@@ -253,8 +281,8 @@ pub fn read_csv(path: &Path) -> Result<Vec<CaseResult>, SweepCsvError> {
             continue;
         }
         let f: Vec<&str> = line.split(',').collect();
-        if f.len() != 11 {
-            return Err(err(k + 1, format!("{} fields, expected 11", f.len())));
+        if f.len() != 13 {
+            return Err(err(k + 1, format!("{} fields, expected 13", f.len())));
         }
         let num = |i: usize, name: &str| -> Result<f64, SweepCsvError> {
             f[i].parse()
@@ -286,6 +314,16 @@ pub fn read_csv(path: &Path) -> Result<Vec<CaseResult>, SweepCsvError> {
             },
             worst_error_m: num(9, "worst_error")?,
             final_error_m: num(10, "final_error")?,
+            hover_headroom: if f[11].is_empty() {
+                None
+            } else {
+                Some(num(11, "hover_headroom")?)
+            },
+            quadrant_headroom: if f[12].is_empty() {
+                None
+            } else {
+                Some(num(12, "quadrant_headroom")?)
+            },
         });
     }
     out.sort_by_key(|r| r.case.index);
@@ -343,12 +381,42 @@ pub fn table(results: &[CaseResult]) -> String {
             all.len(),
             100.0 * ok as f64 / all.len() as f64
         );
+        let feasible: Vec<&&CaseResult> = all.iter().filter(|r| r.hover_feasible()).collect();
+        let feasible_ok = feasible.iter().filter(|r| r.survived).count();
+        let _ = writeln!(
+            s,
+            "Where a static hover within the thrust limits exists ({} of {} flights; the rest no \
+             controller can hover): {feasible_ok} survived ({:.1} %).",
+            feasible.len(),
+            all.len(),
+            100.0 * feasible_ok as f64 / feasible.len().max(1) as f64
+        );
+        let quadrant: Vec<&&CaseResult> = all.iter().filter(|r| r.quadrant_feasible()).collect();
+        let quadrant_ok = quadrant.iter().filter(|r| r.survived).count();
+        let _ = writeln!(
+            s,
+            "Where the design model's quadrants can hover within their capacities ({} of {} \
+             flights): {quadrant_ok} survived ({:.1} %).",
+            quadrant.len(),
+            all.len(),
+            100.0 * quadrant_ok as f64 / quadrant.len().max(1) as f64
+        );
         let failed: Vec<String> = all
             .iter()
             .filter(|r| !r.survived)
             .map(|r| {
+                let hover = match r.hover_headroom {
+                    Some(h) if h >= 0.0 => format!("static hover headroom {h:.3}"),
+                    Some(h) => format!("no static hover: {:.0} % over a thrust limit", -100.0 * h),
+                    None => "no static hover".into(),
+                };
+                let hover = if r.hover_feasible() && !r.quadrant_feasible() {
+                    format!("{hover}, not on the quadrants")
+                } else {
+                    hover
+                };
                 format!(
-                    "m = {:.2} kg, COM ({:+.2}, {:+.2}), {} -> crash at {:.1} s",
+                    "m = {:.2} kg, COM ({:+.2}, {:+.2}), {} -> crash at {:.1} s ({hover})",
                     r.case.mass,
                     r.case.com[0],
                     r.case.com[1],

@@ -6,7 +6,7 @@ use std::path::PathBuf;
 use control::TeamGains;
 use rfc::GainFile;
 use scenario::ControllerKind;
-use scenario::sweep::{self, SweepSpec};
+use scenario::sweep::{self, Case, CaseResult, SweepSpec};
 use team::Team;
 
 fn l_shape() -> (PathBuf, Team) {
@@ -73,6 +73,11 @@ fn results_round_trip_through_csv_and_a_flight_is_real() {
     assert_eq!(back[0].case, result.case);
     assert_eq!(back[0].survived, result.survived);
     assert!((back[0].worst_error_m - result.worst_error_m).abs() < 1e-6);
+    let headroom = result.hover_headroom.unwrap();
+    assert!(result.hover_feasible() && headroom < 1.0, "{result:?}");
+    assert!((back[0].hover_headroom.unwrap() - headroom).abs() < 1e-6);
+    assert!(result.quadrant_feasible(), "{result:?}");
+    assert!((back[0].quadrant_headroom.unwrap() - result.quadrant_headroom.unwrap()).abs() < 1e-6);
     std::fs::write(&file, "index,controller\n1,x\n").unwrap();
     let err = sweep::read_csv(&file).unwrap_err().to_string();
     assert!(
@@ -80,4 +85,54 @@ fn results_round_trip_through_csv_and_a_flight_is_real() {
         "{err}"
     );
     std::fs::remove_dir_all(dir).ok();
+}
+
+/// The table counts survival over the whole envelope and over the cases a static hover
+/// exists for, and says for each failed cell whether any controller could have hovered it.
+#[test]
+fn the_table_separates_the_cases_no_controller_can_hover() {
+    let result =
+        |index: usize, survived: bool, hover_headroom: Option<f64>, quadrant: f64| CaseResult {
+            case: Case {
+                index,
+                controller: ControllerKind::Vgassc,
+                mass: 5.5,
+                com: [0.05, 0.1],
+                robot: Some(1),
+                failure_time: 22.0,
+            },
+            survived,
+            crash_time_s: (!survived).then_some(23.5),
+            worst_error_m: 0.3,
+            final_error_m: 0.01,
+            hover_headroom,
+            quadrant_headroom: Some(quadrant),
+        };
+    let table = sweep::table(&[
+        result(0, true, Some(0.2), 0.1),
+        result(1, false, Some(0.05), -0.2),
+        result(2, false, Some(-0.4), -0.5),
+        result(3, false, None, -1.0),
+    ]);
+    assert!(table.contains("1 of 4 flights survived (25 %)"), "{table}");
+    assert!(
+        table.contains("(2 of 4 flights; the rest no controller can hover): 1 survived (50.0 %)"),
+        "{table}"
+    );
+    assert!(
+        table.contains("(1 of 4 flights): 1 survived (100.0 %)"),
+        "{table}"
+    );
+    assert!(
+        table.contains("crash at 23.5 s (static hover headroom 0.050, not on the quadrants)"),
+        "{table}"
+    );
+    assert!(
+        table.contains("(no static hover: 40 % over a thrust limit)"),
+        "{table}"
+    );
+    assert!(
+        table.contains("-> crash at 23.5 s (no static hover)"),
+        "{table}"
+    );
 }

@@ -1,0 +1,237 @@
+//! Static hover: can the working robots hold the payload still at a given mass and COM
+//! with every thrust inside its robot's limits? The paper assumes so for every case its
+//! design covers ("U_r is assumed to exist such that the thrust constraints are
+//! satisfied", sec. 4.1.2); this module checks the assumption on the real layout, robot by
+//! robot, where `team::margins` checks it on the design model's four quadrants.
+//!
+//! Zero acceleration of the plant of `crates/sim` (eq. (dy), level attitude) is linear in
+//! the thrusts u_j of the working robots:
+//!
+//! ```text
+//! sum_j u_j = m g,   sum_j (y_j - c_y) u_j = 0,   sum_j (x_j - c_x) u_j = 0,
+//! sum_j d_j c_q,j u_j = 0,                        U_n,j <= u_j <= U_p,j
+//! ```
+//!
+//! Among the hovers it picks the one with the largest common *headroom* s: every robot at
+//! most (1 - s) of its maximum thrust. s >= 0 means the hover exists; s < 0 is by how much
+//! the strongest-loaded robot would have to exceed its maximum (no controller can hover
+//! that case).
+
+use microlp::{ComparisonOp, OptimizationDirection, Problem};
+use nalgebra::Vector2;
+use team::Team;
+
+/// The hover with the largest headroom.
+#[derive(Debug, Clone, PartialEq)]
+pub struct StaticHover {
+    /// The largest s such that every working robot hovers at <= (1 - s) U_p.
+    pub headroom: f64,
+    /// Thrust per robot of the team [N], in the team's order (0 for the failed robot).
+    pub thrust: Vec<f64>,
+}
+
+impl StaticHover {
+    /// The thrust limits hold (headroom not negative).
+    pub fn feasible(&self) -> bool {
+        self.headroom >= 0.0
+    }
+}
+
+/// The static hover of `team` at `mass` [kg] and COM `com` (x, y) [m] with robot `failed`
+/// (an id) off. `None` when no hover exists even without upper thrust limits (a torque
+/// that only a robot pulling below its minimum could hold, or an unknown failed id).
+pub fn static_hover(
+    team: &Team,
+    mass: f64,
+    com: [f64; 2],
+    failed: Option<u32>,
+) -> Option<StaticHover> {
+    if failed.is_some_and(|id| team.robots.iter().all(|r| r.id != id)) {
+        return None;
+    }
+    let mut lp = Problem::new(OptimizationDirection::Maximize);
+    let s = lp.add_var(1.0, (f64::NEG_INFINITY, f64::INFINITY));
+    let working: Vec<_> = team
+        .robots
+        .iter()
+        .enumerate()
+        .filter(|(_, r)| Some(r.id) != failed)
+        .map(|(k, r)| (k, r, lp.add_var(0.0, (r.kind.min_thrust, f64::INFINITY))))
+        .collect();
+    let row = |f: &dyn Fn(&team::Robot) -> f64| -> Vec<_> {
+        working.iter().map(|&(_, r, u)| (u, f(r))).collect()
+    };
+    let g = team.config.flight.g;
+    lp.add_constraint(row(&|_| 1.0).as_slice(), ComparisonOp::Eq, mass * g);
+    lp.add_constraint(
+        row(&|r| r.position.y - com[1]).as_slice(),
+        ComparisonOp::Eq,
+        0.0,
+    );
+    lp.add_constraint(
+        row(&|r| r.position.x - com[0]).as_slice(),
+        ComparisonOp::Eq,
+        0.0,
+    );
+    lp.add_constraint(
+        row(&|r| r.direction * r.kind.c_q).as_slice(),
+        ComparisonOp::Eq,
+        0.0,
+    );
+    for &(_, r, u) in &working {
+        // u_j + s U_p,j <= U_p,j
+        let max = r.kind.max_thrust;
+        lp.add_constraint([(u, 1.0), (s, max)], ComparisonOp::Le, max);
+    }
+    let solution = lp.solve().ok()?.into_solution().ok()?;
+    let mut thrust = vec![0.0; team.robots.len()];
+    for &(k, _, u) in &working {
+        thrust[k] = solution.var_value(u);
+    }
+    Some(StaticHover {
+        headroom: solution.var_value(s),
+        thrust,
+    })
+}
+
+/// The same question on the design model (sec. 4.1.1, the quadrants the controllers are
+/// designed for): the quadrant thrusts that hover with each quadrant's thrust at its
+/// representative point ([`team::model::hover_shares`]) against each quadrant's remaining
+/// capacity, `min_i (1 - U_i / sum of its working robots' U_p)`. `None` when a share is
+/// negative (a quadrant would have to pull) or the model is singular.
+pub fn quadrant_headroom(
+    team: &Team,
+    mass: f64,
+    com: [f64; 2],
+    failed: Option<u32>,
+) -> Option<f64> {
+    let shares = team::model::hover_shares(team, mass, Vector2::new(com[0], com[1]))?;
+    if shares.iter().any(|&u| u < 0.0) {
+        return None;
+    }
+    let headroom = team
+        .quadrants
+        .iter()
+        .zip(shares.iter())
+        .map(|(q, &u)| {
+            let capacity: f64 = q
+                .robots
+                .iter()
+                .map(|&k| &team.robots[k])
+                .filter(|r| Some(r.id) != failed)
+                .map(|r| r.kind.max_thrust)
+                .sum();
+            1.0 - u / capacity
+        })
+        .fold(f64::INFINITY, f64::min);
+    Some(headroom)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn team(name: &str) -> Team {
+        let path = format!("{}/../../config/{name}.toml", env!("CARGO_MANIFEST_DIR"));
+        Team::load(path).unwrap().team
+    }
+
+    /// The hover found is one: forces and torques balance, every thrust in its limits,
+    /// the failed robot at 0 N and the headroom attained by some robot.
+    fn check(team: &Team, mass: f64, com: [f64; 2], failed: Option<u32>, h: &StaticHover) {
+        let g = team.config.flight.g;
+        let sum = |f: &dyn Fn(&team::Robot) -> f64| -> f64 {
+            team.robots
+                .iter()
+                .zip(&h.thrust)
+                .map(|(r, u)| f(r) * u)
+                .sum()
+        };
+        assert!((sum(&|_| 1.0) - mass * g).abs() < 1e-6);
+        assert!(sum(&|r| r.position.y - com[1]).abs() < 1e-6);
+        assert!(sum(&|r| r.position.x - com[0]).abs() < 1e-6);
+        assert!(sum(&|r| r.direction * r.kind.c_q).abs() < 1e-6);
+        let mut tightest = f64::INFINITY;
+        for (r, &u) in team.robots.iter().zip(&h.thrust) {
+            if Some(r.id) == failed {
+                assert_eq!(u, 0.0);
+                continue;
+            }
+            assert!(u >= r.kind.min_thrust - 1e-7);
+            assert!(u <= (1.0 - h.headroom) * r.kind.max_thrust + 1e-6);
+            tightest = tightest.min(1.0 - u / r.kind.max_thrust);
+        }
+        assert!((tightest - h.headroom).abs() < 1e-6);
+    }
+
+    /// Headrooms as found by an independent solver (SciPy's HiGHS on the same program).
+    #[test]
+    fn headroom_matches_an_independent_solver() {
+        // team, mass [kg], COM [m], failed robot, headroom
+        type Case = (&'static str, f64, [f64; 2], Option<u32>, f64);
+        let cases: [Case; 6] = [
+            ("rectangle", 2.0, [0.0, 0.0], None, 0.747_536_764_705_882_4),
+            ("rectangle", 5.5, [0.0, 0.0], None, 0.305_726_102_941_176_4),
+            ("rectangle", 3.75, [-0.05, 0.1], Some(6), 0.080_312_5),
+            (
+                "rectangle",
+                5.5,
+                [0.05, 0.1],
+                Some(1),
+                -1.505_053_571_428_571,
+            ),
+            ("l_shape", 5.5, [0.05, 0.1], Some(1), 0.346),
+            (
+                "l_shape",
+                3.75,
+                [-0.05, 0.1],
+                Some(6),
+                0.002_169_117_647_058_6,
+            ),
+        ];
+        for (name, mass, com, failed, expected) in cases {
+            let t = team(name);
+            let h = static_hover(&t, mass, com, failed).unwrap();
+            check(&t, mass, com, failed, &h);
+            assert!(
+                (h.headroom - expected).abs() < 1e-6,
+                "{name} {mass} kg {com:?} {failed:?}: {} vs {expected}",
+                h.headroom
+            );
+            assert_eq!(h.feasible(), expected >= 0.0);
+        }
+    }
+
+    #[test]
+    fn headroom_shrinks_with_the_mass() {
+        let t = team("l_shape");
+        let mut last = f64::INFINITY;
+        for k in 0..8 {
+            let m = 2.0 + 0.5 * f64::from(k);
+            let h = static_hover(&t, m, [0.05, -0.1], Some(7)).unwrap();
+            check(&t, m, [0.05, -0.1], Some(7), &h);
+            assert!(h.headroom < last, "{m} kg");
+            last = h.headroom;
+        }
+    }
+
+    /// The rectangle is symmetric about both axes: at the nominal COM every quadrant
+    /// carries m g / 4, against B + A = 19 N in quadrant 1 (7 N once its B robot fails).
+    #[test]
+    fn quadrant_headroom_is_the_tightest_quadrant() {
+        let t = team("rectangle");
+        let share = 2.0 * t.config.flight.g / 4.0;
+        let intact = quadrant_headroom(&t, 2.0, [0.0, 0.0], None).unwrap();
+        assert!((intact - (1.0 - share / 19.0)).abs() < 1e-9, "{intact}");
+        let failed = quadrant_headroom(&t, 2.0, [0.0, 0.0], Some(1)).unwrap();
+        assert!((failed - (1.0 - share / 7.0)).abs() < 1e-9, "{failed}");
+    }
+
+    #[test]
+    fn an_unknown_robot_has_no_hover() {
+        assert_eq!(
+            static_hover(&team("rectangle"), 3.0, [0.0, 0.0], Some(99)),
+            None
+        );
+    }
+}

@@ -14,7 +14,8 @@
 //! difference to the committed gain file's kappa, the verify verdict) and one
 //! `RESULT key=value ...` line per run for scripts (tools/rfc_vs_cvxpy.py). Each run's
 //! certificate is checked by `rfc::verify` over every vertex, and so is the committed gain
-//! file. `--export PATH` writes the design problem of the (single) shape as TOML:
+//! file. `--initial N` and `--add-per-round K` override vertex generation's first round
+//! (N vertices with all their blocks) and growth per round. `--export PATH` writes the design problem of the (single) shape as TOML:
 //! `a`, `c`, `tau`, `margin` and `[[vertices]]` with `label`, `b`, `d` (row-major), and
 //! the diagonal congruence scaling `rfc::solve` applies to every LMI block (`scale_*`).
 
@@ -95,12 +96,25 @@ struct Args {
     generation: bool,
     all: bool,
     export: Option<PathBuf>,
+    /// Vertex generation's first round and growth (default: the design's).
+    initial: usize,
+    add_per_round: usize,
 }
 
 fn parse_args() -> Result<Args, String> {
     let mut shapes = Vec::new();
     let (mut generation, mut all) = (true, true);
     let mut export = None;
+    let VertexGeneration {
+        mut initial,
+        mut add_per_round,
+        ..
+    } = VertexGeneration::default();
+    let count = |flag: &str, v: Option<String>| -> Result<usize, String> {
+        v.and_then(|v| v.parse().ok())
+            .filter(|&n| n > 0)
+            .ok_or(format!("{flag} needs a positive whole number"))
+    };
     let mut it = std::env::args().skip(1);
     while let Some(a) = it.next() {
         match a.as_str() {
@@ -124,6 +138,8 @@ fn parse_args() -> Result<Args, String> {
                 }
             },
             "--export" => export = Some(PathBuf::from(it.next().ok_or("--export needs a path")?)),
+            "--initial" => initial = count("--initial", it.next())?,
+            "--add-per-round" => add_per_round = count("--add-per-round", it.next())?,
             other => return Err(format!("unknown argument {other:?}")),
         }
     }
@@ -138,6 +154,8 @@ fn parse_args() -> Result<Args, String> {
         generation,
         all,
         export,
+        initial,
+        add_per_round,
     })
 }
 
@@ -188,6 +206,8 @@ fn main() {
             let set = DesignSettings {
                 vertex_generation: vg.then(|| VertexGeneration {
                     min_vertices: 1,
+                    initial: args.initial,
+                    add_per_round: args.add_per_round,
                     ..VertexGeneration::default()
                 }),
                 ..DesignSettings::default()

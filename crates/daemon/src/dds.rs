@@ -4,11 +4,9 @@
 //! commands to PX4 go out as VehicleCommand, and the writer's motor message of each tick
 //! becomes OffboardControlMode (`direct_actuator`) + ActuatorMotors.
 //!
-//! - [`MotorStream`] is the pure rule of what the writer publishes per snapshot: the
-//!   heartbeat only from the control loop (no tick, no heartbeat), ActuatorMotors only
-//!   while flying and PX4 is in offboard with control allocation off, and on the first
-//!   snapshot that is not flying after flight (a failsafe cut, a disarm, the stop) NaN on
-//!   every motor once, then nothing ever again;
+//! - [`MotorStream`] ([`px4dds::stream`]) is the pure rule of what the writer publishes
+//!   per snapshot: the heartbeat only from the control loop, ActuatorMotors only while
+//!   flying through PX4's open gate, NaN once after flight, then nothing;
 //! - [`Px4Events`] turns PX4's samples into the core's events;
 //! - [`Px4DdsSide`] owns the participant ([`px4dds::transport::Px4Dds`]) and the
 //!   receive task.
@@ -19,8 +17,8 @@ use std::time::Duration;
 
 use link::{Addressed, Command, CommandAck, CommandResult, Endpoint, Heartbeat};
 use px4dds::Release;
-use px4dds::motors::{MotorMap, NUM_CONTROLS};
 use px4dds::offboard::{CMD_ARM_DISARM, CMD_DO_SET_MODE, MODE_FLAG_CUSTOM, PX4_MAIN_MODE_OFFBOARD};
+pub(crate) use px4dds::stream::{MotorStream, Publish};
 use px4dds::topics::Px4Topic;
 use px4dds::transport::{DdsConfig, Px4Dds};
 use px4dds::wire::{self, Ack, ControlMode, Status};
@@ -51,84 +49,6 @@ const FORMAT_CHECKED: [Px4Topic; 6] = [
 /// MAVLink's SAFETY_ARMED and CUSTOM_MODE_ENABLED bits of `base_mode`.
 const MAV_MODE_FLAG_SAFETY_ARMED: u8 = 128;
 const MAV_MODE_FLAG_CUSTOM_MODE_ENABLED: u8 = 1;
-
-/// What the writer publishes for one snapshot, in order.
-#[derive(Debug, Clone, PartialEq)]
-pub(crate) enum Publish {
-    Heartbeat,
-    /// ActuatorMotors with these controls, answering the sensor sample of this time [µs].
-    Motors {
-        control: [f32; NUM_CONTROLS],
-        sample_us: u64,
-    },
-}
-
-/// The motor-stream rule (pure; the module doc).
-#[derive(Debug)]
-pub(crate) struct MotorStream {
-    map: MotorMap,
-    flown: bool,
-    stopped: bool,
-}
-
-impl MotorStream {
-    pub fn new(map: MotorMap) -> Self {
-        Self {
-            map,
-            flown: false,
-            stopped: false,
-        }
-    }
-
-    /// The stream ended for good (NaN sent or never flown, and the daemon stopped).
-    #[cfg(test)]
-    pub fn stopped(&self) -> bool {
-        self.stopped
-    }
-
-    /// One snapshot: `flying`, `last` (the daemon's final one), whether PX4's gate is
-    /// open (offboard, allocation off), the normalized command of each hosted robot, and
-    /// the tick's sensor time.
-    pub fn snapshot(
-        &mut self,
-        flying: bool,
-        last: bool,
-        gate_open: bool,
-        commands: &[f32],
-        sample_us: u64,
-    ) -> Vec<Publish> {
-        if self.stopped {
-            return Vec::new();
-        }
-        let nan = Publish::Motors {
-            control: [f32::NAN; NUM_CONTROLS],
-            sample_us,
-        };
-        if last || (self.flown && !flying) {
-            self.stopped = true;
-            return if self.flown && gate_open {
-                vec![nan]
-            } else {
-                Vec::new()
-            };
-        }
-        let mut out = vec![Publish::Heartbeat];
-        if flying {
-            self.flown = true;
-            if gate_open {
-                match self.map.controls(commands) {
-                    Ok(control) => out.push(Publish::Motors { control, sample_us }),
-                    Err(e) => {
-                        tracing::error!("DDS: {e}: motors stopped (NaN)");
-                        self.stopped = true;
-                        return vec![nan];
-                    }
-                }
-            }
-        }
-        out
-    }
-}
 
 /// PX4's state as vehicle_status and vehicle_control_mode last said, as the core's inputs.
 #[derive(Debug, Default)]
@@ -393,6 +313,9 @@ impl DdsWriter {
             &commands,
             s.tick.time_us,
         );
+        if let Some(e) = self.stream.take_fault() {
+            tracing::error!("DDS: {e}: motors stopped (NaN)");
+        }
         match self.side.publish(&what) {
             Ok(()) => (what.len() as u64, 0),
             Err(e) => {
@@ -407,61 +330,6 @@ impl DdsWriter {
 mod tests {
     use super::*;
     use px4dds::offboard::Input;
-
-    fn stream() -> MotorStream {
-        MotorStream::new(MotorMap::new(&[3, 1]).unwrap())
-    }
-
-    #[test]
-    fn heartbeat_only_before_flight_motors_only_through_the_open_gate() {
-        let mut s = stream();
-        assert_eq!(
-            s.snapshot(false, false, false, &[0.0, 0.0], 0),
-            [Publish::Heartbeat]
-        );
-        assert_eq!(
-            s.snapshot(true, false, false, &[0.5, 0.25], 5),
-            [Publish::Heartbeat]
-        );
-        let out = s.snapshot(true, false, true, &[0.5, 0.25], 10);
-        let Publish::Motors { control, sample_us } = &out[1] else {
-            panic!("{out:?}")
-        };
-        assert_eq!((control[2], control[0], *sample_us), (0.5, 0.25, 10));
-        assert!(control[1].is_nan(), "a slot nobody drives is stopped");
-    }
-
-    #[test]
-    fn after_flight_one_nan_then_silence() {
-        let mut s = stream();
-        s.snapshot(true, false, true, &[0.5, 0.25], 5);
-        let out = s.snapshot(false, false, true, &[0.0, 0.0], 10);
-        assert!(
-            matches!(&out[..], [Publish::Motors { control, .. }] if control.iter().all(|c| c.is_nan())),
-            "{out:?}"
-        );
-        assert!(s.stopped());
-        assert!(s.snapshot(false, false, true, &[0.0, 0.0], 15).is_empty());
-        assert!(s.snapshot(true, false, true, &[0.1, 0.1], 20).is_empty());
-    }
-
-    #[test]
-    fn the_last_snapshot_ends_the_stream_and_nan_only_if_flown() {
-        let mut s = stream();
-        assert!(s.snapshot(false, true, true, &[0.0, 0.0], 0).is_empty());
-        assert!(s.stopped());
-        let mut s = stream();
-        s.snapshot(true, false, true, &[0.5, 0.25], 5);
-        assert_eq!(s.snapshot(true, true, true, &[0.5, 0.25], 10).len(), 1);
-    }
-
-    #[test]
-    fn a_bad_command_stops_with_nan() {
-        let mut s = stream();
-        let out = s.snapshot(true, false, true, &[f32::NAN, 0.25], 5);
-        assert!(matches!(&out[..], [Publish::Motors { control, .. }] if control[2].is_nan()));
-        assert!(s.stopped());
-    }
 
     #[test]
     fn px4_state_becomes_heartbeats_and_acks_for_me() {

@@ -12,6 +12,8 @@
 //!   release, behind release-independent values;
 //! - [`format_check`]: the message_format_request/response check of the layouts;
 //! - [`motors`]: the robot -> `Motor N` output mapping;
+//! - [`stream`]: what goes out per control-loop snapshot (heartbeat, motors, the final
+//!   NaN), the rule the daemon and the offboard gate share;
 //! - [`offboard`]: the offboard gating as a pure state machine on the caller's clock;
 //! - [`transport`]: the rustdds participant with PX4's QoS (the only part with I/O).
 //!
@@ -22,6 +24,7 @@ pub mod motors;
 pub mod offboard;
 pub mod px4_msgs;
 mod release;
+pub mod stream;
 pub mod topics;
 pub mod transport;
 pub mod wire;

@@ -24,8 +24,12 @@
 //! On any fault ([`Input::Fault`], a bad motor command, a stalled loop, PX4 silent, a
 //! rejected or unanswered command) the machine publishes NaN on every motor (if the gate
 //! is open: NaN = motor stopped), then nothing ever again.
+//!
+//! What a tick publishes (heartbeat, motors, the final NaN) is the daemon's rule,
+//! [`MotorStream`], with "flying" = the arm step or flying; the gate adds the handshake.
 
 use crate::motors::{MotorError, MotorMap, NUM_CONTROLS};
+use crate::stream::{MotorStream, Publish};
 use crate::wire::{self, Ack, Command, ControlMode, Status};
 
 /// VehicleCommand DO_SET_MODE.
@@ -155,11 +159,20 @@ enum Phase {
     Stopped,
 }
 
+impl From<Publish> for Output {
+    fn from(p: Publish) -> Self {
+        match p {
+            Publish::Heartbeat => Output::Heartbeat,
+            Publish::Motors { control, .. } => Output::Motors(control),
+        }
+    }
+}
+
 /// The gate. One per vehicle.
 #[derive(Debug, Clone)]
 pub struct OffboardGate {
     config: GateConfig,
-    map: MotorMap,
+    stream: MotorStream,
     phase: Phase,
     last_tick: Option<u64>,
     stream_since: Option<u64>,
@@ -175,7 +188,7 @@ impl OffboardGate {
     pub fn new(config: GateConfig, map: MotorMap) -> Self {
         Self {
             config,
-            map,
+            stream: MotorStream::new(map),
             phase: Phase::Streaming { engage: false },
             last_tick: None,
             stream_since: None,
@@ -251,10 +264,9 @@ impl OffboardGate {
     fn tick(&mut self, commands: &[f32], now: u64) -> Vec<Output> {
         let gap = self.last_tick.map(|t| now.saturating_sub(t));
         self.last_tick = Some(now);
-        let controls = match self.map.controls(commands) {
-            Ok(c) => c,
-            Err(e) => return self.stop(e.into()),
-        };
+        if let Err(e) = self.stream.map().controls(commands) {
+            return self.stop(e.into());
+        }
         if let Some(gap_us) = gap.filter(|&g| g > self.config.max_tick_gap_us) {
             if matches!(self.phase, Phase::Streaming { .. }) {
                 self.stream_since = Some(now);
@@ -267,7 +279,7 @@ impl OffboardGate {
             return self.stop(reason);
         }
 
-        let mut out = vec![Output::Heartbeat];
+        let mut handshake = Vec::new();
         match self.phase {
             Phase::Streaming { engage: true }
                 if self.matched_at.is_some_and(|m| {
@@ -275,7 +287,7 @@ impl OffboardGate {
                 }) =>
             {
                 self.engaged_at = Some(now);
-                out.push(self.send(CMD_DO_SET_MODE, now, 1));
+                handshake.push(self.send(CMD_DO_SET_MODE, now, 1));
             }
             Phase::Commanding {
                 command,
@@ -289,42 +301,57 @@ impl OffboardGate {
                         _ => self.gate_open() && self.armed(),
                     };
                 if done && command == CMD_DO_SET_MODE {
-                    out.push(self.send(CMD_ARM_DISARM, now, 1));
+                    handshake.push(self.send(CMD_ARM_DISARM, now, 1));
                 } else if done {
                     self.phase = Phase::Flying;
-                    out.push(Output::Engaged);
+                    handshake.push(Output::Engaged);
                 } else if now - sent_at >= self.config.ack_timeout_us {
                     if attempts >= self.config.max_attempts {
                         return self.stop(StopReason::CommandTimeout { command, attempts });
                     }
-                    out.push(self.send(command, now, attempts + 1));
+                    handshake.push(self.send(command, now, attempts + 1));
                 }
             }
             _ => {}
         }
-        let motors_allowed = match self.phase {
-            Phase::Flying => true,
-            Phase::Commanding { command, .. } => command == CMD_ARM_DISARM,
-            _ => false,
-        };
-        if self.phase == Phase::Flying && !(self.gate_open() && self.armed()) {
+        let left = self.phase == Phase::Flying && !(self.gate_open() && self.armed());
+        // The heartbeat first, then the handshake's commands, then the motors. Once PX4
+        // has left (the gate closed, or a disarm), PX4 flies (or not) by itself: no
+        // motors and no NaN that would fight it, just silence.
+        let mut out: Vec<Output> = self
+            .stream
+            .snapshot(
+                self.motors_out(),
+                false,
+                self.gate_open() && !left,
+                commands,
+                now,
+            )
+            .into_iter()
+            .map(Output::from)
+            .collect();
+        out.splice(1..1, handshake);
+        if left {
             let nav_state = self.status.map_or(0, |(_, s)| s.nav_state);
             let allocation_enabled = self.control_mode.is_none_or(|(_, c)| c.allocation_enabled);
             let armed = self.armed();
-            // The gate is closed: PX4 flies (or not) by itself now; no NaN that would
-            // fight it, just silence.
             self.phase = Phase::Stopped;
             out.push(Output::Stopped(StopReason::Px4Left {
                 nav_state,
                 allocation_enabled,
                 armed,
             }));
-            return out;
-        }
-        if motors_allowed && self.gate_open() {
-            out.push(Output::Motors(controls));
         }
         out
+    }
+
+    /// Motors flow (the stream's "flying"): the arm step, or flying.
+    fn motors_out(&self) -> bool {
+        match self.phase {
+            Phase::Flying => true,
+            Phase::Commanding { command, .. } => command == CMD_ARM_DISARM,
+            _ => false,
+        }
     }
 
     fn px4_silent(&self, now: u64) -> Option<StopReason> {
@@ -386,17 +413,16 @@ impl OffboardGate {
         }
     }
 
+    /// The stream's last snapshot (NaN if motors flowed and the gate is open), then
+    /// the stop.
     fn stop(&mut self, reason: StopReason) -> Vec<Output> {
-        let motors_out = match self.phase {
-            Phase::Flying => true,
-            Phase::Commanding { command, .. } => command == CMD_ARM_DISARM,
-            _ => false,
-        };
         self.phase = Phase::Stopped;
-        let mut out = Vec::new();
-        if motors_out && self.gate_open() {
-            out.push(Output::Motors([f32::NAN; NUM_CONTROLS]));
-        }
+        let mut out: Vec<Output> = self
+            .stream
+            .snapshot(false, true, self.gate_open(), &[], 0)
+            .into_iter()
+            .map(Output::from)
+            .collect();
         out.push(Output::Stopped(reason));
         out
     }

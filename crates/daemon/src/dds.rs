@@ -16,12 +16,12 @@ use std::sync::{Arc, Mutex};
 use std::time::Duration;
 
 use link::{Addressed, Command, CommandAck, CommandResult, Endpoint, Heartbeat};
-use px4dds::Release;
 use px4dds::offboard::{CMD_ARM_DISARM, CMD_DO_SET_MODE, MODE_FLAG_CUSTOM, PX4_MAIN_MODE_OFFBOARD};
 pub(crate) use px4dds::stream::{MotorStream, Publish};
 use px4dds::topics::Px4Topic;
-use px4dds::transport::{DdsConfig, Px4Dds};
+use px4dds::transport::{CheckError, DdsConfig, Px4Dds};
 use px4dds::wire::{self, Ack, ControlMode, Status};
+use px4dds::{Release, format_check};
 use tokio::sync::mpsc;
 
 use team::thrust::ThrustCurve;
@@ -35,16 +35,6 @@ const POLL: Duration = Duration::from_millis(1);
 
 /// How long PX4 has to answer the message-format check at start-up.
 pub(crate) const FORMAT_TIMEOUT: Duration = Duration::from_secs(10);
-const FORMAT_RETRY: Duration = Duration::from_millis(200);
-/// The messages whose layouts the start-up check compares.
-const FORMAT_CHECKED: [Px4Topic; 6] = [
-    Px4Topic::ActuatorMotors,
-    Px4Topic::OffboardControlMode,
-    Px4Topic::VehicleCommand,
-    Px4Topic::VehicleStatus,
-    Px4Topic::VehicleControlMode,
-    Px4Topic::VehicleCommandAck,
-];
 
 /// MAVLink's SAFETY_ARMED and CUSTOM_MODE_ENABLED bits of `base_mode`.
 const MAV_MODE_FLAG_SAFETY_ARMED: u8 = 128;
@@ -205,47 +195,25 @@ impl Px4DdsSide {
         Ok(())
     }
 
-    /// The start-up check that PX4 runs the layouts of `--px4-release`: a
-    /// message_format_request for each of the six messages the daemon uses, re-sent every
-    /// [`FORMAT_RETRY`] until all are answered; a mismatch or no answer within `timeout`
+    /// The start-up check that PX4 runs the layouts of `--px4-release`
+    /// ([`px4dds::transport::check_formats`]): a mismatch or no answer within `timeout`
     /// refuses to fly, naming the message.
     pub async fn check_formats(&self, timeout: Duration) -> Result<(), crate::Error> {
-        let refuse = |e: &dyn std::fmt::Display| crate::Error::Refused(format!("DDS: {e}"));
-        let mut pending = FORMAT_CHECKED.to_vec();
-        let start = tokio::time::Instant::now();
-        while !pending.is_empty() {
-            if start.elapsed() > timeout {
-                let names: Vec<&str> = pending.iter().map(|t| t.message()).collect();
-                return Err(crate::Error::Refused(format!(
-                    "DDS: PX4 answered no message_format_request for {} within {:.0} s (is \
-                     the agent running, are --dds-domain and --dds-namespace PX4's, is it \
-                     v1.15 or later?)",
-                    names.join(", "),
-                    timeout.as_secs_f64()
-                )));
-            }
-            let names: Vec<(Px4Topic, String)> = {
-                let dds = self.dds();
-                pending
-                    .iter()
-                    .map(|&t| dds.request_format(t).map(|n| (t, n)))
-                    .collect::<Result<_, _>>()
-                    .map_err(|e| refuse(&e))?
-            };
-            tokio::time::sleep(FORMAT_RETRY).await;
-            let responses = self.dds().format_responses().map_err(|e| refuse(&e))?;
-            for r in responses {
-                if let Some((topic, name)) = names.iter().find(|(_, n)| *n == r.topic_name) {
-                    px4dds::format_check::check_response(self.release, topic.message(), name, &r)
-                        .map_err(|e| refuse(&e))?;
-                    pending.retain(|t| t != topic);
-                }
-            }
-        }
+        px4dds::transport::check_formats(|| self.dds(), timeout, tokio::time::sleep, |_, _| {})
+            .await
+            .map_err(|e| {
+                crate::Error::Refused(match e {
+                    CheckError::Unanswered { .. } => format!(
+                        "DDS: {e} (is the agent running, are --dds-domain and --dds-namespace \
+                         PX4's, is it v1.15 or later?)"
+                    ),
+                    e => format!("DDS: {e}"),
+                })
+            })?;
         tracing::info!(
             "DDS: PX4's message formats match release {} ({})",
             self.release,
-            FORMAT_CHECKED.map(|t| t.message()).join(", ")
+            format_check::CHECKED.map(|t| t.message()).join(", ")
         );
         Ok(())
     }

@@ -13,14 +13,14 @@
 //! Prints one JSON line per event on stdout: `engaged`, `stopped`, `stall` (with the
 //! wall-clock time of the last tick) and a final `summary`.
 
+use std::cell::RefCell;
 use std::net::{IpAddr, Ipv4Addr};
 use std::time::{Duration, Instant, SystemTime, UNIX_EPOCH};
 
+use px4dds::Release;
 use px4dds::motors::MotorMap;
 use px4dds::offboard::{GateConfig, Input, OffboardGate, Output};
-use px4dds::topics::Px4Topic;
-use px4dds::transport::{DdsConfig, Px4Dds};
-use px4dds::{Release, format_check};
+use px4dds::transport::{self, DdsConfig, Px4Dds};
 
 const TICK: Duration = Duration::from_millis(5);
 
@@ -96,14 +96,14 @@ fn run(args: &Args) -> Result<(), Box<dyn std::error::Error>> {
         config.only_networks = vec![IpAddr::V4(Ipv4Addr::LOCALHOST)];
     }
     let mut dds = Px4Dds::new(&config)?;
-    if args.check_formats
-        && let Err(e) = check_formats(&mut dds)
-    {
-        println!(
-            "{{\"event\":\"format_error\",\"error\":{:?}}}",
-            e.to_string()
-        );
-        std::process::exit(3);
+    if args.check_formats {
+        dds = check_formats(dds).unwrap_or_else(|e| {
+            println!(
+                "{{\"event\":\"format_error\",\"error\":{:?}}}",
+                e.to_string()
+            );
+            std::process::exit(3);
+        });
     }
     let map = MotorMap::identity(args.robots)?;
     let commands: Vec<f32> = (0..args.robots).map(|r| 0.1 * (r as f32 + 1.0)).collect();
@@ -166,40 +166,26 @@ fn run(args: &Args) -> Result<(), Box<dyn std::error::Error>> {
     Ok(())
 }
 
-/// Asks for each message's format hash (again every 200 ms while discovery matches
-/// the endpoints) and checks every answer; gives up after 5 s.
-fn check_formats(dds: &mut Px4Dds) -> Result<(), Box<dyn std::error::Error>> {
-    let mut pending: Vec<Px4Topic> = vec![
-        Px4Topic::ActuatorMotors,
-        Px4Topic::OffboardControlMode,
-        Px4Topic::VehicleCommand,
-        Px4Topic::VehicleStatus,
-        Px4Topic::VehicleControlMode,
-        Px4Topic::VehicleCommandAck,
-    ];
-    let start = Instant::now();
-    while !pending.is_empty() {
-        if start.elapsed() > Duration::from_secs(5) {
-            return Err(format!("no message_format_response for {pending:?} within 5 s").into());
-        }
-        let names: Vec<(Px4Topic, String)> = pending
-            .iter()
-            .map(|&t| dds.request_format(t).map(|n| (t, n)))
-            .collect::<Result<_, _>>()?;
-        std::thread::sleep(Duration::from_millis(200));
-        for response in dds.format_responses()? {
-            if let Some((topic, name)) = names.iter().find(|(_, n)| *n == response.topic_name) {
-                format_check::check_response(dds.release(), topic.message(), name, &response)?;
-                println!(
-                    "{{\"event\":\"format\",\"message\":\"{}\",\"hash\":{}}}",
-                    topic.message(),
-                    response.message_hash
-                );
-                pending.retain(|t| t != topic);
-            }
-        }
-    }
-    Ok(())
+/// Asks for each message's format hash and checks every answer, printing each
+/// ([`px4dds::transport::check_formats`]); gives up after 5 s.
+fn check_formats(dds: Px4Dds) -> Result<Px4Dds, Box<dyn std::error::Error>> {
+    let dds = RefCell::new(dds);
+    let runtime = tokio::runtime::Builder::new_current_thread()
+        .enable_time()
+        .build()?;
+    runtime.block_on(transport::check_formats(
+        || dds.borrow_mut(),
+        Duration::from_secs(5),
+        tokio::time::sleep,
+        |topic, response| {
+            println!(
+                "{{\"event\":\"format\",\"message\":\"{}\",\"hash\":{}}}",
+                topic.message(),
+                response.message_hash
+            )
+        },
+    ))?;
+    Ok(dds.into_inner())
 }
 
 fn report(out: &[Output], elapsed: f64) {

@@ -9,8 +9,26 @@
 //! none of the messages here has one). The generator here computes the same hash and
 //! stores it per message and release ([`crate::MessageInfo::hash`]).
 
+use std::time::Duration;
+
+use crate::topics::Px4Topic;
 use crate::wire::FormatResponse;
 use crate::{Release, message_info};
+
+/// The messages whose layouts the start-up check compares: every one the daemon and the
+/// offboard gate write or read.
+pub const CHECKED: [Px4Topic; 6] = [
+    Px4Topic::ActuatorMotors,
+    Px4Topic::OffboardControlMode,
+    Px4Topic::VehicleCommand,
+    Px4Topic::VehicleStatus,
+    Px4Topic::VehicleControlMode,
+    Px4Topic::VehicleCommandAck,
+];
+
+/// How often the requests still unanswered are sent again (while DDS discovery matches
+/// the endpoints, the first ones reach no one).
+pub const RETRY: Duration = Duration::from_millis(200);
 
 /// 32-bit FNV-1a (offset basis 0x811c9dc5, prime 0x01000193), over bytes.
 pub fn fnv1a32(data: &[u8]) -> u32 {

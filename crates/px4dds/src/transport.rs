@@ -11,9 +11,14 @@
 //! rustdds (its own threads send it), [`Px4Dds::poll`] drains what has arrived. The
 //! daemon calls both from its control loop. Samples are raw CDR (see [`crate::wire`]);
 //! the rustdds adapters below only strip and add the encapsulation header.
+//! [`check_formats`], the start-up format check, waits between its rounds on the
+//! caller's sleep (async, so a shared participant stays free meanwhile).
 
 use std::collections::HashMap;
+use std::future::Future;
 use std::net::IpAddr;
+use std::ops::DerefMut;
+use std::time::{Duration, Instant};
 
 use rustdds::bytes::Bytes;
 use rustdds::no_key::{
@@ -26,6 +31,7 @@ use rustdds::{
 };
 
 use crate::Release;
+use crate::format_check::{self, FormatError};
 use crate::offboard::Input;
 use crate::topics::{Direction, Px4Topic};
 use crate::wire::{self, CDR_LE_HEADER, WireError};
@@ -398,6 +404,70 @@ impl Px4Dds {
         }
         Ok(inputs)
     }
+}
+
+/// Why the start-up format check refused.
+#[derive(Debug, thiserror::Error)]
+pub enum CheckError {
+    #[error(transparent)]
+    Transport(#[from] TransportError),
+    #[error(transparent)]
+    Format(#[from] FormatError),
+    #[error(
+        "PX4 answered no message_format_request for {} within {:.0} s",
+        messages.join(", "),
+        timeout.as_secs_f64()
+    )]
+    Unanswered {
+        messages: Vec<&'static str>,
+        timeout: Duration,
+    },
+}
+
+/// The start-up check that PX4 runs the layouts of the participant's release: a
+/// message_format_request for each of [`format_check::CHECKED`], sent again every
+/// [`format_check::RETRY`] (waited with `sleep`) until all are answered; each answer is
+/// checked ([`format_check::check_response`]) and handed to `on_checked`. A mismatch, or
+/// no answer within `timeout`, is the error naming the message. `dds` gives the
+/// participant for each step; it is not held across `sleep`.
+pub async fn check_formats<G, F>(
+    mut dds: impl FnMut() -> G,
+    timeout: Duration,
+    mut sleep: impl FnMut(Duration) -> F,
+    mut on_checked: impl FnMut(Px4Topic, &wire::FormatResponse),
+) -> Result<(), CheckError>
+where
+    G: DerefMut<Target = Px4Dds>,
+    F: Future<Output = ()>,
+{
+    let mut pending = format_check::CHECKED.to_vec();
+    let start = Instant::now();
+    while !pending.is_empty() {
+        if start.elapsed() > timeout {
+            return Err(CheckError::Unanswered {
+                messages: pending.iter().map(|t| t.message()).collect(),
+                timeout,
+            });
+        }
+        let names: Vec<(Px4Topic, String)> = {
+            let dds = dds();
+            pending
+                .iter()
+                .map(|&t| dds.request_format(t).map(|n| (t, n)))
+                .collect::<Result<_, _>>()?
+        };
+        sleep(format_check::RETRY).await;
+        let mut dds = dds();
+        let release = dds.release();
+        for r in dds.format_responses()? {
+            if let Some((topic, name)) = names.iter().find(|(_, n)| *n == r.topic_name) {
+                format_check::check_response(release, topic.message(), name, &r)?;
+                on_checked(*topic, &r);
+                pending.retain(|t| t != topic);
+            }
+        }
+    }
+    Ok(())
 }
 
 #[cfg(test)]

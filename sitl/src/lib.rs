@@ -22,6 +22,8 @@
 pub mod dds_face;
 mod error;
 pub mod faults;
+#[cfg(test)]
+mod fixtures;
 mod link_faults;
 pub mod motors;
 mod outbound;

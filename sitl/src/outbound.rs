@@ -99,27 +99,17 @@ pub(crate) fn motor_stamp(msg: &MavMessage) -> Option<u64> {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::fixtures::hover;
     use crate::vehicle;
-    use nalgebra::{UnitQuaternion, Vector3};
-
-    fn hover() -> sim::Measurement {
-        sim::Measurement {
-            t: 1.5,
-            position: Vector3::new(1.0, 2.0, 3.0),
-            velocity: Vector3::zeros(),
-            attitude: UnitQuaternion::identity(),
-            euler: Vector3::zeros(),
-            body_rates: Vector3::zeros(),
-            angular_acceleration: Vector3::zeros(),
-            linear_acceleration: Vector3::zeros(),
-            specific_force: Vector3::new(0.0, 0.0, 9.81),
-            resting: false,
-        }
-    }
+    use nalgebra::Vector3;
 
     #[test]
     fn only_the_enabled_streams_are_built_in_order() {
-        let [a, p, o, i] = state_messages(1_500_000, &hover(), [true, false, true, true]);
+        let [a, p, o, i] = state_messages(
+            1_500_000,
+            &hover(1.5, Vector3::new(1.0, 2.0, 3.0)),
+            [true, false, true, true],
+        );
         assert!(matches!(a, Some(MavMessage::ATTITUDE_QUATERNION(_))));
         assert!(p.is_none());
         assert!(matches!(o, Some(MavMessage::ODOMETRY(_))));

@@ -214,23 +214,9 @@ impl Px4Face {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use nalgebra::{UnitQuaternion, Vector3};
+    use crate::fixtures::hover;
+    use nalgebra::Vector3;
     use std::time::Duration;
-
-    fn hover() -> sim::Measurement {
-        sim::Measurement {
-            t: 0.0,
-            position: Vector3::new(0.0, 0.0, 2.0),
-            velocity: Vector3::zeros(),
-            attitude: UnitQuaternion::identity(),
-            euler: Vector3::zeros(),
-            body_rates: Vector3::zeros(),
-            angular_acceleration: Vector3::zeros(),
-            linear_acceleration: Vector3::zeros(),
-            specific_force: Vector3::new(0.0, 0.0, 9.81),
-            resting: false,
-        }
-    }
 
     fn long(command: u16, p: [f32; 3]) -> mav::COMMAND_LONG_DATA {
         mav::COMMAND_LONG_DATA {
@@ -280,7 +266,7 @@ mod tests {
     fn the_streams_come_at_their_rates_and_on_request() {
         let t0 = Instant::now();
         let mut face = Px4Face::new(autopilot::PX4_SITL_HOME, t0);
-        let m = hover();
+        let m = hover(0.0, Vector3::new(0.0, 0.0, 2.0));
         let s = Snapshot {
             t_us: 0,
             measurement: &m,

@@ -38,6 +38,8 @@ import time
 from dataclasses import dataclass
 from types import new_class
 
+from common import rate
+
 NETNS_FLAG = "PX4DDS_INTEROP_NETNS"
 ROBOTS = 4
 RATE_MIN_HZ = 150.0
@@ -435,11 +437,6 @@ def run_gate(binary, extra, fake, seconds, expect_status=0):
     assert out.returncode == expect_status, f"{cmd}: status {out.returncode}: {out.stdout} {out.stderr}"
     events = [json.loads(line) for line in out.stdout.splitlines() if line.startswith("{")]
     return {e["event"]: e for e in events}, [e for e in events if e["event"] == "format"]
-
-
-def rate(times, t0, t1):
-    n = sum(1 for t in times if t0 <= t < t1)
-    return n / (t1 - t0)
 
 
 def check_stall(binary):

@@ -27,26 +27,20 @@ old. Exit status 0 on success.
 import math
 import os
 import signal
-import socket
 import subprocess
 import sys
 import tempfile
 import threading
 import time
 
-sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
-import test_cyclonedds as px4  # noqa: E402  (enters the loopback namespace)
+import test_cyclonedds as px4  # (enters the loopback namespace)
+from common import command_until_ack, fly_args, free_port, rate, sitl_args
 
 from cyclonedds.core import Policy, Qos  # noqa: E402
 from cyclonedds.domain import DomainParticipant  # noqa: E402
 from cyclonedds.sub import DataReader, InvalidSample  # noqa: E402
 from cyclonedds.topic import Topic  # noqa: E402
-os.environ.setdefault("MAVLINK20", "1")  # the daemon speaks MAVLink 2 only
-from pymavlink import mavutil  # noqa: E402
 
-SCENARIO = "sitl/scenarios/l_shape_fluctuation.toml"
-TEAM = "config/l_shape.toml"
-GAINS = "config/l_shape.gains.toml"
 ROBOTS = 10
 TICK_S = 0.005
 STOP_SLACK_S = 0.015
@@ -54,12 +48,6 @@ MEASURE_S = 3.0
 COM_OF_LOSS_T = 0.3
 # The shim checks the stream every control period in flight; the status goes out at once.
 LOSS_SLACK_S = 0.1
-
-
-def free_udp_port():
-    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
-        s.bind(("127.0.0.1", 0))
-        return s.getsockname()[1]
 
 
 class Listener:
@@ -101,32 +89,21 @@ class Listener:
 
 def arm(gcs_port, deadline_s):
     """Arms the daemon as a ground station would; returns the time of the ACCEPTED ack."""
-    gcs = mavutil.mavlink_connection(f"udpout:127.0.0.1:{gcs_port}", source_system=255, source_component=190)
-    end = time.time() + deadline_s
-    while time.time() < end:
-        gcs.mav.heartbeat_send(mavutil.mavlink.MAV_TYPE_GCS, mavutil.mavlink.MAV_AUTOPILOT_INVALID, 0, 0, 0)
-        gcs.mav.command_long_send(1, 191, 400, 0, 1, 0, 0, 0, 0, 0, 0)
-        ack = gcs.recv_match(type="COMMAND_ACK", blocking=True, timeout=1.0)
-        if ack and ack.command == 400 and ack.result == 0:
-            return time.time(), gcs
-    raise AssertionError("the daemon never accepted the arm command")
-
-
-def rate(times, t0, t1):
-    return sum(1 for t in times if t0 <= t < t1) / (t1 - t0)
+    _, gcs = command_until_ack(gcs_port, 400, [1], deadline_s, done=lambda ack: ack.result == 0)
+    return time.time(), gcs
 
 
 def check_release_mismatch(binary):
     """A daemon for 1.18 against a PX4 (the shim) of 1.16 refuses at start-up."""
-    px4_port = free_udp_port()
+    px4_port = free_port()
     shim = subprocess.Popen(
-        [binary, "sitl", "--scenario", SCENARIO, "--realtime", "--mavlink", f"udpout:127.0.0.1:{px4_port}",
-         "--px4", "dds", "--px4-release", "1.16", "--dds-loopback"],
+        sitl_args(binary, px4_port, skip_scenario_failures=False)
+        + ["--px4", "dds", "--px4-release", "1.16", "--dds-loopback"],
         stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
     try:
         fly = subprocess.run(
-            [binary, "fly", "--config", TEAM, "--gains", GAINS, "--clock", "link",
-             "--mavlink", f"udpin:127.0.0.1:{px4_port}", "--px4", "dds", "--px4-release", "1.18", "--dds-loopback"],
+            fly_args(binary, px4_port)
+            + ["--clock", "link", "--px4", "dds", "--px4-release", "1.18", "--dds-loopback"],
             capture_output=True, text=True, timeout=30)
     finally:
         shim.send_signal(signal.SIGINT)
@@ -142,19 +119,17 @@ class Session:
 
     def __init__(self, binary, name, shim_extra=()):
         self.out = tempfile.mkdtemp(prefix=f"cyclonedds_daemon_{name}_")
-        px4_port, self.gcs_port = free_udp_port(), free_udp_port()
+        px4_port, self.gcs_port = free_port(), free_port()
         dds = ["--px4", "dds", "--px4-release", "1.16", "--dds-loopback"]
         self.listener = Listener()
         self.thread = threading.Thread(target=self.listener.run, daemon=True)
         self.thread.start()
         self.daemon = subprocess.Popen(
-            [binary, "fly", "--config", TEAM, "--gains", GAINS, "--clock", "link",
-             "--mavlink", f"udpin:127.0.0.1:{px4_port}", "--mavlink", f"udpin:127.0.0.1:{self.gcs_port}"] + dds,
+            fly_args(binary, px4_port, self.gcs_port) + ["--clock", "link"] + dds,
             stdout=open(os.path.join(self.out, "daemon.log"), "w"), stderr=subprocess.STDOUT)
         time.sleep(0.3)
         self.shim = subprocess.Popen(
-            [binary, "sitl", "--scenario", SCENARIO, "--realtime", "--skip-scenario-failures",
-             "--mavlink", f"udpout:127.0.0.1:{px4_port}"] + dds + list(shim_extra),
+            sitl_args(binary, px4_port) + dds + list(shim_extra),
             stdout=open(os.path.join(self.out, "sitl.log"), "w"), stderr=subprocess.STDOUT)
 
     def close(self):

@@ -23,28 +23,15 @@ Exit status 0 on success; an AssertionError (status 1) names what failed.
 import json
 import os
 import signal
-import socket
 import subprocess
 import sys
 import tempfile
 import time
 
-os.environ.setdefault("MAVLINK20", "1")
-from pymavlink import mavutil  # noqa: E402
+from common import Processes, command_until_ack, fly_args, free_port, sitl_args
+from pymavlink import mavutil
 
-ROOT = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
-SCENARIO = os.path.join(ROOT, "sitl/scenarios/l_shape_fluctuation.toml")
 ROBOT = 7
-CONFIG = os.path.join(ROOT, "config/l_shape.toml")
-GAINS = os.path.join(ROOT, "config/l_shape.gains.toml")
-
-
-def free_udp_port():
-    s = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
-    s.bind(("127.0.0.1", 0))
-    port = s.getsockname()[1]
-    s.close()
-    return port
 
 
 def wait_for(path, words, timeout):
@@ -82,50 +69,28 @@ FORCE_DISARM = 21196  # PX4's param2 magic for a disarm in the air
 
 def disarm(port, force=False):
     """A one-shot pymavlink ground station: DISARM (forced with PX4's magic), its ACK."""
-    gcs = mavutil.mavlink_connection(f"udpout:127.0.0.1:{port}", source_system=255,
-                                     source_component=190)
-    deadline = time.time() + 10
-    while time.time() < deadline:
-        gcs.mav.heartbeat_send(mavutil.mavlink.MAV_TYPE_GCS,
-                               mavutil.mavlink.MAV_AUTOPILOT_INVALID, 0, 0, 0)
-        gcs.mav.command_long_send(1, 191, mavutil.mavlink.MAV_CMD_COMPONENT_ARM_DISARM, 0,
-                                  0, FORCE_DISARM if force else 0, 0, 0, 0, 0, 0)
-        ack = gcs.recv_match(type="COMMAND_ACK", blocking=True, timeout=1.0)
-        if ack is not None and ack.command == mavutil.mavlink.MAV_CMD_COMPONENT_ARM_DISARM:
-            return ack.result
-    raise AssertionError("no ACK for DISARM")
+    ack, _ = command_until_ack(port, mavutil.mavlink.MAV_CMD_COMPONENT_ARM_DISARM,
+                               [0, FORCE_DISARM if force else 0], deadline_s=10)
+    return ack.result
 
 
 def main():
     exe = os.path.abspath(sys.argv[1])
     t_start = time.time()
     work = tempfile.mkdtemp(prefix="scratchteam-mavproxy-")
-    offboard, daemon_gcs, shim_gcs = free_udp_port(), free_udp_port(), free_udp_port()
-    logs = {n: os.path.join(work, n + ".log") for n in ("daemon", "sitl", "mavproxy")}
-    files = {n: open(p, "w") for n, p in logs.items()}
-    procs = []
-    try:
-        daemon = subprocess.Popen(
-            [exe, "fly", "--config", CONFIG, "--gains", GAINS,
-             "--mavlink", f"udpin:127.0.0.1:{offboard}",
-             "--mavlink", f"udpin:127.0.0.1:{daemon_gcs}", "--clock", "monotonic",
-             "--summary", os.path.join(work, "daemon.json")],
-            stdout=files["daemon"], stderr=subprocess.STDOUT)
-        procs.append(daemon)
+    offboard, daemon_gcs, shim_gcs = free_port(), free_port(), free_port()
+    with Processes(work) as procs:
+        daemon = procs.start("daemon", fly_args(exe, offboard, daemon_gcs) + [
+            "--clock", "monotonic", "--summary", os.path.join(work, "daemon.json")])
         time.sleep(1.0)  # the daemon's start-up checks, then it binds its ports
-        sitl = subprocess.Popen(
-            [exe, "sitl", "--scenario", SCENARIO, "--realtime", "--skip-scenario-failures",
-             "--mavlink", f"udpout:127.0.0.1:{offboard}", "--gcs", f"udpout:127.0.0.1:{shim_gcs}"],
-            stdout=files["sitl"], stderr=subprocess.STDOUT)
-        procs.append(sitl)
+        sitl = procs.start("sitl", sitl_args(exe, offboard) + [
+            "--gcs", f"udpout:127.0.0.1:{shim_gcs}"])
 
         recipe = ["mavproxy.py", f"--master=udpout:127.0.0.1:{daemon_gcs}", "--mav20",
                   "--source-system=255", "--target-system=1", "--target-component=191",
                   "--non-interactive", f"--state-basedir={work}", "--cmd=arm throttle"]
-        mavproxy = subprocess.Popen(recipe, stdout=files["mavproxy"], stderr=subprocess.STDOUT,
-                                    stdin=subprocess.DEVNULL, cwd=work)
-        procs.append(mavproxy)
-        text = wait_for(logs["mavproxy"], ["COMPONENT_ARM_DISARM: ACCEPTED"], 30)
+        mavproxy = procs.start("mavproxy", recipe, stdin=subprocess.DEVNULL, cwd=work)
+        text = wait_for(procs.log("mavproxy"), ["COMPONENT_ARM_DISARM: ACCEPTED"], 30)
         lines = [ln for ln in text.splitlines() if "ARM" in ln]
         print(f"mavproxy: {lines}")
         t_armed = time.time() - t_start
@@ -156,7 +121,7 @@ def main():
         assert r == mavutil.mavlink.MAV_RESULT_ACCEPTED, f"shim INJECT_FAILURE: result {r}"
         t_fail = time.time()
         notice = f"robot {ROBOT}: motor at 0 rpm while commanded"
-        wait_for(logs["daemon"], [notice], 5)
+        wait_for(procs.log("daemon"), [notice], 5)
         print(f"daemon: noticed the shim's motor failure of robot {ROBOT} after "
               f"{time.time() - t_fail:.2f} s")
 
@@ -174,18 +139,6 @@ def main():
         sitl.send_signal(signal.SIGTERM)
         sitl.wait(timeout=10)
         print(f"mavproxy interop OK in {time.time() - t_start:.1f} s ({work})")
-    except BaseException:
-        for n, f in files.items():
-            f.flush()
-            print(f"---- {n}.log (tail)", file=sys.stderr)
-            with open(logs[n]) as f:
-                print("".join(f.readlines()[-25:]), file=sys.stderr)
-        raise
-    finally:
-        for p in procs:
-            if p.poll() is None:
-                p.kill()
-                p.wait()
 
 
 if __name__ == "__main__":

@@ -29,12 +29,12 @@ import tempfile
 import time
 import tomllib
 
+from common import ROOT, Processes, free_port, sitl_args
 from mavsdk import System
 from mavsdk.failure import FailureType, FailureUnit
 from mavsdk.offboard import ActuatorControl, ActuatorControlGroup
 from mavsdk.telemetry import FlightMode, LandedState
 
-ROOT = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
 SCENARIO = os.path.join(ROOT, "sitl/scenarios/rectangle_step_z.toml")
 ROBOT = 3
 STEP_S = 20.0
@@ -57,14 +57,6 @@ def hover_controls():
         b = 1.0 - f
         controls[r["channel"]] = 2.0 * rel / (b + math.sqrt(b * b + 4.0 * f * rel))
     return controls
-
-
-def free_port(kind):
-    s = socket.socket(socket.AF_INET, kind)
-    s.bind(("127.0.0.1", 0))
-    port = s.getsockname()[1]
-    s.close()
-    return port
 
 
 async def first(gen, what, timeout=STEP_S):
@@ -173,15 +165,11 @@ def main():
     exe = os.path.abspath(sys.argv[1])
     t_start = time.time()
     work = tempfile.mkdtemp(prefix="scratchteam-mavsdk-")
-    offboard, gcs = free_port(socket.SOCK_DGRAM), free_port(socket.SOCK_DGRAM)
+    offboard, gcs = free_port(), free_port()
     out = os.path.join(work, "sitl")
-    log = open(os.path.join(work, "sitl.log"), "w")
-    sitl = subprocess.Popen(
-        [exe, "sitl", "--scenario", SCENARIO, "--realtime", "--skip-scenario-failures",
-         "--mavlink", f"udpout:127.0.0.1:{offboard}", "--gcs", f"udpout:127.0.0.1:{gcs}",
-         "--out", out],
-        stdout=log, stderr=subprocess.STDOUT)
-    try:
+    with Processes(work, tail=30) as procs:
+        sitl = procs.start("sitl", sitl_args(exe, offboard, scenario=SCENARIO) + [
+            "--gcs", f"udpout:127.0.0.1:{gcs}", "--out", out])
         asyncio.run(fly(offboard))
         try:
             sitl.wait(timeout=20)
@@ -199,16 +187,6 @@ def main():
         print(f"sitl report: {report['steps']} steps flown, commands {cmds}, "
               f"motor messages {report['motor_messages']}")
         print(f"mavsdk interop OK in {time.time() - t_start:.1f} s ({work})")
-    except BaseException:
-        log.flush()
-        print("---- sitl.log (tail)", file=sys.stderr)
-        with open(os.path.join(work, "sitl.log")) as f:
-            print("".join(f.readlines()[-30:]), file=sys.stderr)
-        raise
-    finally:
-        if sitl.poll() is None:
-            sitl.kill()
-            sitl.wait()
 
 
 if __name__ == "__main__":

@@ -19,34 +19,17 @@ Exit status 0 on success; an AssertionError (status 1) names what failed.
 import json
 import os
 import signal
-import socket
 import subprocess
 import sys
 import tempfile
 import time
 from collections import Counter
 
-os.environ.setdefault("MAVLINK20", "1")
-from pymavlink import mavutil  # noqa: E402
+from common import Processes, fly_args, free_port, sitl_args
+from pymavlink import mavutil
 
-ROOT = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
-SCENARIO = os.path.join(ROOT, "sitl/scenarios/l_shape_fluctuation.toml")
-CONFIG = os.path.join(ROOT, "config/l_shape.toml")
 FLIGHT_S = 10.0
 ROBOT = 7
-
-
-def free_udp_port():
-    s = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
-    s.bind(("127.0.0.1", 0))
-    port = s.getsockname()[1]
-    s.close()
-    return port
-
-
-def gains_path():
-    # The scenario names no gain file: the team config's sibling (as ScenarioFile does).
-    return os.path.join(ROOT, "config/l_shape.gains.toml")
 
 
 def wait_msg(conn, types, timeout, cond=lambda m: True):
@@ -93,34 +76,23 @@ def main():
     exe = os.path.abspath(sys.argv[1])
     t_start = time.time()
     work = tempfile.mkdtemp(prefix="scratchteam-interop-")
-    offboard, daemon_gcs, shim_gcs = free_udp_port(), free_udp_port(), free_udp_port()
+    offboard, daemon_gcs, shim_gcs = free_port(), free_port(), free_port()
     tlog = os.path.join(work, "flight.tlog")
     csv = os.path.join(work, "controller.csv")
     shim_tlog = os.path.join(work, "sitl.tlog")
-    logs = {n: open(os.path.join(work, n + ".log"), "w") for n in ("daemon", "sitl")}
-    procs = []
-    try:
-        daemon = subprocess.Popen(
-            [exe, "fly", "--config", CONFIG, "--gains", gains_path(),
-             "--mavlink", f"udpin:127.0.0.1:{offboard}",
-             "--mavlink", f"udpin:127.0.0.1:{daemon_gcs}",
-             "--clock", "monotonic", "--tlog", tlog, "--controller-csv", csv,
-             "--summary", os.path.join(work, "daemon.json")],
-            stdout=logs["daemon"], stderr=subprocess.STDOUT)
-        procs.append(daemon)
+    with Processes(work) as procs:
+        daemon = procs.start("daemon", fly_args(exe, offboard, daemon_gcs) + [
+            "--clock", "monotonic", "--tlog", tlog, "--controller-csv", csv,
+            "--summary", os.path.join(work, "daemon.json")])
         # The GCS links first, so nothing the shim sends is missed.
         gcs = mavutil.mavlink_connection(f"udpin:127.0.0.1:{shim_gcs}", source_system=255,
                                          source_component=190)
         dgcs = mavutil.mavlink_connection(f"udpout:127.0.0.1:{daemon_gcs}", source_system=255,
                                           source_component=190)
         time.sleep(1.0)  # the daemon's start-up checks, then it binds its ports
-        sitl = subprocess.Popen(
-            [exe, "sitl", "--scenario", SCENARIO, "--realtime", "--skip-scenario-failures",
-             "--mavlink", f"udpout:127.0.0.1:{offboard}",
-             "--gcs", f"udpout:127.0.0.1:{shim_gcs}",
-             "--out", os.path.join(work, "sitl"), "--tlog", shim_tlog],
-            stdout=logs["sitl"], stderr=subprocess.STDOUT)
-        procs.append(sitl)
+        sitl = procs.start("sitl", sitl_args(exe, offboard) + [
+            "--gcs", f"udpout:127.0.0.1:{shim_gcs}",
+            "--out", os.path.join(work, "sitl"), "--tlog", shim_tlog])
 
         # --- the shim's ground-station face
         hb = wait_msg(gcs, "HEARTBEAT", 10,
@@ -215,18 +187,6 @@ def main():
         print(f"sitl tlog: {sspan:.1f} s, {sum(scounts.values())} messages")
         assert scounts[("HEARTBEAT", (1, 1))] >= 5
         print(f"interop OK in {time.time() - t_start:.1f} s ({work})")
-    except BaseException:
-        for n in logs:
-            logs[n].flush()
-            print(f"---- {n}.log (tail)", file=sys.stderr)
-            with open(os.path.join(work, n + ".log")) as f:
-                print("".join(f.readlines()[-25:]), file=sys.stderr)
-        raise
-    finally:
-        for p in procs:
-            if p.poll() is None:
-                p.kill()
-                p.wait()
 
 
 if __name__ == "__main__":

@@ -4,87 +4,37 @@
 //! ground station on the daemon's default ground-station port. Before, the shim defaulted
 //! to lockstep and the team fell within a second.
 
-use std::path::PathBuf;
-use std::process::{Child, Command, Stdio};
-use std::time::{Duration, Instant};
+mod common;
 
-use link::{Command as Cmd, CommandResult, Endpoint, Inbound, Link};
+use std::process::Child;
+use std::time::Duration;
 
-const DAEMON: Endpoint = Endpoint {
-    system: 1,
-    component: link::MAV_COMP_ID_ONBOARD_COMPUTER,
-};
-
-fn spawn(args: &[&str], out: &std::path::Path, name: &str) -> Child {
-    Command::new(env!("CARGO_BIN_EXE_scratchteam"))
-        .current_dir(env!("CARGO_MANIFEST_DIR"))
-        .args(args)
-        .stdout(std::fs::File::create(out.join(format!("{name}.out"))).unwrap())
-        .stderr(std::fs::File::create(out.join(format!("{name}.log"))).unwrap())
-        .stdin(Stdio::null())
-        .spawn()
-        .unwrap()
-}
+use common::{Killed, command_until, exited_within, out_dir, signal, spawn};
+use link::{Command as Cmd, CommandResult, Link};
 
 /// COMMAND_LONG to the daemon, repeated until it answers with something other than
 /// FAILED (it needs PX4's heartbeat first) or `within` is over; the last answer.
 async fn command(gcs: &Link, cmd: Cmd, within: Duration) -> Option<CommandResult> {
-    let msg = link::encode::command_long(DAEMON, cmd).unwrap();
-    let deadline = Instant::now() + within;
-    let mut last = None;
-    while Instant::now() < deadline {
-        gcs.send(&link::encode::heartbeat_gcs()).await.unwrap();
-        gcs.send(&msg).await.unwrap();
-        let wait = tokio::time::Instant::now() + Duration::from_millis(1500);
-        while let Ok(Ok((h, m))) = tokio::time::timeout_at(wait, gcs.recv()).await {
-            if let Ok(Inbound::CommandAck(a)) = link::decode::decode(&h, &m)
-                && a.body.command == cmd.id()
-            {
-                last = Some(a.body.result);
-                break;
-            }
-        }
-        if last.is_some_and(|r| r != CommandResult::Failed) {
-            break;
-        }
-        tokio::time::sleep(Duration::from_millis(300)).await;
-    }
-    last
-}
-
-/// Processes killed (and reaped) when the test ends, passing or failing.
-struct Killed(Vec<Child>);
-
-impl Drop for Killed {
-    fn drop(&mut self) {
-        for c in &mut self.0 {
-            let _ = c.kill();
-            let _ = c.wait();
-        }
-    }
+    command_until(gcs, cmd, within, Duration::from_millis(1500), |r| {
+        r != CommandResult::Failed
+    })
+    .await
 }
 
 fn interrupt(child: &Child) {
-    // SAFETY: plain kill(2) on a child this test spawned and has not reaped.
-    unsafe {
-        libc::kill(child.id() as i32, libc::SIGINT);
-    }
+    signal(child, libc::SIGINT);
 }
 
 fn wait(child: &mut Child, within: Duration) {
-    let deadline = Instant::now() + within;
-    while child.try_wait().unwrap().is_none() {
-        assert!(Instant::now() < deadline, "a process did not stop");
-        std::thread::sleep(Duration::from_millis(20));
-    }
+    assert!(
+        exited_within(child, within).is_some(),
+        "a process did not stop"
+    );
 }
 
 #[test]
 fn sitl_and_fly_with_their_defaults_hover_and_land() {
-    let out: PathBuf =
-        std::env::temp_dir().join(format!("scratchteam-defaults-{}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&out);
-    std::fs::create_dir_all(&out).unwrap();
+    let out = out_dir("defaults");
     let daemon = spawn(
         &[
             "fly",

@@ -12,41 +12,16 @@
 
 mod common;
 
-use std::path::{Path, PathBuf};
-use std::process::{Child, Command, Stdio};
+use std::path::PathBuf;
+use std::process::{Child, Command};
 use std::sync::Arc;
-use std::time::{Duration, Instant};
+use std::time::Duration;
 
-use common::{Killed, free_port};
-use link::{Endpoint, Inbound, Link};
-
-fn root() -> PathBuf {
-    PathBuf::from(env!("CARGO_MANIFEST_DIR"))
-}
+use common::{Killed, command_until, exited_within, free_port, signal, spawn};
+use link::{Inbound, Link};
 
 fn out_dir(name: &str) -> PathBuf {
-    let dir = std::env::temp_dir().join(format!("scratchteam-stop-{name}-{}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&dir);
-    std::fs::create_dir_all(&dir).unwrap();
-    dir
-}
-
-fn spawn(args: &[String], out: &Path, name: &str) -> Child {
-    Command::new(env!("CARGO_BIN_EXE_scratchteam"))
-        .current_dir(root())
-        .args(args)
-        .stdout(std::fs::File::create(out.join(format!("{name}.out"))).unwrap())
-        .stderr(std::fs::File::create(out.join(format!("{name}.log"))).unwrap())
-        .stdin(Stdio::null())
-        .spawn()
-        .unwrap()
-}
-
-fn signal(child: &Child, sig: i32) {
-    // SAFETY: plain kill(2) on a child this test spawned and has not reaped.
-    unsafe {
-        libc::kill(child.id() as i32, sig);
-    }
+    common::out_dir(&format!("stop-{name}"))
 }
 
 /// The shim and a daemon flying the hovering L-shape; the ground station's links.
@@ -56,11 +31,6 @@ struct Flight {
     daemon: Arc<Link>,
     shim: Link,
 }
-
-const DAEMON: Endpoint = Endpoint {
-    system: 1,
-    component: link::MAV_COMP_ID_ONBOARD_COMPUTER,
-};
 
 impl Flight {
     /// The daemon records its controller CSV in the output directory.
@@ -126,28 +96,19 @@ impl Flight {
 
     /// Heartbeat and ARM until the daemon accepts (it needs PX4's heartbeat first).
     async fn arm(&self) {
-        let arm = link::encode::command_long(DAEMON, link::Command::Arm(true)).unwrap();
-        let deadline = Instant::now() + Duration::from_secs(30);
-        while Instant::now() < deadline {
-            self.daemon
-                .send(&link::encode::heartbeat_gcs())
-                .await
-                .unwrap();
-            self.daemon.send(&arm).await.unwrap();
-            let wait = tokio::time::Instant::now() + Duration::from_millis(2500);
-            while let Ok(Ok((h, m))) = tokio::time::timeout_at(wait, self.daemon.recv()).await {
-                if let Ok(Inbound::CommandAck(a)) = link::decode::decode(&h, &m)
-                    && a.body.command == link::MAV_CMD_COMPONENT_ARM_DISARM
-                {
-                    if a.body.result == link::CommandResult::Accepted {
-                        return;
-                    }
-                    break;
-                }
-            }
-            tokio::time::sleep(Duration::from_millis(300)).await;
+        let accepted = |r| r == link::CommandResult::Accepted;
+        let arm = link::Command::Arm(true);
+        let within = Duration::from_secs(30);
+        let ack = command_until(
+            &self.daemon,
+            arm,
+            within,
+            Duration::from_millis(2500),
+            accepted,
+        );
+        if !ack.await.is_some_and(accepted) {
+            panic!("the daemon did not arm; see {}", self.out.display());
         }
-        panic!("the daemon did not arm; see {}", self.out.display());
     }
 
     /// The ground station's 1 Hz heartbeat from now on (the daemon's link-loss rule).
@@ -180,19 +141,12 @@ impl Flight {
 
     /// Wait for the daemon to exit; its report (stdout).
     fn report(&mut self, within: Duration) -> serde_json::Value {
-        let deadline = Instant::now() + within;
-        let child = &mut self.procs.0[0];
-        let status = loop {
-            if let Some(s) = child.try_wait().unwrap() {
-                break s;
-            }
-            assert!(
-                Instant::now() < deadline,
+        let status = exited_within(&mut self.procs.0[0], within).unwrap_or_else(|| {
+            panic!(
                 "the daemon did not stop within {within:?}; see {}",
                 self.out.display()
-            );
-            std::thread::sleep(Duration::from_millis(20));
-        };
+            )
+        });
         assert!(
             status.success(),
             "daemon: {status}; see {}",
@@ -454,22 +408,14 @@ impl Flight {
     /// ACK, as the MAVLink command protocol does (this socket is not read between
     /// commands, so on a loaded machine its queue of telemetry can crowd out one ACK).
     async fn command(&self, cmd: link::Command) -> link::CommandResult {
-        let msg = link::encode::command_long(DAEMON, cmd).unwrap();
-        for _ in 0..5 {
-            self.daemon.send(&msg).await.unwrap();
-            let wait = tokio::time::Instant::now() + Duration::from_secs(1);
-            while let Ok(Ok((h, m))) = tokio::time::timeout_at(wait, self.daemon.recv()).await {
-                if let Ok(Inbound::CommandAck(a)) = link::decode::decode(&h, &m)
-                    && a.body.command == cmd.id()
-                {
-                    return a.body.result;
-                }
-            }
-        }
-        panic!(
-            "no COMMAND_ACK for {cmd:?} in 5 tries; see {}",
-            self.out.display()
-        );
+        let within = Duration::from_secs(5);
+        let ack = command_until(&self.daemon, cmd, within, Duration::from_secs(1), |_| true);
+        ack.await.unwrap_or_else(|| {
+            panic!(
+                "no COMMAND_ACK for {cmd:?} within {within:?}; see {}",
+                self.out.display()
+            )
+        })
     }
 }
 
@@ -511,12 +457,10 @@ fn nav_land_lands_the_team_and_a_disarm_in_the_air_is_refused() {
     assert_eq!(all, ["land descend", "land landed"], "{report}");
     assert_eq!(report["disarms_refused"], 1, "{report}");
     // The shim flies its scenario to the end: the touchdown was a landing, not a crash.
-    let shim = &mut f.procs.0[1];
-    let deadline = Instant::now() + Duration::from_secs(60);
-    while shim.try_wait().unwrap().is_none() {
-        assert!(Instant::now() < deadline, "the shim did not finish");
-        std::thread::sleep(Duration::from_millis(50));
-    }
+    assert!(
+        exited_within(&mut f.procs.0[1], Duration::from_secs(60)).is_some(),
+        "the shim did not finish"
+    );
     let summary: serde_json::Value = serde_json::from_str(
         &std::fs::read_to_string(f.out.join("sitl").join("summary.json")).unwrap(),
     )

@@ -113,8 +113,9 @@ pub fn check_inbound_bytes(data: &[u8]) -> Reached {
         for lane in &mut lanes {
             let tick_us = match lane.freshness.clock {
                 Clock::Link => imu_stamp,
-                // The tick grid of the monotonic clock (its freshness uses instants).
-                Clock::Monotonic => (now - start).as_micros() as u64 / 5_000 * 5_000,
+                // The tick grid of the monotonic clock (its freshness uses instants, as
+                // the pose clock's does).
+                Clock::Monotonic | Clock::Pose => (now - start).as_micros() as u64 / 5_000 * 5_000,
             };
             let Some(inputs) = lane
                 .estimator

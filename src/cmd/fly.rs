@@ -34,7 +34,9 @@ pub struct Args {
     #[arg(long, value_delimiter = ',')]
     robots: Option<Vec<u32>>,
     /// Tick source: the monotonic clock (real flight, and `sitl` in real time, its
-    /// default) or the SITL shim's lockstep stamps (`sitl --lockstep`).
+    /// default), the arrival of each mocap pose with the 5 ms deadline as a fallback
+    /// (`pose`: lower pose-to-motor latency), or the SITL shim's lockstep stamps
+    /// (`sitl --lockstep`).
     #[arg(long, value_enum, default_value = "monotonic")]
     clock: ClockArg,
     /// Motor message to send.
@@ -101,6 +103,7 @@ enum SignedSource {
 #[derive(Clone, Copy, clap::ValueEnum)]
 enum ClockArg {
     Monotonic,
+    Pose,
     Link,
 }
 
@@ -113,6 +116,7 @@ pub fn run(args: &Args) -> anyhow::Result<ExitCode> {
     opts.robots = args.robots.clone();
     opts.clock = match args.clock {
         ClockArg::Monotonic => daemon::Clock::Monotonic,
+        ClockArg::Pose => daemon::Clock::Pose,
         ClockArg::Link => daemon::Clock::Link,
     };
     opts.output = args.output.into();

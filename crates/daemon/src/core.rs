@@ -427,10 +427,12 @@ impl Core {
                 lateness: Duration::ZERO,
                 time_us: 0,
                 fresh: false,
+                by_pose: false,
             },
             |t| Tick {
                 deadline: now,
                 lateness: Duration::ZERO,
+                by_pose: false,
                 ..t
             },
         );
@@ -515,8 +517,11 @@ impl Core {
     fn on_tick(&mut self, t: Tick, latest: &Latest, now: Instant) {
         {
             let mut m = lock(&self.c.metrics);
-            if self.c.clock == Clock::Monotonic {
-                m.lateness.record_duration(t.lateness);
+            if self.c.clock.real_time() {
+                // A pose tick has no deadline to be late for (`Clock::Pose`).
+                if !t.by_pose {
+                    m.lateness.record_duration(t.lateness);
+                }
                 m.dispatch
                     .record_duration(now.saturating_duration_since(t.deadline));
                 if let Some(last) = self.last_tick

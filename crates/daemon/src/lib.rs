@@ -6,7 +6,7 @@
 //! ```text
 //! link rx tasks (1 per link) --decode--> latest-state store  +  ordered events
 //!                                                  |                 |
-//! tick (thread or IMU stamp) -----------> snapshot task (core): estimator, reference,
+//! tick (thread, pose or IMU) -----------> snapshot task (core): estimator, reference,
 //!                                          handshake, commands, heartbeat, logs
 //!                                                  | Arc<Snapshot> (broadcast: same for all)
 //!                           robot task 1..n (own RobotController) --mpsc--> writer --> PX4
@@ -66,7 +66,7 @@ use crate::writer::{Writer, WriterRobot};
 /// lockstep, where nothing is real-time but every step should carry fresh results.
 fn result_wait(clock: Clock, period: Duration) -> Duration {
     match clock {
-        Clock::Monotonic => period / 2,
+        Clock::Monotonic | Clock::Pose => period / 2,
         Clock::Link => Duration::from_millis(200),
     }
 }
@@ -169,10 +169,13 @@ pub async fn fly(
         opts.clock.name(),
         match opts.clock {
             Clock::Monotonic => "real flight, or `scratchteam sitl` in real time, its default",
+            Clock::Pose =>
+                "real flight or `scratchteam sitl` in real time, ticking on each mocap pose",
             Clock::Link => "lockstep: `scratchteam sitl --lockstep`",
         }
     );
     let shared = Arc::new(Shared::new(opts.clock));
+    let pose_clock = (opts.clock == Clock::Pose).then(|| clock::PoseClock::new(period));
     let metrics = Arc::new(Mutex::new(Metrics::default()));
     let (events_tx, events_rx) = mpsc::channel(1024);
     let (snap_tx, _) = broadcast::channel(64);
@@ -188,6 +191,7 @@ pub async fn fly(
             me,
             mocap_system: opts.mocap_system,
             clock: opts.clock,
+            pose_clock: pose_clock.clone(),
             require_signed: signing.is_some(),
             allowed_systems: opts.allowed_systems.clone(),
             sources_signed: require_signed,
@@ -287,15 +291,28 @@ pub async fn fly(
             .collect(),
     };
 
-    let (tick_thread, tick_rx) = match opts.clock {
-        Clock::Monotonic => {
+    let (tick_thread, tick_rx) = match (opts.clock, &pose_clock) {
+        (Clock::Link, _) => (None, None),
+        (_, pose) => {
             let (tx, rx) = watch::channel(None);
-            let t = clock::spawn_monotonic(period, tx)
-                .map_err(Error::io("starting the tick thread"))?;
+            let t = match pose {
+                Some(pose) => clock::spawn_pose_fallback(pose.clone(), tx),
+                None => clock::spawn_monotonic(period, tx),
+            }
+            .map_err(Error::io("starting the tick thread"))?;
+            let got = t.report();
+            if got.refused() {
+                tracing::warn!(
+                    "tick thread: {}; its deadlines are kept without it, less tightly under load",
+                    got.describe()
+                );
+            } else {
+                tracing::info!("tick thread: {}", got.describe());
+            }
             (Some(t), Some(rx))
         }
-        Clock::Link => (None, None),
     };
+    let tick_report = tick_thread.as_ref().map(|t| t.report().clone());
 
     let mut shell = shell.run(events_rx, tick_rx, stops).await;
     // Deadlines the thread skipped show up as gaps in the tick index (counted by the core).
@@ -331,6 +348,12 @@ pub async fn fly(
             hosted_ids,
             started.elapsed().as_secs_f64(),
             Outside {
+                tick_thread: tick_report,
+                pose_clock: pose_clock.map(|p| report::PoseClockReport {
+                    fallback_ticks: p.fallbacks(),
+                    poses_too_soon: p.too_soon(),
+                    interval_us: p.intervals(),
+                }),
                 decode_errors,
                 link_skipped_frames: skipped_frames,
                 link_peer_moves: links.iter().map(|l| l.peer_changes()).sum(),

@@ -15,6 +15,11 @@ pub enum Clock {
     /// One tick per HIGHRES_IMU with a new time stamp from PX4 (lockstep with the SITL
     /// shim); the tick's time is that stamp.
     Link,
+    /// One tick on the arrival of each mocap pose (ODOMETRY / ATT_POS_MOCAP), with a
+    /// deadline a period (+ `clock::POSE_GRACE`) after the last tick as the fallback when
+    /// a pose is late (real flight and `sitl --realtime`, with the mocap at the control
+    /// rate; docs/daemon.md, "Tick sources").
+    Pose,
 }
 
 impl Clock {
@@ -22,7 +27,13 @@ impl Clock {
         match self {
             Clock::Monotonic => "monotonic",
             Clock::Link => "link",
+            Clock::Pose => "pose",
         }
+    }
+
+    /// Ticks in wall time (monotonic, pose), not in the sender's (link, lockstep).
+    pub fn real_time(self) -> bool {
+        matches!(self, Clock::Monotonic | Clock::Pose)
     }
 }
 

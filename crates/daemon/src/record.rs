@@ -166,6 +166,7 @@ mod tests {
                 lateness: Duration::ZERO,
                 time_us: index * 5_000,
                 fresh: true,
+                by_pose: false,
             },
             flying: true,
             error: Some(control::BroadcastError::zero()),

@@ -7,14 +7,20 @@ use std::path::Path;
 
 use serde::Serialize;
 
+use std::time::Instant;
+
+use crate::clock::{Tick, TickReport};
 use crate::failsafe::FailsafeEvent;
 use crate::hist::{Stats, Windowed};
 
 /// What the daemon measured of itself over the run.
 #[derive(Debug, Clone, Serialize)]
 pub struct FlightReport {
-    /// `monotonic` or `link`.
+    /// `monotonic`, `pose` or `link`.
     pub clock: String,
+    /// What the tick thread (monotonic; the pose clock's fallback) asked for and got:
+    /// its wait, spin and whether SCHED_FIFO / mlockall / pinning were granted.
+    pub tick_thread: Option<TickReport>,
     /// Robot ids this daemon hosted.
     pub robots: Vec<u32>,
     /// Wall time from start-up to shutdown [s].
@@ -27,14 +33,22 @@ pub struct FlightReport {
     /// thread overran by a whole period, or a tick not picked up before the next one;
     /// monotonic clock), plus snapshots the writer fell behind on.
     pub skipped_ticks: u64,
-    /// Tick thread: emission time minus the absolute deadline (monotonic clock only).
+    /// Tick thread: emission time minus the absolute deadline (monotonic clock; the pose
+    /// clock's fallback ticks).
     pub tick_lateness_us: Option<Stats>,
-    /// Deadline to the moment the snapshot task handles the tick (monotonic clock only).
+    /// Deadline (a pose tick: the pose's arrival) to the moment the snapshot task handles
+    /// the tick (monotonic and pose clocks).
     pub tick_dispatch_us: Option<Stats>,
     /// Snapshot built -> motor message(s) sent, per tick.
     pub compute_time_us: Stats,
-    /// Tick deadline (monotonic) or IMU arrival (link) -> motor message(s) sent.
+    /// Tick deadline (monotonic), pose or deadline (pose) or IMU arrival (link) -> motor
+    /// message(s) sent.
     pub tick_to_send_us: Stats,
+    /// `Clock::Pose`: the instant a mocap pose was received to the instant the motor
+    /// message(s) of its tick were sent, over the ticks poses made.
+    pub pose_to_send_us: Option<Stats>,
+    /// `Clock::Pose`: how the pose stream ticked.
+    pub pose_clock: Option<PoseClockReport>,
     /// Age of the pose (mocap, or LOCAL_POSITION_NED) at use: tick time minus receive instant.
     pub pose_age_us: Stats,
     /// Age of the IMU sample at use.
@@ -149,6 +163,17 @@ fn write_atomically(path: &Path, bytes: &[u8]) -> std::io::Result<()> {
     written
 }
 
+/// How `Clock::Pose` ticked: the period now follows the pose stream.
+#[derive(Debug, Clone, Serialize)]
+pub struct PoseClockReport {
+    /// Ticks the fallback deadline made (no pose within a period + `clock::POSE_GRACE`).
+    pub fallback_ticks: u64,
+    /// Poses that came too soon after a tick to make one (`clock::POSE_MIN_SPACING`).
+    pub poses_too_soon: u64,
+    /// Interval between consecutive ticks [us]: the period the controller actually ran at.
+    pub interval_us: Stats,
+}
+
 /// The authentication counters of [`FlightReport`].
 #[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
 pub struct Rejections {
@@ -167,6 +192,8 @@ pub struct Rejections {
 /// What the report takes from outside the metrics: the receive side's counters and the
 /// failsafe's events.
 pub(crate) struct Outside {
+    pub tick_thread: Option<TickReport>,
+    pub pose_clock: Option<PoseClockReport>,
     pub decode_errors: u64,
     pub link_skipped_frames: u64,
     pub link_peer_moves: u64,
@@ -187,6 +214,7 @@ pub(crate) struct Metrics {
     pub dispatch: Windowed,
     pub compute: Windowed,
     pub tick_to_send: Windowed,
+    pub pose_to_send: Windowed,
     pub pose_age: Windowed,
     pub imu_age: Windowed,
     pub ticks: u64,
@@ -210,6 +238,15 @@ pub(crate) struct Metrics {
 }
 
 impl Metrics {
+    /// The motor message(s) of `tick` went out at `done`.
+    pub fn sent(&mut self, tick: &Tick, done: Instant) {
+        let waited = done.saturating_duration_since(tick.deadline);
+        self.tick_to_send.record_duration(waited);
+        if tick.by_pose {
+            self.pose_to_send.record_duration(waited);
+        }
+    }
+
     /// One log line for the window since the last call, then a new window.
     pub fn log_window(&mut self, monotonic: bool, decode_errors: u64) {
         let w = |h: &mut Windowed| {
@@ -221,6 +258,10 @@ impl Metrics {
         let pose = w(&mut self.pose_age);
         let imu = w(&mut self.imu_age);
         let e2e = w(&mut self.tick_to_send);
+        let pose_e2e = w(&mut self.pose_to_send);
+        if pose_e2e.count > 0 {
+            tracing::info!("pose->send {pose_e2e}");
+        }
         if monotonic {
             let late = w(&mut self.lateness);
             let dispatch = w(&mut self.dispatch);
@@ -250,6 +291,8 @@ impl Metrics {
         outside: Outside,
     ) -> FlightReport {
         let Outside {
+            tick_thread,
+            pose_clock,
             decode_errors,
             link_skipped_frames,
             link_peer_moves,
@@ -262,9 +305,10 @@ impl Metrics {
             rejected,
             failsafe_events,
         } = outside;
-        let monotonic = clock == crate::Clock::Monotonic;
+        let monotonic = clock.real_time();
         FlightReport {
             clock: clock.name().to_owned(),
+            tick_thread,
             robots,
             duration_s,
             ticks: self.ticks,
@@ -274,6 +318,8 @@ impl Metrics {
             tick_dispatch_us: monotonic.then(|| self.dispatch.total.stats()),
             compute_time_us: self.compute.total.stats(),
             tick_to_send_us: self.tick_to_send.total.stats(),
+            pose_to_send_us: (clock == crate::Clock::Pose).then(|| self.pose_to_send.total.stats()),
+            pose_clock,
             pose_age_us: self.pose_age.total.stats(),
             imu_age_us: self.imu_age.total.stats(),
             late_robot_results: self.late_results.values().sum(),

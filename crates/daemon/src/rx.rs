@@ -1,6 +1,6 @@
 //! One receive task per link: decode every frame with `link::decode`, keep the latest
 //! sensor values in the shared store, forward what needs a decision (heartbeats, commands,
-//! references, ACKs, link ticks) to the snapshot task in order.
+//! references, ACKs, link and pose ticks) to the snapshot task in order.
 
 use std::sync::atomic::{AtomicU64, AtomicUsize, Ordering};
 use std::sync::{Arc, Mutex};
@@ -14,7 +14,7 @@ use link::{
 };
 use tokio::sync::mpsc;
 
-use crate::clock::Tick;
+use crate::clock::{PoseClock, Tick};
 use crate::inbound::{self, Armed, DisarmConfirm, Sample, Stored};
 use crate::motor_check::EscReadings;
 use crate::options::Clock;
@@ -202,6 +202,8 @@ pub(crate) struct Rx {
     pub me: Endpoint,
     pub mocap_system: u8,
     pub clock: Clock,
+    /// `Clock::Pose`: the tick source a stored mocap pose ticks.
+    pub pose_clock: Option<Arc<PoseClock>>,
     /// Ground-station messages must be signed with the links' key (the links have one).
     pub require_signed: bool,
     /// Systems whose COMMAND_LONG / SET_POSITION_TARGET_LOCAL_NED are accepted.
@@ -489,10 +491,12 @@ impl Rx {
                     );
                 }
             }
-            let Sample::Imu(s) = sample else {
-                return true;
+            let tick = match sample {
+                Sample::Imu(s) => self.link_tick(s.time_us, received, &mut lanes.last_repeat),
+                Sample::Mocap(_) if stored == Stored::Yes => self.pose_tick(received),
+                _ => None,
             };
-            return match self.link_tick(s.time_us, received, &mut lanes.last_repeat) {
+            return match tick {
                 Some(ev) => self.events.send(ev).await.is_ok(),
                 None => true,
             };
@@ -539,6 +543,12 @@ impl Rx {
         }
     }
 
+    /// `Clock::Pose`: a tick for a stored mocap pose, at its receive instant (unless the
+    /// last tick was too recent, `clock::PoseClock::on_pose`).
+    fn pose_tick(&self, received: Instant) -> Option<Event> {
+        self.pose_clock.as_ref()?.on_pose(received).map(Event::Tick)
+    }
+
     /// `Clock::Link`: a tick for a new IMU stamp; a repeated stamp makes a non-fresh tick
     /// at most every [`REPEAT_TICK_INTERVAL`] (keeps the pre-flight stream alive while the
     /// shim is frozen at t = 0).
@@ -565,6 +575,7 @@ impl Rx {
             lateness: Duration::ZERO,
             time_us: stamp,
             fresh,
+            by_pose: false,
         }))
     }
 }

@@ -215,7 +215,7 @@ impl Shell {
                     self.metrics
                         .lock()
                         .unwrap_or_else(|p| p.into_inner())
-                        .log_window(self.clock == Clock::Monotonic, decode_errors);
+                        .log_window(self.clock.real_time(), decode_errors);
                 }
             }
         }

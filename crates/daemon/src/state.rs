@@ -33,7 +33,7 @@ pub enum StampClock {
 impl StampClock {
     pub fn of(clock: Clock) -> Self {
         match clock {
-            Clock::Monotonic => Self::Receive,
+            Clock::Monotonic | Clock::Pose => Self::Receive,
             Clock::Link => Self::Imu,
         }
     }
@@ -139,12 +139,14 @@ pub const MAX_INPUT_AGE: Duration = Duration::from_millis(100);
 
 impl Freshness {
     /// `Clock::Link`: in sender (sim) time against the tick's stamp, since wall time means
-    /// nothing in lockstep. `Clock::Monotonic`: receive instant against now (sender clocks
+    /// nothing in lockstep. `Clock::Monotonic` and `Clock::Pose`: receive instant against now (sender clocks
     /// of PX4 and the mocap differ).
     fn fresh(&self, stamp_us: u64, received: Instant, now: Instant, tick_us: u64) -> bool {
         match self.clock {
             Clock::Link => tick_us.saturating_sub(stamp_us) <= self.max_age.as_micros() as u64,
-            Clock::Monotonic => now.saturating_duration_since(received) <= self.max_age,
+            Clock::Monotonic | Clock::Pose => {
+                now.saturating_duration_since(received) <= self.max_age
+            }
         }
     }
 }

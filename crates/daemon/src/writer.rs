@@ -207,8 +207,7 @@ impl Writer {
                 m.motor_send_errors += errors;
                 if s.px4.is_some() {
                     m.compute.record_duration(done - s.built);
-                    m.tick_to_send
-                        .record_duration(done.saturating_duration_since(s.tick.deadline));
+                    m.sent(&s.tick, done);
                 }
             }
             if sent > 0 && !sent_any {
@@ -375,6 +374,7 @@ mod tests {
                 lateness: Duration::from_micros(index),
                 time_us: index * 5_000,
                 fresh: true,
+                by_pose: false,
             },
             flying,
             error: None,

@@ -376,3 +376,89 @@ async fn monotonic_clock_flies_and_measures_lateness() {
     assert!(late.count >= r.ticks);
     assert!(late.p50_us < 2_000, "median lateness {late}");
 }
+
+/// The pose clock end to end against a real-time vehicle whose mocap bridge sends an
+/// ODOMETRY every 5 ms on its own UDP port: the daemon ticks on each pose (pose-in to
+/// command-out measured), and while the pose stream pauses the fallback deadline keeps
+/// the motor stream going.
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn pose_clock_ticks_on_each_pose_and_falls_back_to_the_deadline() {
+    let ports = free_ports();
+    let output = MotorOutput::HilActuatorControls;
+    let mut opts = options(ports, output, None);
+    opts.clock = daemon::Clock::Pose;
+    let daemon = start(opts);
+    let mut vehicle = vehicle_with(ports[0], ports[2], output, 0, true).await;
+    let mut gcs = Gcs::connect(ports[1]).await;
+    vehicle
+        .wait_for("pre-flight motor stream", |s| s.motors.len() >= 10)
+        .await;
+
+    // No pose for 300 ms before arming: the deadline ticks every period + grace.
+    vehicle
+        .mocap_paused
+        .store(true, std::sync::atomic::Ordering::Relaxed);
+    tokio::time::sleep(Duration::from_millis(20)).await;
+    let before = vehicle.seen().motors.len();
+    tokio::time::sleep(Duration::from_millis(300)).await;
+    let during_gap = vehicle.seen().motors.len() - before;
+    vehicle
+        .mocap_paused
+        .store(false, std::sync::atomic::Ordering::Relaxed);
+    // 300 ms / 6 ms = 50 fallback ticks; allow for a loaded machine, not for a stop.
+    assert!(
+        during_gap >= 25,
+        "{during_gap} motor messages in 300 ms without a pose"
+    );
+    // Arming needs a current pose (it is refused on a stale one).
+    tokio::time::sleep(Duration::from_millis(50)).await;
+
+    gcs.arm().await;
+    vehicle.wait_steps(200).await; // about a second of flight
+    let hover = hover_commands();
+    let m = vehicle.last_motor(0).unwrap();
+    for &(id, ch, want) in &hover {
+        let got = f64::from(m.controls[ch as usize]);
+        assert!((got - want).abs() < 1e-3, "robot {id}: {got} vs {want}");
+    }
+    let r = daemon.stop().await;
+    let pose = r
+        .pose_to_send_us
+        .expect("the pose clock measures pose->send");
+    let clock = r.pose_clock.clone().expect("the pose clock reports");
+    eprintln!(
+        "pose clock: {} ticks ({} flying, {} by the fallback, {} poses too soon); interval {}; pose->send {pose}; dispatch {}; compute {}; tick->send {}; fallback lateness {}; pose age {}; tick thread {:?}",
+        r.ticks,
+        r.flying_ticks,
+        clock.fallback_ticks,
+        clock.poses_too_soon,
+        clock.interval_us,
+        r.tick_dispatch_us.unwrap(),
+        r.compute_time_us,
+        r.tick_to_send_us,
+        r.tick_lateness_us.unwrap(),
+        r.pose_age_us,
+        r.tick_thread.as_ref().map(|t| t.describe()),
+    );
+    assert_eq!(r.clock, "pose");
+    assert!(r.flying_ticks >= 150, "{r:?}");
+    assert!(
+        clock.fallback_ticks >= during_gap as u64 * 9 / 10,
+        "the gap's ticks came from the fallback: {clock:?}, {during_gap} in the gap"
+    );
+    // Most ticks are the poses' own: the fallback fills gaps, it does not take over.
+    assert!(
+        pose.count >= (r.ticks - clock.fallback_ticks) * 8 / 10 && pose.count >= 150,
+        "{} of {} ticks by a pose",
+        pose.count,
+        r.ticks
+    );
+    // A pose waits for no tick: half a period (2.5 ms) on average on the monotonic clock.
+    assert!(pose.p50_us < 1_000, "pose->send {pose}");
+    // The period follows the pose stream: 5 ms on average.
+    assert!(
+        (4_000..6_000).contains(&clock.interval_us.p50_us),
+        "{:?}",
+        clock.interval_us
+    );
+}

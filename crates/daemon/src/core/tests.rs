@@ -113,6 +113,7 @@ impl Bench {
             lateness: Duration::ZERO,
             time_us: self.now_ms * 1000,
             fresh: true,
+            by_pose: false,
         };
         self.tick += 1;
         let out = self.input(Input::Tick {

@@ -68,6 +68,8 @@ pub struct Vehicle {
     /// While set, the mocap bridge sends an ODOMETRY with a NaN position before each good
     /// one (a bridge emitting corrupt frames between good ones).
     pub corrupt_mocap: Arc<std::sync::atomic::AtomicBool>,
+    /// While set, the mocap bridge sends nothing (a pose stream gap).
+    pub mocap_paused: Arc<std::sync::atomic::AtomicBool>,
     tasks: Vec<tokio::task::JoinHandle<()>>,
 }
 
@@ -143,17 +145,26 @@ fn state(t_us: u64) -> (PoseSample, AttitudeSample, ImuSample) {
     )
 }
 
-async fn publish(px4: &Link, mocap: &Link, t_us: u64, corrupt: &std::sync::atomic::AtomicBool) {
+async fn publish(px4: &Link, mocap: &Link, t_us: u64, faults: &MocapFaults) {
     let (pose, att, imu) = state(t_us);
-    if corrupt.load(std::sync::atomic::Ordering::Relaxed) {
-        let mut bad = pose;
-        bad.position.x = f64::NAN;
-        let _ = mocap.send(&encode::odometry(&bad)).await;
+    let on = |f: &std::sync::atomic::AtomicBool| f.load(std::sync::atomic::Ordering::Relaxed);
+    if !on(&faults.paused) {
+        if on(&faults.corrupt) {
+            let mut bad = pose;
+            bad.position.x = f64::NAN;
+            let _ = mocap.send(&encode::odometry(&bad)).await;
+        }
+        let _ = mocap.send(&encode::odometry(&pose)).await;
     }
-    let _ = mocap.send(&encode::odometry(&pose)).await;
     let _ = px4.send(&encode::attitude_quaternion(&att)).await;
     // HIGHRES_IMU last: the step's marker.
     let _ = px4.send(&encode::highres_imu(&imu)).await;
+}
+
+/// The mocap bridge's switches ([`Vehicle::corrupt_mocap`], [`Vehicle::mocap_paused`]).
+struct MocapFaults {
+    corrupt: Arc<std::sync::atomic::AtomicBool>,
+    paused: Arc<std::sync::atomic::AtomicBool>,
 }
 
 /// Start the fake vehicle talking to the daemon's PX4 port and mocap port. `motor_group`
@@ -196,6 +207,7 @@ pub async fn vehicle_with(
     let (steps_tx, steps_rx) = watch::channel(0u64);
     let heartbeat = Arc::new(std::sync::atomic::AtomicBool::new(true));
     let corrupt_mocap = Arc::new(std::sync::atomic::AtomicBool::new(false));
+    let mocap_paused = Arc::new(std::sync::atomic::AtomicBool::new(false));
     let mut tasks = Vec::new();
 
     // Heartbeat, 10 Hz (PX4 sends 1 Hz; faster keeps the tests short).
@@ -328,7 +340,10 @@ pub async fn vehicle_with(
     // Lockstep publisher.
     {
         let (px4, mocap, seen) = (px4.clone(), mocap.clone(), seen.clone());
-        let corrupt = corrupt_mocap.clone();
+        let faults = MocapFaults {
+            corrupt: corrupt_mocap.clone(),
+            paused: mocap_paused.clone(),
+        };
         let mut stamps = stamp_rx;
         let order = order.clone();
         tasks.push(tokio::spawn(async move {
@@ -340,7 +355,7 @@ pub async fn vehicle_with(
                 loop {
                     ticker.tick().await;
                     let now_us = t0.elapsed().as_micros() as u64;
-                    publish(&px4, &mocap, now_us, &corrupt).await;
+                    publish(&px4, &mocap, now_us, &faults).await;
                     let s = seen.lock().unwrap();
                     if s.armed {
                         let flown =
@@ -354,7 +369,7 @@ pub async fn vehicle_with(
                     let _order = order.lock().await;
                     let armed = seen.lock().unwrap().armed;
                     if !armed {
-                        publish(&px4, &mocap, t, &corrupt).await;
+                        publish(&px4, &mocap, t, &faults).await;
                         drop(_order);
                         tokio::time::sleep(Duration::from_millis(20)).await;
                         continue;
@@ -367,7 +382,7 @@ pub async fn vehicle_with(
                     t += STEP_US;
                 }
                 let seq = stamps.borrow().0;
-                publish(&px4, &mocap, t, &corrupt).await;
+                publish(&px4, &mocap, t, &faults).await;
                 let answered = tokio::time::timeout(
                     Duration::from_secs(2),
                     stamps.wait_for(|&(n, s)| n > seq && s == t),
@@ -390,6 +405,7 @@ pub async fn vehicle_with(
         steps: steps_rx,
         heartbeat,
         corrupt_mocap,
+        mocap_paused,
         tasks,
     }
 }

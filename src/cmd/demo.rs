@@ -26,6 +26,10 @@ pub struct Args {
     /// Wall-clock SITL instead of lockstep.
     #[arg(long)]
     pub realtime: bool,
+    /// With `--realtime`: the daemon ticks on each mocap pose (`fly --clock pose`) instead
+    /// of its 5 ms monotonic clock.
+    #[arg(long, requires = "realtime")]
+    pub pose_clock: bool,
     /// MAVLink 2 signing key FILE (64 hex characters): given to the daemon(s) and the
     /// shim, and used to sign the ground station's links.
     #[arg(long, value_name = "FILE")]
@@ -182,7 +186,12 @@ pub fn run(args: &Args) -> anyhow::Result<ExitCode> {
             "--mavlink".into(),
             format!("udpin:127.0.0.1:{}", daemon_gcs[k]),
             "--clock".into(),
-            if args.realtime { "monotonic" } else { "link" }.into(),
+            match (args.realtime, args.pose_clock) {
+                (true, true) => "pose",
+                (true, false) => "monotonic",
+                (false, _) => "link",
+            }
+            .into(),
             "--summary".into(),
             out.join(format!("daemon{k}.json")).display().to_string(),
             // Flight records: flight.tlog / controller.csv (daemon 0), flight1.tlog, …

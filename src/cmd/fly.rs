@@ -1,4 +1,4 @@
-//! `scratchteam fly --config C --gains G [--mavlink CONN]... [--robots 1,2,5] [--clock link]`:
+//! `scratchteam fly --config C --gains G [--mavlink CONN]... [--robots 1,2,5] [--clock pose|link]`:
 //! the offboard daemon (crate `daemon`, docs/daemon.md) on the companion computer.
 
 use std::path::PathBuf;

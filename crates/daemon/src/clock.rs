@@ -95,14 +95,34 @@ impl Default for TickSetup {
 /// is not needed; any real-time priority preempts every normal thread.
 pub const FIFO_PRIORITY: i32 = 10;
 
+/// Whether the tick thread got one privilege of its [`TickSetup`].
+#[derive(Debug, Clone, PartialEq, Eq, serde::Serialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Privilege {
+    NotAsked,
+    Granted,
+    /// Refused, with the system's reason.
+    Refused(String),
+}
+
+impl Privilege {
+    fn of(asked: bool, call: impl FnOnce() -> Result<(), String>) -> Self {
+        match asked.then(call) {
+            None => Self::NotAsked,
+            Some(Ok(())) => Self::Granted,
+            Some(Err(e)) => Self::Refused(e),
+        }
+    }
+}
+
 /// What the tick thread got of its [`TickSetup`]: what was asked, and for each privilege
-/// whether it was granted (`None`: not asked; `Some(Err)`: refused, with the reason).
+/// whether it was granted.
 #[derive(Debug, Clone, PartialEq, Eq, serde::Serialize)]
 pub struct TickReport {
     pub setup: TickSetup,
-    pub fifo: Option<Result<(), String>>,
-    pub mlock: Option<Result<(), String>>,
-    pub cpu: Option<Result<(), String>>,
+    pub fifo: Privilege,
+    pub mlock: Privilege,
+    pub cpu: Privilege,
 }
 
 impl TickReport {
@@ -110,15 +130,15 @@ impl TickReport {
     pub fn refused(&self) -> bool {
         [&self.fifo, &self.mlock, &self.cpu]
             .iter()
-            .any(|r| matches!(r, Some(Err(_))))
+            .any(|r| matches!(r, Privilege::Refused(_)))
     }
 
     /// One line for the log: `clock_nanosleep, spin 100 us, SCHED_FIFO 10: granted, ...`.
     pub fn describe(&self) -> String {
-        let got = |what: &str, r: &Option<Result<(), String>>| match r {
-            None => None,
-            Some(Ok(())) => Some(format!("{what}: granted")),
-            Some(Err(e)) => Some(format!("{what}: refused ({e})")),
+        let got = |what: &str, r: &Privilege| match r {
+            Privilege::NotAsked => None,
+            Privilege::Granted => Some(format!("{what}: granted")),
+            Privilege::Refused(e) => Some(format!("{what}: refused ({e})")),
         };
         let wait = match self.setup.wait {
             Wait::Sleep => "relative sleep",
@@ -143,7 +163,7 @@ fn os_error(call: &str) -> String {
     let e = std::io::Error::last_os_error();
     let hint = match e.raw_os_error() {
         Some(libc::EPERM) => {
-            "; needs root, CAP_SYS_NICE or an rtprio limit (`ulimit -r`), see docs/performance.md"
+            "; needs root, CAP_SYS_NICE or an rtprio limit (`ulimit -r`), see docs/daemon.md"
         }
         Some(libc::ENOMEM) | Some(libc::EAGAIN) => {
             "; needs root, CAP_IPC_LOCK or a larger memlock limit (`ulimit -l`)"
@@ -156,7 +176,7 @@ fn os_error(call: &str) -> String {
 /// Apply the thread-level parts of `setup` to the calling thread, and the process-level
 /// `mlock`; report what was granted.
 fn apply(setup: TickSetup) -> TickReport {
-    let fifo = setup.fifo.then(|| {
+    let fifo = Privilege::of(setup.fifo, || {
         let param = libc::sched_param {
             sched_priority: FIFO_PRIORITY,
         };
@@ -168,7 +188,7 @@ fn apply(setup: TickSetup) -> TickReport {
             Err(os_error("sched_setscheduler(SCHED_FIFO)"))
         }
     });
-    let mlock = setup.mlock.then(|| {
+    let mlock = Privilege::of(setup.mlock, || {
         // SAFETY: plain system call without pointers.
         let r = unsafe { libc::mlockall(libc::MCL_CURRENT | libc::MCL_FUTURE) };
         if r == 0 {
@@ -177,7 +197,8 @@ fn apply(setup: TickSetup) -> TickReport {
             Err(os_error("mlockall"))
         }
     });
-    let cpu = setup.cpu.map(|c| {
+    let cpu = Privilege::of(setup.cpu.is_some(), || {
+        let c = setup.cpu.unwrap_or_default();
         // SAFETY: a zeroed cpu_set_t is the empty set; CPU_SET writes inside it, and
         // sched_setaffinity reads `size_of::<cpu_set_t>()` bytes of it.
         let r = unsafe {
@@ -280,9 +301,13 @@ impl Waiter {
                 };
                 let mut expirations = 0u64;
                 // SAFETY: fd is our timerfd; valid pointers; the read is 8 bytes into a u64.
+                // Interrupted by a signal: read again (the timer stays armed).
                 unsafe {
                     libc::timerfd_settime(fd, libc::TFD_TIMER_ABSTIME, &spec, std::ptr::null_mut());
-                    libc::read(fd, (&mut expirations as *mut u64).cast(), 8);
+                    while libc::read(fd, (&mut expirations as *mut u64).cast(), 8) < 0
+                        && std::io::Error::last_os_error().raw_os_error() == Some(libc::EINTR)
+                    {
+                    }
                 }
             }
         }
@@ -633,7 +658,7 @@ mod tests {
                 true
             })
             .unwrap();
-            assert_eq!(thread.report().fifo, None);
+            assert_eq!(thread.report().fifo, Privilege::NotAsked);
             std::thread::sleep(Duration::from_millis(100));
             thread.stop();
             let ticks = seen.lock().unwrap().clone();
@@ -655,11 +680,11 @@ mod tests {
     fn a_refused_privilege_is_reported_with_the_reason() {
         let r = TickReport {
             setup: TickSetup::default(),
-            fifo: Some(Err(
+            fifo: Privilege::Refused(
                 "sched_setscheduler(SCHED_FIFO): Operation not permitted".into(),
-            )),
-            mlock: None,
-            cpu: None,
+            ),
+            mlock: Privilege::NotAsked,
+            cpu: Privilege::NotAsked,
         };
         let line = r.describe();
         assert!(

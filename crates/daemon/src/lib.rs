@@ -291,11 +291,12 @@ pub async fn fly(
             .collect(),
     };
 
-    let (tick_thread, tick_rx) = match (opts.clock, &pose_clock) {
-        (Clock::Link, _) => (None, None),
-        (_, pose) => {
+    // The real-time clocks' thread: the deadlines (monotonic) or the pose clock's fallback.
+    let (tick_thread, tick_rx) = match opts.clock {
+        Clock::Link => (None, None),
+        Clock::Monotonic | Clock::Pose => {
             let (tx, rx) = watch::channel(None);
-            let t = match pose {
+            let t = match &pose_clock {
                 Some(pose) => clock::spawn_pose_fallback(pose.clone(), tx),
                 None => clock::spawn_monotonic(period, tx),
             }

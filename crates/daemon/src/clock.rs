@@ -641,24 +641,47 @@ mod tests {
         assert!(ticks.iter().all(|t| t.fresh && !t.by_pose));
     }
 
+    fn setup(wait: Wait) -> TickSetup {
+        TickSetup {
+            wait,
+            spin: Duration::from_micros(50),
+            // When permitted, so that the machine's load does not decide the test.
+            fifo: true,
+            mlock: false,
+            cpu: None,
+        }
+    }
+
+    #[test]
+    fn every_wait_wakes_at_the_absolute_time_not_before() {
+        for wait in [Wait::Sleep, Wait::Nanosleep, Wait::Timerfd] {
+            let w = Waiter::new(setup(wait)).unwrap();
+            for ms in [1, 3, 7] {
+                let until = Instant::now() + Duration::from_millis(ms);
+                w.sleep_until(until);
+                let woke = Instant::now();
+                assert!(woke >= until, "{wait:?}: woke {:?} early", until - woke);
+                assert!(
+                    woke - until < Duration::from_millis(500),
+                    "{wait:?}: woke {:?} late",
+                    woke - until
+                );
+            }
+        }
+    }
+
     #[test]
     fn every_wait_keeps_the_deadlines() {
         for wait in [Wait::Sleep, Wait::Nanosleep, Wait::Timerfd] {
-            let setup = TickSetup {
-                wait,
-                spin: Duration::from_micros(50),
-                fifo: false,
-                mlock: false,
-                cpu: None,
-            };
             let seen = Arc::new(Mutex::new(Vec::new()));
             let s = seen.clone();
-            let thread = spawn_monotonic_with(Duration::from_millis(2), setup, move |t| {
+            let period = Duration::from_millis(2);
+            let thread = spawn_monotonic_with(period, setup(wait), move |t| {
                 s.lock().unwrap().push(t);
                 true
             })
             .unwrap();
-            assert_eq!(thread.report().fifo, Privilege::NotAsked);
+            assert_ne!(thread.report().fifo, Privilege::NotAsked);
             std::thread::sleep(Duration::from_millis(100));
             thread.stop();
             let ticks = seen.lock().unwrap().clone();
@@ -667,12 +690,17 @@ mod tests {
                 "{wait:?}: {} ticks in 100 ms",
                 ticks.len()
             );
-            // Never early: the spin ends at the deadline.
-            assert!(ticks.iter().all(|t| t.deadline <= t.deadline + t.lateness));
-            let late = ticks
-                .iter()
-                .filter(|t| t.lateness > Duration::from_millis(1));
-            assert!(late.count() <= ticks.len() / 4, "{wait:?}: {ticks:?}");
+            for w in ticks.windows(2) {
+                let n = (w[1].index - w[0].index) as u32;
+                assert_eq!(w[1].deadline - w[0].deadline, period * n, "{wait:?}");
+            }
+            let mut late: Vec<_> = ticks.iter().map(|t| t.lateness).collect();
+            late.sort();
+            let median = late[late.len() / 2];
+            assert!(
+                median < Duration::from_millis(1),
+                "{wait:?}: median {median:?}"
+            );
         }
     }
 
@@ -706,16 +734,14 @@ mod tests {
         // The first fallback comes a period after start (no pose yet).
         let first = collect(&mut rx, 1)[0];
         assert!(!first.by_pose);
-        // A pose right after it is too soon; one past the spacing ticks at its arrival.
-        assert_eq!(clock.on_pose(Instant::now()), None);
+        // A pose a tenth of a period after it is too soon; one past the spacing (half a
+        // period) ticks, at its arrival.
+        assert_eq!(clock.on_pose(first.deadline + period / 10), None);
         assert_eq!(clock.too_soon(), 1);
-        std::thread::sleep(
-            (first.deadline + period * 3 / 5).saturating_duration_since(Instant::now()),
-        );
-        let received = Instant::now();
+        let received = first.deadline + period * 3 / 5;
         let t = clock
             .on_pose(received)
-            .expect("a pose a period later ticks");
+            .expect("a pose past the spacing ticks");
         assert!(t.by_pose && t.deadline == received && t.index == first.index + 1);
         // No pose afterwards: the fallback ticks a period plus the grace after it.
         let next = collect(&mut rx, 1)[0];

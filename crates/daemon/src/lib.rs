@@ -20,6 +20,9 @@ mod dds;
 mod error;
 pub mod estimator;
 pub mod failsafe;
+mod fanout;
+#[doc(hidden)]
+pub mod fanout_bench;
 mod handshake;
 pub mod hist;
 pub mod inbound;
@@ -54,8 +57,8 @@ pub use startup::{Setup, prepare};
 
 use crate::core::{Core, CoreConfig};
 use crate::failsafe::Failsafe;
+use crate::fanout::{FanOut, RobotTask};
 use crate::report::{Metrics, Outside};
-use crate::robot::robot_task;
 use crate::rx::{Rx, Shared};
 use crate::shell::Shell;
 use crate::state::{Estimator, Freshness};
@@ -176,7 +179,6 @@ pub async fn fly(
     let metrics = Arc::new(Mutex::new(Metrics::default()));
     let (events_tx, events_rx) = mpsc::channel(1024);
     let (snap_tx, _) = broadcast::channel(64);
-    let (results_tx, results_rx) = mpsc::channel(setup.hosted.len() * 8);
 
     let mut rx_tasks = Vec::new();
     for (index, link) in links.iter().enumerate() {
@@ -210,24 +212,20 @@ pub async fn fly(
     let mut robot_cmds = Vec::new();
     let mut robot_tasks = Vec::new();
     let mut writer_robots = Vec::new();
-    for (k, h) in setup.hosted.iter().enumerate() {
+    for h in &setup.hosted {
         let (tx, rx) = mpsc::unbounded_channel();
         robot_cmds.push(tx);
-        robot_tasks.push(tokio::spawn(robot_task(
-            k,
-            h.id,
-            h.controller,
-            snap_tx.subscribe(),
-            rx,
-            results_tx.clone(),
-        )));
+        robot_tasks.push(RobotTask {
+            id: h.id,
+            controller: h.controller,
+            cmds: rx,
+        });
         writer_robots.push(WriterRobot {
             id: h.id,
             channel: h.channel,
             curve: h.curve,
         });
     }
-    drop(results_tx);
     let writer = Writer {
         output: opts.output,
         links: links.clone(),
@@ -244,7 +242,7 @@ pub async fn fly(
         },
         shared: shared.clone(),
     };
-    let writer_task = tokio::spawn(writer.run(snap_tx.subscribe(), results_rx));
+    let mut fanout = FanOut::start(robot_tasks, writer, &snap_tx);
 
     let core = Core::new(
         CoreConfig {
@@ -303,13 +301,9 @@ pub async fn fly(
         t.stop();
     }
     // The writer sends the last (zero, disarmed) motor message, then ends.
-    if let Err(e) = writer_task.await {
-        tracing::error!("writer task: {e}");
-    }
+    fanout.writer_done().await;
     shell.finish().await;
-    for t in robot_tasks {
-        let _ = t.await;
-    }
+    fanout.join().await;
     for t in &rx_tasks {
         t.abort();
     }

@@ -20,7 +20,7 @@ use crate::dds::DdsWriter;
 use crate::motor_check::MotorCheck;
 use crate::record::ControllerCsv;
 use crate::report::Metrics;
-use crate::robot::{RobotResult, Snapshot};
+use crate::robot::{Answers, RobotResult, Snapshot};
 use crate::rx::{RateLimited, Shared};
 
 /// Per-robot telemetry interval [us of tick time].
@@ -54,6 +54,8 @@ fn lock(m: &Mutex<Metrics>) -> std::sync::MutexGuard<'_, Metrics> {
 /// The pure part of the writer: results matched to ticks, the thrusts and the telemetry.
 pub(crate) struct Gather {
     thrust: Vec<f64>,
+    /// The tick's (channel, curve, thrust [N]), rebuilt in place every tick.
+    cmds: Vec<(u32, ThrustCurve, f64)>,
     steps: Vec<Option<RobotStep>>,
     /// Results not yet matched to their tick's snapshot, per robot, oldest first.
     queued: Vec<VecDeque<RobotResult>>,
@@ -69,6 +71,7 @@ impl Gather {
     pub fn new(n: usize) -> Self {
         Self {
             thrust: vec![0.0; n],
+            cmds: Vec::with_capacity(n),
             steps: vec![None; n],
             queued: vec![VecDeque::new(); n],
             got: 0,
@@ -123,29 +126,28 @@ impl Gather {
     }
 
     /// (channel, curve, thrust [N]) per hosted robot: 0 N unless flying and not failed.
-    pub fn commands(&self, robots: &[WriterRobot], s: &Snapshot) -> Vec<(u32, ThrustCurve, f64)> {
-        robots
-            .iter()
-            .enumerate()
-            .map(|(k, r)| {
-                let t = if !s.flying || s.failed & (1 << k) != 0 {
-                    0.0
-                } else {
-                    self.thrust[k]
-                };
-                (r.channel, r.curve, t)
-            })
-            .collect()
+    pub fn commands(&mut self, robots: &[WriterRobot], s: &Snapshot) -> &[(u32, ThrustCurve, f64)] {
+        self.cmds.clear();
+        self.cmds.extend(robots.iter().enumerate().map(|(k, r)| {
+            let t = if !s.flying || s.failed & (1 << k) != 0 {
+                0.0
+            } else {
+                self.thrust[k]
+            };
+            (r.channel, r.curve, t)
+        }));
+        &self.cmds
+    }
+
+    /// What the last [`Gather::commands`] built.
+    pub fn last_commands(&self) -> &[(u32, ThrustCurve, f64)] {
+        &self.cmds
     }
 
     /// The telemetry due at this snapshot (every [`TELEMETRY_INTERVAL_US`] of flying tick
-    /// time): `late_us`, then `u` and `phi` of every robot, for every link.
-    pub fn telemetry(
-        &mut self,
-        robots: &[WriterRobot],
-        s: &Snapshot,
-        cmds: &[(u32, ThrustCurve, f64)],
-    ) -> Vec<MavMessage> {
+    /// time): `late_us`, then `u` and `phi` of every robot (as last [`Gather::commands`]),
+    /// for every link.
+    pub fn telemetry(&mut self, robots: &[WriterRobot], s: &Snapshot) -> Vec<MavMessage> {
         self.late_max = self.late_max.max(s.tick.lateness);
         if !s.flying || s.tick.time_us < self.next_telemetry {
             return Vec::new();
@@ -159,7 +161,7 @@ impl Gather {
         self.late_max = Duration::ZERO;
         for (k, r) in robots.iter().enumerate() {
             let phi = self.steps[k].map_or(0.0, |st| st.phi);
-            let u = cmds[k].2;
+            let u = self.cmds.get(k).map_or(0.0, |c| c.2);
             match encode::robot_telemetry(s.tick.time_us, r.id, &[("u", u), ("phi", phi)]) {
                 Ok(msgs) => out.extend(msgs),
                 Err(e) => tracing::warn!("robot {} telemetry: {e}", r.id),
@@ -174,6 +176,7 @@ impl Writer {
         mut self,
         mut snapshots: broadcast::Receiver<Arc<Snapshot>>,
         mut results: mpsc::Receiver<RobotResult>,
+        answers: &Answers,
     ) {
         let mut gather = Gather::new(self.robots.len());
         let mut warn = RateLimited::new(Duration::from_secs(1));
@@ -192,14 +195,14 @@ impl Writer {
             gather.begin();
             // The robot tasks answer a flying tick only when it carries an error.
             if s.flying && s.error.is_some() {
-                self.wait_for_results(&mut gather, &mut results, s.tick.index)
+                self.wait_for_results(&mut gather, &mut results, answers, s.tick.index)
                     .await;
             } else if !s.flying {
                 while results.try_recv().is_ok() {}
                 gather.discard();
             }
             let cmds = gather.commands(&self.robots, &s);
-            let (sent, errors) = self.send_motors(&s, &cmds, &mut warn).await;
+            let (sent, errors) = self.send_motors(&s, cmds, &mut warn).await;
             let done = Instant::now();
             {
                 let mut m = lock(&self.metrics);
@@ -226,9 +229,9 @@ impl Writer {
             if s.last {
                 break;
             }
-            let mut out = gather.telemetry(&self.robots, &s, &cmds);
+            let mut out = gather.telemetry(&self.robots, &s);
             if s.flying {
-                out.extend(self.dead_motors(&mut motors, &cmds));
+                out.extend(self.dead_motors(&mut motors, gather.last_commands()));
             }
             for m in out {
                 for l in &self.links {
@@ -264,18 +267,36 @@ impl Writer {
         out
     }
 
-    /// Wait up to `result_wait` for every robot's result of tick `index`; count the late.
+    /// Wait up to `result_wait` for every robot's result of tick `index`, woken by the
+    /// last robot's answer (`answers`); count the late.
     async fn wait_for_results(
         &self,
         gather: &mut Gather,
         results: &mut mpsc::Receiver<RobotResult>,
+        answers: &Answers,
         index: u64,
     ) {
-        let deadline = tokio::time::Instant::now() + self.result_wait;
-        while !gather.settle(index) {
-            match tokio::time::timeout_at(deadline, results.recv()).await {
-                Ok(Some(r)) => gather.push(r),
-                Ok(None) | Err(_) => break,
+        let mut deadline = None;
+        loop {
+            let open = loop {
+                match results.try_recv() {
+                    Ok(r) => gather.push(r),
+                    Err(mpsc::error::TryRecvError::Empty) => break true,
+                    Err(mpsc::error::TryRecvError::Disconnected) => break false,
+                }
+            };
+            if gather.settle(index) || !open {
+                break;
+            }
+            // The timer is armed only when a result is missing at the first look.
+            let d = *deadline.get_or_insert_with(|| tokio::time::Instant::now() + self.result_wait);
+            if tokio::time::timeout_at(d, answers.wait()).await.is_err() {
+                // The deadline: take what came in meanwhile, send without the rest.
+                while let Ok(r) = results.try_recv() {
+                    gather.push(r);
+                }
+                gather.settle(index);
+                break;
             }
         }
         let missing = gather.missing();
@@ -424,10 +445,70 @@ mod tests {
         g.push(result(0, 1, 1.0));
         g.push(result(1, 1, 2.0));
         assert!(g.settle(1));
-        let t =
+        let mut t =
             |s: &Snapshot| -> Vec<f64> { g.commands(&robots(), s).iter().map(|c| c.2).collect() };
         assert_eq!(t(&snapshot(1, true, 0b01)), [0.0, 2.0]);
         assert_eq!(t(&snapshot(1, false, 0)), [0.0, 0.0]);
+    }
+
+    fn writer(result_wait: Duration) -> Writer {
+        Writer {
+            output: MotorOutput::HilActuatorControls,
+            links: Vec::new(),
+            robots: robots(),
+            result_wait,
+            metrics: Arc::new(Mutex::new(Metrics::default())),
+            record: None,
+            dds: None,
+            shared: Arc::new(Shared::new(crate::options::Clock::Monotonic)),
+        }
+    }
+
+    #[tokio::test(flavor = "current_thread")]
+    async fn the_last_answer_ends_the_wait_long_before_the_deadline() {
+        let w = writer(Duration::from_secs(5));
+        let answers = Answers::new(2);
+        let (tx, mut rx) = mpsc::channel(8);
+        let mut g = Gather::new(2);
+        g.begin();
+        let answer = async {
+            for k in 0..2 {
+                tokio::task::yield_now().await;
+                tx.send(result(k, 3, 1.0 + k as f64)).await.unwrap();
+                answers.answered(3);
+            }
+        };
+        let started = Instant::now();
+        tokio::join!(w.wait_for_results(&mut g, &mut rx, &answers, 3), answer);
+        assert!(
+            started.elapsed() < Duration::from_secs(1),
+            "woken by the answers"
+        );
+        assert_eq!(g.missing(), 0);
+        assert_eq!(g.commands(&robots(), &snapshot(3, true, 0))[1].2, 2.0);
+        assert!(lock(&w.metrics).late_results.is_empty());
+    }
+
+    #[tokio::test(flavor = "current_thread")]
+    async fn a_robot_that_does_not_answer_is_counted_late_at_the_deadline() {
+        let w = writer(Duration::from_millis(30));
+        let answers = Answers::new(2);
+        let (tx, mut rx) = mpsc::channel(8);
+        let mut g = Gather::new(2);
+        g.begin();
+        tx.send(result(0, 9, 4.0)).await.unwrap();
+        answers.answered(9);
+        let started = Instant::now();
+        w.wait_for_results(&mut g, &mut rx, &answers, 9).await;
+        assert!(
+            started.elapsed() >= Duration::from_millis(30),
+            "waited the deadline"
+        );
+        assert_eq!(g.missing(), 0b10);
+        assert_eq!(g.commands(&robots(), &snapshot(9, true, 0))[0].2, 4.0);
+        let m = lock(&w.metrics);
+        assert_eq!(m.late_results.get(&2), Some(&1), "robot id 2 late once");
+        assert_eq!(m.late_results.get(&1), None);
     }
 
     #[test]
@@ -437,14 +518,14 @@ mod tests {
         let mut due = Vec::new();
         for k in 0..50u64 {
             let s = snapshot(k, true, 0);
-            let cmds = g.commands(&r, &s);
-            if !g.telemetry(&r, &s, &cmds).is_empty() {
+            g.commands(&r, &s);
+            if !g.telemetry(&r, &s).is_empty() {
                 due.push(k);
             }
         }
         // Tick time 5 ms: at 0, 100, 200 ms.
         assert_eq!(due, [0, 20, 40]);
         let s = snapshot(60, false, 0);
-        assert!(g.telemetry(&r, &s, &[]).is_empty(), "none on the ground");
+        assert!(g.telemetry(&r, &s).is_empty(), "none on the ground");
     }
 }

@@ -1,0 +1,93 @@
+//! The fan-out of a tick: the hosted robots' tasks and the actuator writer, started
+//! together and ended together. Each robot task owns exactly one `RobotController` and
+//! shares no mutable state; the writer is woken once per tick, by the last robot's answer
+//! ([`Answers`]).
+//!
+//! They run on the caller's runtime. The daemon's is a current-thread runtime
+//! (`scratchteam fly`): a snapshot then never crosses a thread on its way to the motor
+//! message. On the 2-worker multi-thread runtime the workers stole the eleven woken tasks
+//! from each other, and on a fan-out thread of its own the snapshot still crossed once:
+//! each crossing costs tens of microseconds at the 99th percentile on the 2-core VM,
+//! against 0.2 us of controller arithmetic per tick (`cargo bench -p daemon --bench
+//! fanout` compares the three; docs/performance.md).
+
+use std::sync::Arc;
+
+use tokio::sync::{broadcast, mpsc, oneshot};
+use tokio::task::JoinHandle;
+
+use crate::robot::{Answers, RobotCmd, Snapshot, robot_task};
+use crate::writer::Writer;
+
+/// One hosted robot's task inputs.
+pub(crate) struct RobotTask {
+    pub id: u32,
+    pub controller: control::RobotController,
+    pub cmds: mpsc::UnboundedReceiver<RobotCmd>,
+}
+
+/// The running fan-out.
+pub(crate) struct FanOut {
+    writer_done: Option<oneshot::Receiver<()>>,
+    task: JoinHandle<()>,
+}
+
+impl FanOut {
+    /// Start the robot tasks and the writer on the current runtime, each subscribed to
+    /// `snapshots`; they end after the last snapshot (or when its sender is dropped).
+    pub fn start(
+        robots: Vec<RobotTask>,
+        writer: Writer,
+        snapshots: &broadcast::Sender<Arc<Snapshot>>,
+    ) -> Self {
+        let (results_tx, results_rx) = mpsc::channel(robots.len().max(1) * 8);
+        let answers = Arc::new(Answers::new(robots.len()));
+        let (writer_tx, writer_done) = oneshot::channel();
+        let tasks: Vec<_> = robots
+            .into_iter()
+            .enumerate()
+            .map(|(k, r)| {
+                tokio::spawn(robot_task(
+                    k,
+                    r.id,
+                    r.controller,
+                    snapshots.subscribe(),
+                    r.cmds,
+                    results_tx.clone(),
+                    answers.clone(),
+                ))
+            })
+            .collect();
+        drop(results_tx);
+        let writer_snapshots = snapshots.subscribe();
+        let task = tokio::spawn(async move {
+            writer.run(writer_snapshots, results_rx, &answers).await;
+            let _ = writer_tx.send(());
+            for t in tasks {
+                if let Err(e) = t.await {
+                    tracing::error!("robot task: {e}");
+                }
+            }
+        });
+        Self {
+            writer_done: Some(writer_done),
+            task,
+        }
+    }
+
+    /// Wait until the writer has sent its last (zero, disarmed) motor message.
+    pub async fn writer_done(&mut self) {
+        if let Some(rx) = self.writer_done.take()
+            && rx.await.is_err()
+        {
+            tracing::error!("the actuator writer ended without its last motor message");
+        }
+    }
+
+    /// Wait until every robot task has ended too.
+    pub async fn join(self) {
+        if let Err(e) = self.task.await {
+            tracing::error!("writer task: {e}");
+        }
+    }
+}

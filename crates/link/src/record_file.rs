@@ -1,7 +1,8 @@
 //! A file written by its own thread: recording never blocks the caller. A record (a byte
 //! string) goes into a bounded queue ([`QUEUE_RECORDS`]) to the writer thread, and when the
 //! queue is full (the disk or the pipe is slower than the caller) it is dropped and counted
-//! ([`RecordFile::dropped`]). The thread flushes every [`FLUSH_INTERVAL`], so a killed
+//! ([`RecordFile::dropped`]). The thread writes what is queued in batches
+//! ([`BATCH_INTERVAL`]) and flushes every [`FLUSH_INTERVAL`], so a killed
 //! process loses at most the records of the last interval; dropping the last handle
 //! flushes what is left (waiting at most [`CLOSE_TIMEOUT`]). The file is opened by the
 //! thread too, and [`RecordFile::create`] waits at most [`OPEN_TIMEOUT`] for it: a FIFO
@@ -16,10 +17,17 @@ use std::path::{Path, PathBuf};
 use std::sync::atomic::{AtomicU64, Ordering};
 use std::sync::mpsc::{self, Receiver, RecvTimeoutError, SyncSender, TrySendError};
 use std::sync::{Arc, Mutex};
-use std::time::Duration;
+use std::time::{Duration, Instant};
 
 /// How often the writer thread flushes its buffer to the file.
 pub const FLUSH_INTERVAL: Duration = Duration::from_millis(500);
+/// How long the writer thread sleeps after writing what was queued. Records queued while
+/// it sleeps cost the caller no system call (a record queued while the thread waits on
+/// the queue wakes it, a futex wake and a context switch per record: on the daemon's
+/// 2-core machine that was the largest share of a tick's motor-message time with a
+/// `.tlog`, docs/performance.md). At most a few hundred records arrive in one batch
+/// (lockstep at 3 000 steps/s), far below [`QUEUE_RECORDS`].
+pub const BATCH_INTERVAL: Duration = Duration::from_millis(10);
 /// Records the queue to the writer thread holds; more are dropped (and counted).
 pub const QUEUE_RECORDS: usize = 4096;
 /// How long [`RecordFile::create`] waits for the file to open.
@@ -126,36 +134,16 @@ fn run(
     }
     let mut out = BufWriter::with_capacity(64 * 1024, file);
     let mut written = 0u64;
+    let mut flushed = Instant::now();
     loop {
-        match jobs.recv_timeout(FLUSH_INTERVAL) {
-            Ok(Job::Record(bytes)) => {
-                let len = bytes.len() as u64;
-                if cap.is_some_and(|cap| written + len > cap) {
-                    if c.capped.fetch_add(1, Ordering::Relaxed) == 0 {
-                        tracing::warn!(
-                            "{} {}: reached its cap of {} bytes; later records are counted, not written",
-                            c.what,
-                            c.path.display(),
-                            cap.unwrap_or(0)
-                        );
-                    }
-                } else if let Err(e) = out.write_all(&bytes) {
-                    c.error("write", &e);
-                } else {
-                    written += len;
-                }
-            }
-            Ok(Job::Flush(reply)) => {
-                let r = out.flush();
-                if let Err(e) = &r {
-                    c.error("flush", e);
-                }
-                let _ = reply.send(r);
-            }
+        let job = match jobs.recv_timeout(FLUSH_INTERVAL) {
+            Ok(job) => job,
             Err(RecvTimeoutError::Timeout) => {
                 if let Err(e) = out.flush() {
                     c.error("flush", &e);
                 }
+                flushed = Instant::now();
+                continue;
             }
             Err(RecvTimeoutError::Disconnected) => {
                 if let Err(e) = out.flush() {
@@ -163,6 +151,54 @@ fn run(
                 }
                 return;
             }
+        };
+        write_job(job, &mut out, &mut written, cap, &c);
+        while let Ok(job) = jobs.try_recv() {
+            write_job(job, &mut out, &mut written, cap, &c);
+        }
+        // A steady stream never lets the wait above time out: flush on the clock too.
+        if flushed.elapsed() >= FLUSH_INTERVAL {
+            if let Err(e) = out.flush() {
+                c.error("flush", &e);
+            }
+            flushed = Instant::now();
+        }
+        std::thread::sleep(BATCH_INTERVAL);
+    }
+}
+
+/// Write one record (or flush on request), counting a capped record or an error.
+fn write_job(
+    job: Job,
+    out: &mut BufWriter<File>,
+    written: &mut u64,
+    cap: Option<u64>,
+    c: &Counters,
+) {
+    match job {
+        Job::Record(bytes) => {
+            let len = bytes.len() as u64;
+            if cap.is_some_and(|cap| *written + len > cap) {
+                if c.capped.fetch_add(1, Ordering::Relaxed) == 0 {
+                    tracing::warn!(
+                        "{} {}: reached its cap of {} bytes; later records are counted, not written",
+                        c.what,
+                        c.path.display(),
+                        cap.unwrap_or(0)
+                    );
+                }
+            } else if let Err(e) = out.write_all(&bytes) {
+                c.error("write", &e);
+            } else {
+                *written += len;
+            }
+        }
+        Job::Flush(reply) => {
+            let r = out.flush();
+            if let Err(e) = &r {
+                c.error("flush", e);
+            }
+            let _ = reply.send(r);
         }
     }
 }

@@ -134,10 +134,8 @@ pub fn run(args: &Args) -> anyhow::Result<ExitCode> {
         px4: args.require_signed.contains(&SignedSource::Px4),
         mocap: args.require_signed.contains(&SignedSource::Mocap),
     };
-    // One thread for the whole daemon (the tick thread and the flight records' writers
-    // aside): a tick's snapshot reaches the robot tasks, the writer and the motor message
-    // without crossing a thread (docs/performance.md, "Fan-out").
-    let runtime = tokio::runtime::Builder::new_current_thread()
+    let runtime = tokio::runtime::Builder::new_multi_thread()
+        .worker_threads(2)
         .thread_name("scratchteam-fly")
         .enable_all()
         .build()?;

@@ -4,7 +4,7 @@
 //! built to motor message sent): the L-shape team's ten real robot tasks and the real
 //! actuator writer, synthetic snapshots at 200 Hz, the motor messages over loopback UDP to
 //! a socket that reads them. Three layouts (and the daemon's with the flight records that
-//! `demo` writes) in one run, interleaved round by round, each round's figures also as a
+//! `demo` writes too) in one run, interleaved round by round, each round's figures also as a
 //! ratio to the round's multi-thread row (the machine is shared and noisy: compare ratios
 //! of one run).
 
@@ -18,7 +18,12 @@ const ROWS: [(Design, bool, &str); 4] = [
     (
         Design::MultiThread,
         false,
-        "all on a 2-worker multi-thread runtime (before)",
+        "all on a 2-worker multi-thread runtime (the daemon's)",
+    ),
+    (
+        Design::MultiThread,
+        true,
+        "the same, with the .tlog and controller CSV",
     ),
     (
         Design::Dedicated,
@@ -28,12 +33,7 @@ const ROWS: [(Design, bool, &str); 4] = [
     (
         Design::SingleThread,
         false,
-        "all on one current-thread runtime (the daemon's)",
-    ),
-    (
-        Design::SingleThread,
-        true,
-        "the same, with the .tlog and controller CSV",
+        "all on one current-thread runtime",
     ),
 ];
 

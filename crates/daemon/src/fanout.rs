@@ -3,13 +3,12 @@
 //! shares no mutable state; the writer is woken once per tick, by the last robot's answer
 //! ([`Answers`]).
 //!
-//! They run on the caller's runtime. The daemon's is a current-thread runtime
-//! (`scratchteam fly`): a snapshot then never crosses a thread on its way to the motor
-//! message. On the 2-worker multi-thread runtime the workers stole the eleven woken tasks
-//! from each other, and on a fan-out thread of its own the snapshot still crossed once:
-//! each crossing costs tens of microseconds at the 99th percentile on the 2-core VM,
-//! against 0.2 us of controller arithmetic per tick (`cargo bench -p daemon --bench
-//! fanout` compares the three; docs/performance.md).
+//! They run on the caller's runtime: the daemon's is the 2-worker multi-thread runtime of
+//! `scratchteam fly`. `cargo bench -p daemon --bench fanout` compares that with the fan-out
+//! on a current-thread runtime of its own thread and with everything on one current-thread
+//! runtime (docs/performance.md, "Fan-out"): the last is the fastest in the bench, since no
+//! snapshot crosses a thread, but in the real-time demo on the loaded 2-core machine the
+//! receive tasks then waited behind the rest and the pose stream went stale.
 
 use std::sync::Arc;
 

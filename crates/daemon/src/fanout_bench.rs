@@ -28,12 +28,12 @@ use crate::writer::{Writer, WriterRobot};
 /// Where the snapshot source (the core's stand-in), the robot tasks and the writer run.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum Design {
-    /// All on one 2-worker multi-thread runtime (the daemon's layout before).
+    /// All on one 2-worker multi-thread runtime (the daemon's layout).
     MultiThread,
     /// The source on a 2-worker multi-thread runtime, the robot tasks and the writer on a
     /// current-thread runtime of their own thread.
     Dedicated,
-    /// All on one current-thread runtime, no thread crossed (the daemon's layout).
+    /// All on one current-thread runtime, no thread crossed.
     SingleThread,
 }
 

@@ -17,7 +17,7 @@ use std::path::{Path, PathBuf};
 use std::sync::atomic::{AtomicU64, Ordering};
 use std::sync::mpsc::{self, Receiver, RecvTimeoutError, SyncSender, TrySendError};
 use std::sync::{Arc, Mutex};
-use std::time::{Duration, Instant};
+use std::time::Duration;
 
 /// How often the writer thread flushes its buffer to the file.
 pub const FLUSH_INTERVAL: Duration = Duration::from_millis(500);
@@ -134,7 +134,6 @@ fn run(
     }
     let mut out = BufWriter::with_capacity(64 * 1024, file);
     let mut written = 0u64;
-    let mut flushed = Instant::now();
     loop {
         let job = match jobs.recv_timeout(FLUSH_INTERVAL) {
             Ok(job) => job,
@@ -142,7 +141,6 @@ fn run(
                 if let Err(e) = out.flush() {
                     c.error("flush", &e);
                 }
-                flushed = Instant::now();
                 continue;
             }
             Err(RecvTimeoutError::Disconnected) => {
@@ -155,13 +153,6 @@ fn run(
         write_job(job, &mut out, &mut written, cap, &c);
         while let Ok(job) = jobs.try_recv() {
             write_job(job, &mut out, &mut written, cap, &c);
-        }
-        // A steady stream never lets the wait above time out: flush on the clock too.
-        if flushed.elapsed() >= FLUSH_INTERVAL {
-            if let Err(e) = out.flush() {
-                c.error("flush", &e);
-            }
-            flushed = Instant::now();
         }
         std::thread::sleep(BATCH_INTERVAL);
     }

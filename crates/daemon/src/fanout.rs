@@ -1,0 +1,92 @@
+//! The fan-out of a tick: the hosted robots' tasks and the actuator writer, started
+//! together and ended together. Each robot task owns exactly one `RobotController` and
+//! shares no mutable state; the writer is woken once per tick, by the last robot's answer
+//! ([`Answers`]).
+//!
+//! They run on the caller's runtime: the daemon's is the 2-worker multi-thread runtime of
+//! `scratchteam fly`. `cargo bench -p daemon --bench fanout` compares that with the fan-out
+//! on a current-thread runtime of its own thread and with everything on one current-thread
+//! runtime (docs/performance.md, "Fan-out"): the last is the fastest in the bench, since no
+//! snapshot crosses a thread, but in the real-time demo on the loaded 2-core machine the
+//! receive tasks then waited behind the rest and the pose stream went stale.
+
+use std::sync::Arc;
+
+use tokio::sync::{broadcast, mpsc, oneshot};
+use tokio::task::JoinHandle;
+
+use crate::robot::{Answers, RobotCmd, Snapshot, robot_task};
+use crate::writer::Writer;
+
+/// One hosted robot's task inputs.
+pub(crate) struct RobotTask {
+    pub id: u32,
+    pub controller: control::RobotController,
+    pub cmds: mpsc::UnboundedReceiver<RobotCmd>,
+}
+
+/// The running fan-out.
+pub(crate) struct FanOut {
+    writer_done: Option<oneshot::Receiver<()>>,
+    task: JoinHandle<()>,
+}
+
+impl FanOut {
+    /// Start the robot tasks and the writer on the current runtime, each subscribed to
+    /// `snapshots`; they end after the last snapshot (or when its sender is dropped).
+    pub fn start(
+        robots: Vec<RobotTask>,
+        writer: Writer,
+        snapshots: &broadcast::Sender<Arc<Snapshot>>,
+    ) -> Self {
+        let (results_tx, results_rx) = mpsc::channel(robots.len().max(1) * 8);
+        let answers = Arc::new(Answers::new(robots.len()));
+        let (writer_tx, writer_done) = oneshot::channel();
+        let tasks: Vec<_> = robots
+            .into_iter()
+            .enumerate()
+            .map(|(k, r)| {
+                tokio::spawn(robot_task(
+                    k,
+                    r.id,
+                    r.controller,
+                    snapshots.subscribe(),
+                    r.cmds,
+                    results_tx.clone(),
+                    answers.clone(),
+                ))
+            })
+            .collect();
+        drop(results_tx);
+        let writer_snapshots = snapshots.subscribe();
+        let task = tokio::spawn(async move {
+            writer.run(writer_snapshots, results_rx, &answers).await;
+            let _ = writer_tx.send(());
+            for t in tasks {
+                if let Err(e) = t.await {
+                    tracing::error!("robot task: {e}");
+                }
+            }
+        });
+        Self {
+            writer_done: Some(writer_done),
+            task,
+        }
+    }
+
+    /// Wait until the writer has sent its last (zero, disarmed) motor message.
+    pub async fn writer_done(&mut self) {
+        if let Some(rx) = self.writer_done.take()
+            && rx.await.is_err()
+        {
+            tracing::error!("the actuator writer ended without its last motor message");
+        }
+    }
+
+    /// Wait until every robot task has ended too.
+    pub async fn join(self) {
+        if let Err(e) = self.task.await {
+            tracing::error!("writer task: {e}");
+        }
+    }
+}

@@ -223,6 +223,7 @@ async fn drive(tx: &broadcast::Sender<Arc<Snapshot>>, ticks: u64, period: Durati
                 lateness: now.saturating_duration_since(deadline.into_std()),
                 time_us: k * period_us,
                 fresh: true,
+                by_pose: false,
             },
             flying: !last,
             error: (!last).then(|| BroadcastError::new(&m, &reference)),

@@ -106,9 +106,19 @@ impl Stored {
 
 /// How far a sample's stamp may lead the receive clock [us] (docs/security.md): the
 /// newest IMU stamp in lockstep, otherwise the receive instant against the stream's
-/// smallest `stamp - received` (network jitter stays well below it; a sender clock 50 ppm
-/// fast needs half an hour to drift this far).
+/// anchor of `stamp - received` (see [`MAX_ANCHOR_RATE`]; network jitter stays well
+/// below it).
 pub const MAX_STAMP_LEAD_US: i64 = 100_000;
+/// How fast a stream's offset anchor may move forward [us of offset per us received].
+///
+/// The anchor is the largest offset `stamp - received` seen (the sample with the least
+/// delay), but it may rise only at this rate: a sender clock running fast is followed (a
+/// crystal is off by 50 ppm, this allows 1 000), a pose stamped up to
+/// [`MAX_STAMP_LEAD_US`] ahead cannot carry the anchor, and the allowed lead along with
+/// it, further than 1 ms per second. A sample that arrives late (the daemon's receive
+/// stalled, the network queued it) has a smaller offset and moves nothing, so the
+/// on-time samples after a stall pass.
+pub const MAX_ANCHOR_RATE: f64 = 1e-3;
 /// The fastest the team's reference point moves, for the pose-jump gate [m/s].
 pub const MAX_POSE_SPEED_M_S: f64 = 10.0;
 /// Position noise allowed on top of the speed bound [m].
@@ -131,7 +141,7 @@ impl Sample {
         }
     }
 
-    /// The index of its stream in [`crate::state::StampAnchors::min_offset_us`].
+    /// The index of its stream in [`crate::state::StampAnchors::offset_anchor_us`].
     fn stream(&self) -> usize {
         match self {
             Sample::Attitude(_) => 0,
@@ -188,15 +198,18 @@ impl Sample {
                 let epoch = *a.epoch.get_or_insert(received);
                 let rx_us = received.saturating_duration_since(epoch).as_micros() as i128;
                 let offset = stamp - rx_us;
-                let slot = &mut a.min_offset_us[self.stream()];
+                let slot = &mut a.offset_anchor_us[self.stream()];
                 match *slot {
-                    Some(min) if !restarted => {
-                        if offset - min > i128::from(MAX_STAMP_LEAD_US) {
+                    Some((anchor, moved)) if !restarted => {
+                        if offset - anchor > i128::from(MAX_STAMP_LEAD_US) {
                             return false;
                         }
-                        *slot = Some(min.min(offset));
+                        if offset > anchor {
+                            let rise = ((rx_us - moved).max(0) as f64 * MAX_ANCHOR_RATE) as i128;
+                            *slot = Some((offset.min(anchor + rise), rx_us));
+                        }
                     }
-                    _ => *slot = Some(offset),
+                    _ => *slot = Some((offset, rx_us)),
                 }
                 true
             }
@@ -512,6 +525,75 @@ mod tests {
             pose(1_950_000, 0.0, 0.0).store(&mut l, t0),
             Stored::AheadOfClock
         );
+    }
+
+    #[test]
+    fn the_samples_after_a_receive_stall_pass_the_stamp_gate() {
+        let t0 = Instant::now();
+        let at = |us: u64| t0 + Duration::from_micros(us);
+        let mut l = Latest::default();
+        // 200 Hz, on time, 1 ms of network delay.
+        for k in 0..100u64 {
+            let t = k * 5_000;
+            assert_eq!(pose(t, 0.0, 0.0).store(&mut l, at(t + 1_000)), Stored::Yes);
+        }
+        // The daemon does not read for 300 ms: the 60 poses sent meanwhile are received
+        // in one burst at its end.
+        for k in 100..160u64 {
+            assert_eq!(
+                pose(k * 5_000, 0.0, 0.0).store(&mut l, at(800_000)),
+                Stored::Yes
+            );
+        }
+        // On time again: none of these leads the clock.
+        for k in 160..400u64 {
+            let t = k * 5_000;
+            assert_eq!(
+                pose(t, 0.0, 0.0).store(&mut l, at(t + 1_000)),
+                Stored::Yes,
+                "pose {k}"
+            );
+        }
+    }
+
+    #[test]
+    fn poses_stamped_just_inside_the_lead_cannot_carry_the_anchor_forward() {
+        let t0 = Instant::now();
+        let at = |us: u64| t0 + Duration::from_micros(us);
+        let mut l = Latest::default();
+        assert_eq!(pose(0, 0.0, 0.0).store(&mut l, at(0)), Stored::Yes);
+        // For 10 s, every pose claims to be 99 ms ahead of the receive clock, and each
+        // is accepted (inside the lead) ...
+        let mut lead = 99_000;
+        for k in 1..=2_000u64 {
+            let rx = k * 5_000;
+            assert_eq!(pose(rx + lead, 0.0, 0.0).store(&mut l, at(rx)), Stored::Yes);
+        }
+        // ... but the anchor rose by at most 1 ms a second: after 10 s the stamp may lead
+        // by 100 + 10 ms, not by 2 000 x 99 ms.
+        lead = 111_000;
+        let rx = 10_005_000;
+        assert_eq!(
+            pose(rx + lead, 0.0, 0.0).store(&mut l, at(rx)),
+            Stored::AheadOfClock
+        );
+    }
+
+    #[test]
+    fn a_sender_clock_that_runs_fast_is_followed() {
+        let t0 = Instant::now();
+        let at = |us: u64| t0 + Duration::from_micros(us);
+        let mut l = Latest::default();
+        // 200 ppm fast for an hour: 720 ms ahead at the end, at 20 Hz.
+        for k in 0..72_000u64 {
+            let rx = k * 50_000;
+            let stamp = rx + rx / 5_000;
+            assert_eq!(
+                pose(stamp, 0.0, 0.0).store(&mut l, at(rx)),
+                Stored::Yes,
+                "sample {k}"
+            );
+        }
     }
 
     #[test]

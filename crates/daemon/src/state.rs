@@ -45,7 +45,9 @@ impl StampClock {
 pub struct StampAnchors {
     pub clock: StampClock,
     pub epoch: Option<Instant>,
-    pub min_offset_us: [Option<i128>; 4],
+    /// Per stream: the anchor of `stamp - received` [us] and the receive time [us since
+    /// `epoch`] it was last moved at (see [`crate::inbound::MAX_ANCHOR_RATE`]).
+    pub offset_anchor_us: [Option<(i128, i128)>; 4],
 }
 
 /// Latest value of every input, with sender stamps and receive instants.

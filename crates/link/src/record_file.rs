@@ -1,7 +1,11 @@
 //! A file written by its own thread: recording never blocks the caller. A record (a byte
 //! string) goes into a bounded queue ([`QUEUE_RECORDS`]) to the writer thread, and when the
 //! queue is full (the disk or the pipe is slower than the caller) it is dropped and counted
-//! ([`RecordFile::dropped`]). The thread flushes every [`FLUSH_INTERVAL`], so a killed
+//! ([`RecordFile::dropped`]). Queuing a record is a lock and a push, no system call: the
+//! thread takes what has queued every [`DRAIN_INTERVAL`] (sooner when the queue is half
+//! full), instead of being woken for each record (a daemon in lockstep records tens of
+//! thousands of frames a second; a wake-up per frame cost as much CPU as the flight
+//! itself). The thread flushes every [`FLUSH_INTERVAL`], so a killed
 //! process loses at most the records of the last interval; dropping the last handle
 //! flushes what is left (waiting at most [`CLOSE_TIMEOUT`]). The file is opened by the
 //! thread too, and [`RecordFile::create`] waits at most [`OPEN_TIMEOUT`] for it: a FIFO
@@ -14,12 +18,14 @@ use std::fs::File;
 use std::io::{self, BufWriter, Write};
 use std::path::{Path, PathBuf};
 use std::sync::atomic::{AtomicU64, Ordering};
-use std::sync::mpsc::{self, Receiver, RecvTimeoutError, SyncSender, TrySendError};
-use std::sync::{Arc, Mutex};
-use std::time::Duration;
+use std::sync::mpsc::{self, Receiver, RecvTimeoutError, SyncSender};
+use std::sync::{Arc, Condvar, Mutex, MutexGuard};
+use std::time::{Duration, Instant};
 
 /// How often the writer thread flushes its buffer to the file.
 pub const FLUSH_INTERVAL: Duration = Duration::from_millis(500);
+/// How often the writer thread takes the queued records (sooner at half a queue).
+pub const DRAIN_INTERVAL: Duration = Duration::from_millis(20);
 /// Records the queue to the writer thread holds; more are dropped (and counted).
 pub const QUEUE_RECORDS: usize = 4096;
 /// How long [`RecordFile::create`] waits for the file to open.
@@ -27,9 +33,28 @@ pub const OPEN_TIMEOUT: Duration = Duration::from_secs(2);
 /// How long a flush (and the close at the last handle's drop) waits for the thread.
 pub const CLOSE_TIMEOUT: Duration = Duration::from_secs(2);
 
-enum Job {
-    Record(Vec<u8>),
-    Flush(SyncSender<io::Result<()>>),
+/// What the handles leave for the writer thread.
+#[derive(Default)]
+struct Queue {
+    records: Vec<Vec<u8>>,
+    /// Flushes asked for since the thread last looked, each answered once done.
+    flushes: Vec<SyncSender<io::Result<()>>>,
+    /// The last handle is gone: write what is left, flush and end.
+    closed: bool,
+}
+
+/// The queue and the writer thread's wake-up (for a flush, the close, half a queue).
+#[derive(Default)]
+struct Shared {
+    queue: Mutex<Queue>,
+    wake: Condvar,
+}
+
+impl Shared {
+    fn queue(&self) -> MutexGuard<'_, Queue> {
+        // Every update of the queue is a push or a swap: a poisoned lock is still usable.
+        self.queue.lock().unwrap_or_else(|p| p.into_inner())
+    }
 }
 
 struct Counters {
@@ -61,20 +86,15 @@ impl Counters {
 
 struct Inner {
     counters: Arc<Counters>,
-    jobs: Mutex<Option<SyncSender<Job>>>,
+    shared: Arc<Shared>,
     /// Closed by the thread when it has flushed and ended.
     done: Mutex<Receiver<()>>,
 }
 
-impl Inner {
-    fn jobs(&self) -> Option<SyncSender<Job>> {
-        self.jobs.lock().unwrap_or_else(|p| p.into_inner()).clone()
-    }
-}
-
 impl Drop for Inner {
     fn drop(&mut self) {
-        self.jobs.lock().unwrap_or_else(|p| p.into_inner()).take();
+        self.shared.queue().closed = true;
+        self.shared.wake.notify_one();
         let done = self.done.lock().unwrap_or_else(|p| p.into_inner());
         // The thread only closes the channel; a timeout means the last writes are stuck
         // (a stalled pipe): give up on them.
@@ -105,13 +125,13 @@ impl std::fmt::Debug for RecordFile {
     }
 }
 
-/// The writer thread: open, then write records and flush every interval until the last
-/// handle is gone.
+/// The writer thread: open, then every [`DRAIN_INTERVAL`] (or when woken) write what has
+/// queued, flushing every [`FLUSH_INTERVAL`] and when asked, until the last handle is gone.
 fn run(
     path: PathBuf,
     cap: Option<u64>,
     opened: SyncSender<io::Result<()>>,
-    jobs: Receiver<Job>,
+    shared: Arc<Shared>,
     c: Arc<Counters>,
 ) {
     let file = match File::create(&path) {
@@ -126,43 +146,54 @@ fn run(
     }
     let mut out = BufWriter::with_capacity(64 * 1024, file);
     let mut written = 0u64;
+    let mut flushed = Instant::now();
+    let mut records = Vec::new();
     loop {
-        match jobs.recv_timeout(FLUSH_INTERVAL) {
-            Ok(Job::Record(bytes)) => {
-                let len = bytes.len() as u64;
-                if cap.is_some_and(|cap| written + len > cap) {
-                    if c.capped.fetch_add(1, Ordering::Relaxed) == 0 {
-                        tracing::warn!(
-                            "{} {}: reached its cap of {} bytes; later records are counted, not written",
-                            c.what,
-                            c.path.display(),
-                            cap.unwrap_or(0)
-                        );
-                    }
-                } else if let Err(e) = out.write_all(&bytes) {
-                    c.error("write", &e);
-                } else {
-                    written += len;
-                }
+        let (flushes, closed) = {
+            let mut q = shared.queue();
+            if q.flushes.is_empty() && !q.closed {
+                q = shared
+                    .wake
+                    .wait_timeout(q, DRAIN_INTERVAL)
+                    .unwrap_or_else(|p| p.into_inner())
+                    .0;
             }
-            Ok(Job::Flush(reply)) => {
-                let r = out.flush();
-                if let Err(e) = &r {
-                    c.error("flush", e);
+            // The records go back emptied: their allocation is reused.
+            std::mem::swap(&mut records, &mut q.records);
+            (std::mem::take(&mut q.flushes), q.closed)
+        };
+        for bytes in records.drain(..) {
+            let len = bytes.len() as u64;
+            if cap.is_some_and(|cap| written + len > cap) {
+                if c.capped.fetch_add(1, Ordering::Relaxed) == 0 {
+                    tracing::warn!(
+                        "{} {}: reached its cap of {} bytes; later records are counted, not written",
+                        c.what,
+                        c.path.display(),
+                        cap.unwrap_or(0)
+                    );
                 }
-                let _ = reply.send(r);
+            } else if let Err(e) = out.write_all(&bytes) {
+                c.error("write", &e);
+            } else {
+                written += len;
             }
-            Err(RecvTimeoutError::Timeout) => {
-                if let Err(e) = out.flush() {
-                    c.error("flush", &e);
-                }
+        }
+        if !flushes.is_empty() || closed || flushed.elapsed() >= FLUSH_INTERVAL {
+            let r = out.flush();
+            if let Err(e) = &r {
+                c.error("flush", e);
             }
-            Err(RecvTimeoutError::Disconnected) => {
-                if let Err(e) = out.flush() {
-                    c.error("flush", &e);
-                }
-                return;
+            flushed = Instant::now();
+            for reply in flushes {
+                let _ = reply.send(match &r {
+                    Ok(()) => Ok(()),
+                    Err(e) => Err(io::Error::new(e.kind(), e.to_string())),
+                });
             }
+        }
+        if closed {
+            return;
         }
     }
 }
@@ -194,15 +225,15 @@ impl RecordFile {
             capped: AtomicU64::new(0),
             first_error: Mutex::new(None),
         });
-        let (jobs_tx, jobs_rx) = mpsc::sync_channel(QUEUE_RECORDS);
+        let shared = Arc::new(Shared::default());
         let (opened_tx, opened_rx) = mpsc::sync_channel(1);
         let (done_tx, done_rx) = mpsc::channel::<()>();
-        let (p, c) = (path.clone(), counters.clone());
+        let (p, q, c) = (path.clone(), shared.clone(), counters.clone());
         std::thread::Builder::new()
             .name(format!("{what} writer"))
             .spawn(move || {
                 let _done = done_tx;
-                run(p, cap, opened_tx, jobs_rx, c);
+                run(p, cap, opened_tx, q, c);
             })
             .map_err(named)?;
         match opened_rx.recv_timeout(OPEN_TIMEOUT) {
@@ -218,7 +249,7 @@ impl RecordFile {
         Ok(Self {
             inner: Arc::new(Inner {
                 counters,
-                jobs: Mutex::new(Some(jobs_tx)),
+                shared,
                 done: Mutex::new(done_rx),
             }),
         })
@@ -233,14 +264,23 @@ impl RecordFile {
     /// record is dropped and counted ([`RecordFile::dropped`]).
     pub fn write(&self, record: Vec<u8>) {
         let c = &self.inner.counters;
-        let Some(jobs) = self.inner.jobs() else {
-            return;
-        };
-        match jobs.try_send(Job::Record(record)) {
-            Ok(()) => {
-                c.records.fetch_add(1, Ordering::Relaxed);
+        let queued = {
+            let mut q = self.inner.shared.queue();
+            if q.records.len() < QUEUE_RECORDS {
+                q.records.push(record);
+                Some(q.records.len())
+            } else {
+                None
             }
-            Err(TrySendError::Full(_)) => {
+        };
+        match queued {
+            Some(n) => {
+                c.records.fetch_add(1, Ordering::Relaxed);
+                if n == QUEUE_RECORDS / 2 {
+                    self.inner.shared.wake.notify_one();
+                }
+            }
+            None => {
                 if c.dropped.fetch_add(1, Ordering::Relaxed) == 0 {
                     tracing::error!(
                         "{} {}: the writer is behind, dropping records (counted)",
@@ -249,24 +289,14 @@ impl RecordFile {
                     );
                 }
             }
-            Err(TrySendError::Disconnected(_)) => {
-                c.error("record", &io::Error::other("the writer thread ended"));
-            }
         }
     }
 
     /// Write what is queued and flush it, waiting at most [`CLOSE_TIMEOUT`].
     pub fn flush(&self) -> io::Result<()> {
-        let Some(jobs) = self.inner.jobs() else {
-            return Ok(());
-        };
         let (tx, rx) = mpsc::sync_channel(1);
-        jobs.try_send(Job::Flush(tx)).map_err(|e| match e {
-            TrySendError::Full(_) => {
-                io::Error::new(io::ErrorKind::WouldBlock, "the writer is behind")
-            }
-            TrySendError::Disconnected(_) => io::Error::other("the writer thread ended"),
-        })?;
+        self.inner.shared.queue().flushes.push(tx);
+        self.inner.shared.wake.notify_one();
         rx.recv_timeout(CLOSE_TIMEOUT).unwrap_or_else(|_| {
             Err(io::Error::new(
                 io::ErrorKind::TimedOut,

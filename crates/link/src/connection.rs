@@ -12,7 +12,9 @@ use std::sync::atomic::{AtomicU8, AtomicU64, Ordering};
 use std::time::{Duration, Instant};
 
 use mavlink::dialects::common::MavMessage;
-use mavlink::{AsyncMavConnection, MAVLinkMessageRaw, MavHeader, MavlinkVersion, Message};
+use mavlink::{
+    AsyncMavConnection, MAVLinkMessageRaw, MAVLinkV2MessageRaw, MavHeader, MavlinkVersion, Message,
+};
 
 use crate::error::LinkError;
 use crate::peer::{Observed, PeerChange, PeerRule};
@@ -36,6 +38,11 @@ struct LogLimit {
     last: Option<Instant>,
     suppressed: u64,
 }
+
+/// The largest datagram [`Link::send_batch`] builds [bytes]: an Ethernet MTU of 1500 less
+/// the IPv4 and UDP headers, so that a batch is never fragmented on a real network (a
+/// MAVLink 2 frame is at most 280 bytes, so a batch holds at least five).
+pub const MAX_BATCH_DATAGRAM: usize = 1472;
 
 /// The interval of [`LogLimit`].
 const LOG_INTERVAL: Duration = Duration::from_secs(1);
@@ -251,6 +258,67 @@ impl Link {
         self.send_frame(self.me, msg, Some(within)).await
     }
 
+    /// Send several messages in order, each as its own MAVLink 2 frame (the next sequence
+    /// number, signed if configured, `from` in its header), on a UDP link packed into as
+    /// few datagrams of at most [`MAX_BATCH_DATAGRAM`] bytes as they fit in: one send, and
+    /// one wake-up of the receiver, for a step's worth of messages instead of one per
+    /// message. MAVLink over UDP allows several frames in one datagram (a frame never
+    /// spans two); every MAVLink receiver reads them in order. On serial and TCP, the
+    /// frames one after the other. Returns the bytes written: 0 on a `udpin` link that has
+    /// no peer yet.
+    pub async fn send_batch(&self, msgs: &[(Endpoint, &MavMessage)]) -> Result<usize, LinkError> {
+        let _order = self.send_order.lock().await;
+        let u = match &self.transport {
+            Transport::Udp(u) => u,
+            Transport::Mav(conn) => {
+                let mut sent = 0;
+                for (from, msg) in msgs {
+                    let raw = self.numbered(*from, msg);
+                    sent += send_mav(conn.as_ref(), raw).await?;
+                    self.record(raw.raw_bytes());
+                }
+                return Ok(sent);
+            }
+        };
+        let Some(to) = u.peers().current() else {
+            return Ok(0);
+        };
+        let mut datagram = Vec::with_capacity(MAX_BATCH_DATAGRAM);
+        let mut sent = 0;
+        for (from, msg) in msgs {
+            let raw = self.numbered(*from, msg);
+            let bytes = raw.raw_bytes();
+            if !datagram.is_empty() && datagram.len() + bytes.len() > MAX_BATCH_DATAGRAM {
+                sent += u.send_to(&datagram, to).await?;
+                datagram.clear();
+            }
+            datagram.extend_from_slice(bytes);
+            self.record(bytes);
+        }
+        if !datagram.is_empty() {
+            sent += u.send_to(&datagram, to).await?;
+        }
+        Ok(sent)
+    }
+
+    /// `msg` as the link's next frame, from `from`. Called with `send_order` held, so that
+    /// frames leave in the order of their sequence numbers and signature timestamps.
+    fn numbered(&self, from: Endpoint, msg: &MavMessage) -> MAVLinkV2MessageRaw {
+        let header = MavHeader {
+            system_id: from.system,
+            component_id: from.component,
+            sequence: self.sequence.fetch_add(1, Ordering::Relaxed),
+        };
+        wire::serialize(header, msg, self.signing.as_ref())
+    }
+
+    /// A frame that went on the wire, into the tlog if there is one.
+    fn record(&self, bytes: &[u8]) {
+        if let Some(t) = &self.tlog {
+            t.record(bytes);
+        }
+    }
+
     async fn send_frame(
         &self,
         from: Endpoint,
@@ -258,12 +326,7 @@ impl Link {
         recent: Option<Duration>,
     ) -> Result<usize, LinkError> {
         let _order = self.send_order.lock().await;
-        let header = MavHeader {
-            system_id: from.system,
-            component_id: from.component,
-            sequence: self.sequence.fetch_add(1, Ordering::Relaxed),
-        };
-        let raw = wire::serialize(header, msg, self.signing.as_ref());
+        let raw = self.numbered(from, msg);
         let bytes = raw.raw_bytes();
         let sent = match (&self.transport, recent) {
             (Transport::Udp(u), None) => u.send(bytes).await?,
@@ -279,18 +342,11 @@ impl Link {
                 }
                 to.len()
             }
-            (Transport::Mav(conn), _) => {
-                conn.send_raw(&MAVLinkMessageRaw::V2(raw))
-                    .await
-                    .map_err(|e| match e {
-                        mavlink::error::MessageWriteError::Io(io) => LinkError::Io(io),
-                        other => LinkError::Write(other),
-                    })?
-            }
+            (Transport::Mav(conn), _) => send_mav(conn.as_ref(), raw).await?,
         };
         // 0: a udpin link with no peer yet, nothing went on the wire.
-        if let (Some(t), true) = (&self.tlog, sent > 0) {
-            t.record(bytes);
+        if sent > 0 {
+            self.record(bytes);
         }
         Ok(sent)
     }
@@ -354,12 +410,15 @@ impl Link {
         let sender = Endpoint::new(r.header.system_id, r.header.component_id);
         let now = Instant::now();
         let observed = u.peers().observe(from, sender, r.signature, now);
-        let at = u
-            .local_addr()
-            .map_or_else(|_| "?".to_owned(), |a| a.to_string());
+        // Only for a log line: a getsockname(2) per received frame is not free.
+        let at = || {
+            u.local_addr()
+                .map_or_else(|_| "?".to_owned(), |a| a.to_string())
+        };
         match observed {
             Observed::First(to) => tracing::info!(
-                "MAVLink link {at}: peer {to} ({}/{}, {:?})",
+                "MAVLink link {}: peer {to} ({}/{}, {:?})",
+                at(),
                 sender.system,
                 sender.component,
                 r.signature
@@ -372,7 +431,8 @@ impl Link {
                     .due(now);
                 if let Some(n) = due {
                     tracing::warn!(
-                        "MAVLink link {at}: peer moved from {} to {} on a frame from {}/{} ({:?}); {} moves so far (+{n} not logged)",
+                        "MAVLink link {}: peer moved from {} to {} on a frame from {}/{} ({:?}); {} moves so far (+{n} not logged)",
+                        at(),
                         c.from,
                         c.to,
                         c.sender.system,
@@ -440,4 +500,17 @@ impl Link {
             }
         }
     }
+}
+
+/// One frame on a rust-mavlink connection (serial, TCP).
+async fn send_mav(
+    conn: &(dyn AsyncMavConnection<MavMessage> + Sync + Send),
+    raw: MAVLinkV2MessageRaw,
+) -> Result<usize, LinkError> {
+    conn.send_raw(&MAVLinkMessageRaw::V2(raw))
+        .await
+        .map_err(|e| match e {
+            mavlink::error::MessageWriteError::Io(io) => LinkError::Io(io),
+            other => LinkError::Write(other),
+        })
 }

@@ -342,3 +342,72 @@ async fn mavlink1_frames_are_counted_and_skipped() {
     );
     assert_eq!(daemon.skipped(), 3);
 }
+
+#[tokio::test(flavor = "current_thread")]
+async fn a_batch_is_one_datagram_of_frames_in_order_split_at_the_mtu() {
+    let raw = std::net::UdpSocket::bind("127.0.0.1:0").unwrap();
+    raw.set_read_timeout(Some(WAIT)).unwrap();
+    let port = raw.local_addr().unwrap().port();
+    let shim = Link::connect(&format!("udpout:127.0.0.1:{port}"), 1, 1)
+        .await
+        .unwrap();
+    let mocap = Endpoint::new(200, 197);
+    let pose = PoseSample {
+        time_us: 5_000,
+        position: Vector3::new(1.0, -2.0, 0.5),
+        velocity: Some(Vector3::new(0.1, 0.2, -0.3)),
+        attitude: UnitQuaternion::from_euler_angles(0.05, -0.1, 1.2),
+        body_rates: Some(Vector3::new(0.0, 0.1, -0.2)),
+    };
+    let hb = encode::heartbeat_onboard();
+    let odometry = encode::odometry(&pose);
+    let me = shim.endpoint();
+    let mut buf = [0u8; 65_536];
+    let mut datagram = || {
+        let n = raw.recv(&mut buf).unwrap();
+        parse_frames(&buf[..n], None)
+            .map(|r| (r.header.sequence, r.header.system_id, r.message))
+            .collect::<Vec<_>>()
+    };
+
+    let sent = shim
+        .send_batch(&[(me, &hb), (mocap, &odometry), (me, &hb)])
+        .await
+        .unwrap();
+    let frames = datagram();
+    assert_eq!(frames.len(), 3, "one datagram holds the whole batch");
+    let seqs: Vec<u8> = frames.iter().map(|f| f.0).collect();
+    assert_eq!(seqs, [0, 1, 2]);
+    assert_eq!(frames[1].1, 200, "each frame from its own sender");
+    assert!(matches!(frames[1].2, MavMessage::ODOMETRY(_)));
+    assert!(sent > 3 * 12, "{sent} bytes");
+
+    // More than fits in an Ethernet MTU: several datagrams, none larger, nothing lost.
+    let many = vec![(mocap, &odometry); 12];
+    let sent = shim.send_batch(&many).await.unwrap();
+    assert!(sent > connection::MAX_BATCH_DATAGRAM, "{sent} bytes");
+    let mut got = Vec::new();
+    while got.len() < many.len() {
+        let n = raw.recv(&mut buf).unwrap();
+        assert!(n <= connection::MAX_BATCH_DATAGRAM, "a {n}-byte datagram");
+        got.extend(parse_frames(&buf[..n], None).map(|r| r.header.sequence));
+    }
+    assert_eq!(
+        got,
+        (3..15).collect::<Vec<u8>>(),
+        "in order, every frame once"
+    );
+
+    // A MAVLink receiver (our Link) takes each frame of a batch.
+    let (daemon, bridge, _) = pair(None, None).await;
+    bridge
+        .send_batch(&[(bridge.endpoint(), &hb), (mocap, &odometry)])
+        .await
+        .unwrap();
+    let (from, first) = recv_decoded(&daemon).await;
+    assert!(matches!(first, Inbound::Heartbeat(_)), "{first:?}");
+    assert_eq!(from, bridge.endpoint());
+    let (from, second) = recv_decoded(&daemon).await;
+    assert!(matches!(second, Inbound::Pose(_)), "{second:?}");
+    assert_eq!(from, mocap);
+}

@@ -579,20 +579,16 @@ impl Shim<'_> {
         }
     }
 
-    /// State of this step (or the frozen t = 0 state) to every face. Lockstep: every
-    /// enabled stream, HIGHRES_IMU always and last. Realtime: the streams that are due.
-    /// From the first step on, through the link faults: what goes out is what the faults
-    /// release now. Returns the newest HIGHRES_IMU stamp that went out.
+    /// State of this step (or the frozen t = 0 state) to every face, with the PX4 face's
+    /// telemetry that is due. Lockstep: every enabled stream, HIGHRES_IMU always and last.
+    /// Realtime: the streams that are due. From the first step on, through the link
+    /// faults: what goes out is what the faults release now. Returns the newest
+    /// HIGHRES_IMU stamp that went out.
     async fn publish(&mut self) -> Option<u64> {
         let t_us = stamp_us(self.flight.time());
         let m = self.flight.measure();
         let now = Instant::now();
         let telemetry = self.face.due(now, &self.snapshot(t_us, &m));
-        for msg in &telemetry {
-            for face in &self.faces {
-                send(&face.link, msg).await;
-            }
-        }
         let [att, imu, pos, mocap] = if self.lockstep() {
             [
                 self.streams[0].enabled(),
@@ -612,7 +608,7 @@ impl Shim<'_> {
         if self.flight_start.is_none() {
             // Frozen before arming: no faults (the handshake needs the stream).
             let batch = [attitude, position, odometry, imu].map(|m| m.into_iter().collect());
-            return self.send_batch(batch).await;
+            return self.send_step(&telemetry, batch).await;
         }
         let (now_us, sim_us) = self.fault_clock();
         let l = &mut self.links;
@@ -626,36 +622,44 @@ impl Shim<'_> {
                 channel.offer(msg, now_us, sim_us);
             }
         }
-        self.send_released(now_us).await
+        let batch = self.links.release(now_us);
+        self.send_step(&telemetry, batch).await
     }
 
     /// Sends the outbound packets the faults release at `now_us`; the newest HIGHRES_IMU
     /// stamp among them.
     async fn send_released(&mut self, now_us: u64) -> Option<u64> {
         let batch = self.links.release(now_us);
-        self.send_batch(batch).await
+        self.send_step(&[], batch).await
     }
 
-    /// ATTITUDE_QUATERNION, LOCAL_POSITION_NED, ODOMETRY (mocap face), HIGHRES_IMU last, to
-    /// every face (lockstep: a ground-station face only every
-    /// [`GCS_LOCKSTEP_DECIMATION`]-th step). Returns the newest HIGHRES_IMU stamp.
-    async fn send_batch(&self, batch: [Vec<MavMessage>; 4]) -> Option<u64> {
+    /// To every face, as one batch ([`Link::send_batch`]: one datagram on loopback): the
+    /// `telemetry`, then ATTITUDE_QUATERNION, LOCAL_POSITION_NED, ODOMETRY (as the mocap
+    /// bridge), HIGHRES_IMU last, so that a daemon ticking on HIGHRES_IMU has the step's
+    /// other samples (lockstep: a face that sends no motor commands gets the state
+    /// messages only every [`GCS_LOCKSTEP_DECIMATION`]-th step). Returns the newest
+    /// HIGHRES_IMU stamp.
+    async fn send_step(
+        &self,
+        telemetry: &[MavMessage],
+        batch: [Vec<MavMessage>; 4],
+    ) -> Option<u64> {
         let [attitude, position, odometry, imu] = &batch;
         let step = (self.flight.time() / self.flight.period()).round() as u64;
+        let mut msgs: Vec<(Endpoint, &MavMessage)> = Vec::new();
         for face in &self.faces {
-            if self.lockstep() && !face.streaming && !step.is_multiple_of(GCS_LOCKSTEP_DECIMATION) {
+            msgs.clear();
+            msgs.extend(telemetry.iter().map(|m| (PX4, m)));
+            if !self.lockstep() || face.streaming || step.is_multiple_of(GCS_LOCKSTEP_DECIMATION) {
+                msgs.extend(attitude.iter().chain(position).map(|m| (PX4, m)));
+                msgs.extend(odometry.iter().map(|m| (MOCAP, m)));
+                msgs.extend(imu.iter().map(|m| (PX4, m)));
+            }
+            if msgs.is_empty() {
                 continue;
             }
-            for msg in attitude.iter().chain(position) {
-                send(&face.link, msg).await;
-            }
-            for msg in odometry {
-                if let Err(e) = face.link.send_as(MOCAP, msg).await {
-                    debug!("MAVLink send: {e}");
-                }
-            }
-            for msg in imu {
-                send(&face.link, msg).await;
+            if let Err(e) = face.link.send_batch(&msgs).await {
+                debug!("MAVLink send: {e}");
             }
         }
         imu.iter().filter_map(outbound::imu_stamp).max()

@@ -115,7 +115,11 @@ pub fn run(args: &Args) -> anyhow::Result<ExitCode> {
         }
         opts.faults = Some(faults);
     }
-    let runtime = tokio::runtime::Builder::new_multi_thread()
+    // One thread: the links' receive tasks, the heartbeats and the stepping loop take
+    // turns, so that a message received is handed to the loop without waking another
+    // thread (in lockstep a step is a few tens of microseconds: a cross-thread wake-up per
+    // message cost as much as the plant).
+    let runtime = tokio::runtime::Builder::new_current_thread()
         .enable_all()
         .build()?;
     let summary = runtime.block_on(sitl::run(opts, crate::shutdown::signal()))?;

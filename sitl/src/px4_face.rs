@@ -1,7 +1,7 @@
 //! What the PX4 face tells standard clients (MAVSDK, QGroundControl, MAVProxy) besides the
 //! state streams the daemon flies on: ATTITUDE, GLOBAL_POSITION_INT and HOME_POSITION
 //! around a stated home, SYS_STATUS, BATTERY_STATUS, EXTENDED_SYS_STATE at PX4-like rates
-//! (wall clock), AUTOPILOT_VERSION and any of them on MAV_CMD_REQUEST_MESSAGE, and the
+//! (of the shim's clock: wall time, or simulated time in lockstep), AUTOPILOT_VERSION and any of them on MAV_CMD_REQUEST_MESSAGE, and the
 //! COMMAND_LONGs that `link::decode` leaves to the autopilot (REQUEST_MESSAGE,
 //! REQUEST_AUTOPILOT_CAPABILITIES, GET_HOME_POSITION, DO_SET_MODE to a mode other than
 //! OFFBOARD). Pure: the shim says when and what the plant is doing (docs/sitl.md,

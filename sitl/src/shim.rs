@@ -545,6 +545,21 @@ impl Shim<'_> {
         (now_us, sim_us)
     }
 
+    /// The clock the PX4 face's telemetry rates run on: wall time, but in lockstep
+    /// simulated time from the first step on (as PX4 SITL in lockstep runs its streams on
+    /// the simulation's clock), so that a client gets the same number of ATTITUDE, ESC_STATUS,
+    /// ... per simulated second in both modes. Continuous at the first step (sim time 0 is
+    /// the wall time the flight started); whole microseconds, as the stamps, so that a
+    /// 50 ms interval is 10 steps exactly.
+    fn telemetry_clock(&self) -> Instant {
+        match self.flight_start {
+            Some(start) if self.lockstep() => {
+                start + Duration::from_micros(stamp_us(self.flight.time()))
+            }
+            _ => Instant::now(),
+        }
+    }
+
     /// Handle whatever is queued, without waiting.
     async fn drain(&mut self) {
         while let Ok(m) = self.rx.try_recv() {
@@ -588,7 +603,9 @@ impl Shim<'_> {
         let t_us = stamp_us(self.flight.time());
         let m = self.flight.measure();
         let now = Instant::now();
-        let telemetry = self.face.due(now, &self.snapshot(t_us, &m));
+        let telemetry = self
+            .face
+            .due(self.telemetry_clock(), &self.snapshot(t_us, &m));
         let [att, imu, pos, mocap] = if self.lockstep() {
             [
                 self.streams[0].enabled(),
@@ -781,7 +798,8 @@ impl Shim<'_> {
                         message_id,
                         interval,
                     } if Px4Face::streams(message_id) => {
-                        self.face.set_interval(message_id, interval, now);
+                        self.face
+                            .set_interval(message_id, interval, self.telemetry_clock());
                         (CommandResult::Accepted, Effect::None)
                     }
                     body => {

@@ -47,6 +47,8 @@ struct Log {
     armed_heartbeat: bool,
     offboard_heartbeat: bool,
     mocap: u64,
+    /// The stamps of the PX4 face's ATTITUDE messages [ms].
+    attitude_ms: Vec<u32>,
 }
 
 fn motor(plan: &Plan, time_us: u64) -> Vec<MavMessage> {
@@ -192,6 +194,9 @@ async fn daemon(port: u16, plan: Plan, log: Arc<Mutex<Log>>) {
             let text = s.text.to_str().unwrap_or("").to_string();
             log.lock().unwrap().statustext.push(text);
         }
+        if let MavMessage::ATTITUDE(a) = &msg {
+            log.lock().unwrap().attitude_ms.push(a.time_boot_ms);
+        }
     }
 }
 
@@ -312,6 +317,20 @@ async fn lockstep_flight_with_handshake_failure_injection_and_garbage() {
         r.flight_sim_time_s
     );
     assert!(wall < Duration::from_secs(30));
+    // The PX4 face's telemetry runs on simulated time in lockstep: ATTITUDE at its 20 Hz,
+    // every 50 ms of flight (on the wall clock it would be 50 ms of wall time apart, many
+    // steps of lockstep).
+    let in_flight: Vec<u32> = log
+        .attitude_ms
+        .iter()
+        .copied()
+        .filter(|&ms| ms > 0)
+        .collect();
+    assert!(in_flight.len() >= 20, "ATTITUDE stamps {in_flight:?}");
+    assert!(
+        in_flight.windows(2).all(|w| w[1] - w[0] == 50),
+        "ATTITUDE stamps {in_flight:?}"
+    );
     assert_eq!(r.commands.accepted, 4);
     assert_eq!(r.commands.denied, 1);
     assert!(r.motor_messages.applied >= r.steps);

@@ -363,6 +363,22 @@ pub fn run(args: &Args) -> anyhow::Result<ExitCode> {
             "lockstep"
         }
     );
+    // The shim's flight loop alone (no start-up, handshake or figures): the lockstep
+    // benchmark of docs/performance.md.
+    let report_path = out.join("sitl").join("sitl_report.json");
+    let report: serde_json::Value = serde_json::from_str(
+        &std::fs::read_to_string(&report_path)
+            .with_context(|| format!("reading {}", report_path.display()))?,
+    )?;
+    let number = |k: &str| report[k].as_f64().unwrap_or(f64::NAN);
+    let (sim_s, wall_s) = (number("flight_sim_time_s"), number("flight_wall_time_s"));
+    println!(
+        "flight loop: {sim_s:.1} s simulated in {wall_s:.2} s of wall time, {} steps ({:.0} steps/s, {:.1}x real time), {} missed",
+        report["steps"],
+        number("steps_per_second"),
+        sim_s / wall_s,
+        report["missed_steps"]
+    );
     for (t, what, result) in &log.actions {
         println!("  {t:7.2} s  {what}: {result}");
     }

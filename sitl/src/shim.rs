@@ -545,6 +545,21 @@ impl Shim<'_> {
         (now_us, sim_us)
     }
 
+    /// The clock the PX4 face's telemetry rates run on: wall time, but in lockstep
+    /// simulated time from the first step on (as PX4 SITL in lockstep runs its streams on
+    /// the simulation's clock), so that a client gets the same number of ATTITUDE, ESC_STATUS,
+    /// ... per simulated second in both modes. Continuous at the first step (sim time 0 is
+    /// the wall time the flight started); whole microseconds, as the stamps, so that a
+    /// 50 ms interval is 10 steps exactly.
+    fn telemetry_clock(&self) -> Instant {
+        match self.flight_start {
+            Some(start) if self.lockstep() => {
+                start + Duration::from_micros(stamp_us(self.flight.time()))
+            }
+            _ => Instant::now(),
+        }
+    }
+
     /// Handle whatever is queued, without waiting.
     async fn drain(&mut self) {
         while let Ok(m) = self.rx.try_recv() {
@@ -579,20 +594,18 @@ impl Shim<'_> {
         }
     }
 
-    /// State of this step (or the frozen t = 0 state) to every face. Lockstep: every
-    /// enabled stream, HIGHRES_IMU always and last. Realtime: the streams that are due.
-    /// From the first step on, through the link faults: what goes out is what the faults
-    /// release now. Returns the newest HIGHRES_IMU stamp that went out.
+    /// State of this step (or the frozen t = 0 state) to every face, with the PX4 face's
+    /// telemetry that is due. Lockstep: every enabled stream, HIGHRES_IMU always and last.
+    /// Realtime: the streams that are due. From the first step on, through the link
+    /// faults: what goes out is what the faults release now. Returns the newest
+    /// HIGHRES_IMU stamp that went out.
     async fn publish(&mut self) -> Option<u64> {
         let t_us = stamp_us(self.flight.time());
         let m = self.flight.measure();
         let now = Instant::now();
-        let telemetry = self.face.due(now, &self.snapshot(t_us, &m));
-        for msg in &telemetry {
-            for face in &self.faces {
-                send(&face.link, msg).await;
-            }
-        }
+        let telemetry = self
+            .face
+            .due(self.telemetry_clock(), &self.snapshot(t_us, &m));
         let [att, imu, pos, mocap] = if self.lockstep() {
             [
                 self.streams[0].enabled(),
@@ -612,7 +625,7 @@ impl Shim<'_> {
         if self.flight_start.is_none() {
             // Frozen before arming: no faults (the handshake needs the stream).
             let batch = [attitude, position, odometry, imu].map(|m| m.into_iter().collect());
-            return self.send_batch(batch).await;
+            return self.send_step(&telemetry, batch).await;
         }
         let (now_us, sim_us) = self.fault_clock();
         let l = &mut self.links;
@@ -626,36 +639,44 @@ impl Shim<'_> {
                 channel.offer(msg, now_us, sim_us);
             }
         }
-        self.send_released(now_us).await
+        let batch = self.links.release(now_us);
+        self.send_step(&telemetry, batch).await
     }
 
     /// Sends the outbound packets the faults release at `now_us`; the newest HIGHRES_IMU
     /// stamp among them.
     async fn send_released(&mut self, now_us: u64) -> Option<u64> {
         let batch = self.links.release(now_us);
-        self.send_batch(batch).await
+        self.send_step(&[], batch).await
     }
 
-    /// ATTITUDE_QUATERNION, LOCAL_POSITION_NED, ODOMETRY (mocap face), HIGHRES_IMU last, to
-    /// every face (lockstep: a ground-station face only every
-    /// [`GCS_LOCKSTEP_DECIMATION`]-th step). Returns the newest HIGHRES_IMU stamp.
-    async fn send_batch(&self, batch: [Vec<MavMessage>; 4]) -> Option<u64> {
+    /// To every face, as one batch ([`Link::send_batch`]: one datagram on loopback): the
+    /// `telemetry`, then ATTITUDE_QUATERNION, LOCAL_POSITION_NED, ODOMETRY (as the mocap
+    /// bridge), HIGHRES_IMU last, so that a daemon ticking on HIGHRES_IMU has the step's
+    /// other samples (lockstep: a face that sends no motor commands gets the state
+    /// messages only every [`GCS_LOCKSTEP_DECIMATION`]-th step). Returns the newest
+    /// HIGHRES_IMU stamp.
+    async fn send_step(
+        &self,
+        telemetry: &[MavMessage],
+        batch: [Vec<MavMessage>; 4],
+    ) -> Option<u64> {
         let [attitude, position, odometry, imu] = &batch;
         let step = (self.flight.time() / self.flight.period()).round() as u64;
+        let mut msgs: Vec<(Endpoint, &MavMessage)> = Vec::new();
         for face in &self.faces {
-            if self.lockstep() && !face.streaming && !step.is_multiple_of(GCS_LOCKSTEP_DECIMATION) {
+            msgs.clear();
+            msgs.extend(telemetry.iter().map(|m| (PX4, m)));
+            if !self.lockstep() || face.streaming || step.is_multiple_of(GCS_LOCKSTEP_DECIMATION) {
+                msgs.extend(attitude.iter().chain(position).map(|m| (PX4, m)));
+                msgs.extend(odometry.iter().map(|m| (MOCAP, m)));
+                msgs.extend(imu.iter().map(|m| (PX4, m)));
+            }
+            if msgs.is_empty() {
                 continue;
             }
-            for msg in attitude.iter().chain(position) {
-                send(&face.link, msg).await;
-            }
-            for msg in odometry {
-                if let Err(e) = face.link.send_as(MOCAP, msg).await {
-                    debug!("MAVLink send: {e}");
-                }
-            }
-            for msg in imu {
-                send(&face.link, msg).await;
+            if let Err(e) = face.link.send_batch(&msgs).await {
+                debug!("MAVLink send: {e}");
             }
         }
         imu.iter().filter_map(outbound::imu_stamp).max()
@@ -777,7 +798,8 @@ impl Shim<'_> {
                         message_id,
                         interval,
                     } if Px4Face::streams(message_id) => {
-                        self.face.set_interval(message_id, interval, now);
+                        self.face
+                            .set_interval(message_id, interval, self.telemetry_clock());
                         (CommandResult::Accepted, Effect::None)
                     }
                     body => {

@@ -232,9 +232,11 @@ impl Writer {
             if s.flying {
                 out.extend(self.dead_motors(&mut motors, gather.last_commands()));
             }
-            for m in out {
+            if !out.is_empty() {
                 for l in &self.links {
-                    let _ = l.send(&m).await;
+                    let me = l.endpoint();
+                    let batch: Vec<_> = out.iter().map(|m| (me, m)).collect();
+                    let _ = l.send_batch(&batch).await;
                 }
             }
         }
@@ -327,14 +329,17 @@ impl Writer {
         let (mut sent, mut errors) = (0, 0);
         match link::motor::motor_message(self.output, target, s.flying, &commands, s.tick.time_us) {
             Ok(msgs) => {
-                for m in &msgs {
-                    match self.links[li].send(m).await {
-                        Ok(_) => sent += 1,
-                        Err(e) => {
-                            errors += 1;
-                            if let Some(k) = warn.due(Instant::now()) {
-                                tracing::warn!("motor message not sent: {e} (+{k} suppressed)");
-                            }
+                // The messages of one tick (two SET_ACTUATOR_CONTROL_TARGET groups for more
+                // than eight channels) in one datagram: one send, one wake-up of PX4.
+                let link = &self.links[li];
+                let me = link.endpoint();
+                let batch: Vec<_> = msgs.iter().map(|m| (me, m)).collect();
+                match link.send_batch(&batch).await {
+                    Ok(_) => sent += msgs.len() as u64,
+                    Err(e) => {
+                        errors += 1;
+                        if let Some(k) = warn.due(Instant::now()) {
+                            tracing::warn!("motor message not sent: {e} (+{k} suppressed)");
                         }
                     }
                 }

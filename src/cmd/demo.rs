@@ -30,6 +30,9 @@ pub struct Args {
     /// of its 5 ms monotonic clock.
     #[arg(long, requires = "realtime")]
     pub pose_clock: bool,
+    /// The daemon's runtime threads at SCHED_FIFO (`fly --rt-workers`).
+    #[arg(long)]
+    pub rt_workers: bool,
     /// MAVLink 2 signing key FILE (64 hex characters): given to the daemon(s) and the
     /// shim, and used to sign the ground station's links.
     #[arg(long, value_name = "FILE")]
@@ -210,6 +213,9 @@ pub fn run(args: &Args) -> anyhow::Result<ExitCode> {
         a.extend(px4.to_args());
         if let Some(key) = &signing_key {
             a.extend(["--signing-key".into(), key.display().to_string()]);
+        }
+        if args.rt_workers {
+            a.push("--rt-workers".into());
         }
         procs.0.push(spawn(
             &format!("daemon {k}"),

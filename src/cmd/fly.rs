@@ -81,8 +81,35 @@ pub struct Args {
     /// require_signed`.
     #[arg(long, value_delimiter = ',', value_name = "px4,mocap")]
     require_signed: Vec<SignedSource>,
+    /// Run the daemon's runtime threads (receive, core, robot tasks, writer) at
+    /// SCHED_FIFO priority 5, below the tick thread's 10 (docs/daemon.md, "Tick source and
+    /// jitter"): a pose or a tick no longer waits behind normal processes for a core.
+    /// Needs root, CAP_SYS_NICE or an rtprio limit; refused, the threads stay normal and
+    /// the daemon says so.
+    #[arg(long)]
+    rt_workers: bool,
     #[command(flatten)]
     px4: crate::cmd::px4_args::Px4Args,
+}
+
+/// `--rt-workers`: each runtime thread asks for SCHED_FIFO as it starts; says what it got
+/// (every thread, the blocking pool's too: a refusal is the same for all of them, so it is
+/// logged once).
+fn rt_worker() {
+    use daemon::clock::{Privilege, WORKER_FIFO_PRIORITY, fifo_for_this_thread};
+    static REFUSED: std::sync::Once = std::sync::Once::new();
+    static GRANTED: std::sync::Once = std::sync::Once::new();
+    match fifo_for_this_thread(true, WORKER_FIFO_PRIORITY) {
+        Privilege::Granted => GRANTED.call_once(|| {
+            tracing::info!("runtime threads: SCHED_FIFO {WORKER_FIFO_PRIORITY}: granted")
+        }),
+        Privilege::Refused(e) => REFUSED.call_once(|| {
+            tracing::warn!(
+                "runtime threads: SCHED_FIFO {WORKER_FIFO_PRIORITY}: refused ({e}); they run at normal priority"
+            )
+        }),
+        Privilege::NotAsked => {}
+    }
 }
 
 fn stop_descent_max(s: &str) -> Result<f64, String> {
@@ -138,11 +165,15 @@ pub fn run(args: &Args) -> anyhow::Result<ExitCode> {
         px4: args.require_signed.contains(&SignedSource::Px4),
         mocap: args.require_signed.contains(&SignedSource::Mocap),
     };
-    let runtime = tokio::runtime::Builder::new_multi_thread()
+    let mut builder = tokio::runtime::Builder::new_multi_thread();
+    builder
         .worker_threads(2)
         .thread_name("scratchteam-fly")
-        .enable_all()
-        .build()?;
+        .enable_all();
+    if args.rt_workers {
+        builder.on_thread_start(rt_worker);
+    }
+    let runtime = builder.build()?;
     opts.stop_descent_max = std::time::Duration::from_secs_f64(args.stop_descent_max);
     let report =
         runtime.block_on(async { daemon::fly(opts, crate::shutdown::stop_requests()).await })?;

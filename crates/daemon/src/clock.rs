@@ -173,12 +173,15 @@ fn os_error(call: &str) -> String {
     format!("{call}: {e}{hint}")
 }
 
-/// Apply the thread-level parts of `setup` to the calling thread, and the process-level
-/// `mlock`; report what was granted.
-fn apply(setup: TickSetup) -> TickReport {
-    let fifo = Privilege::of(setup.fifo, || {
+/// `SCHED_FIFO` priority of the daemon's runtime threads (`fly --rt-workers`): below the
+/// tick thread's, above every normal thread.
+pub const WORKER_FIFO_PRIORITY: i32 = 5;
+
+/// Ask for `SCHED_FIFO` at `priority` for the calling thread (when `asked`).
+pub fn fifo_for_this_thread(asked: bool, priority: i32) -> Privilege {
+    Privilege::of(asked, || {
         let param = libc::sched_param {
-            sched_priority: FIFO_PRIORITY,
+            sched_priority: priority,
         };
         // SAFETY: plain system call on the calling thread (pid 0) with a valid pointer.
         let r = unsafe { libc::sched_setscheduler(0, libc::SCHED_FIFO, &param) };
@@ -187,7 +190,13 @@ fn apply(setup: TickSetup) -> TickReport {
         } else {
             Err(os_error("sched_setscheduler(SCHED_FIFO)"))
         }
-    });
+    })
+}
+
+/// Apply the thread-level parts of `setup` to the calling thread, and the process-level
+/// `mlock`; report what was granted.
+fn apply(setup: TickSetup) -> TickReport {
+    let fifo = fifo_for_this_thread(setup.fifo, FIFO_PRIORITY);
     let mlock = Privilege::of(setup.mlock, || {
         // SAFETY: plain system call without pointers.
         let r = unsafe { libc::mlockall(libc::MCL_CURRENT | libc::MCL_FUTURE) };

@@ -17,11 +17,20 @@ use std::process::{Child, Command};
 use std::sync::Arc;
 use std::time::Duration;
 
-use common::{Killed, command_until, exited_within, free_port, signal, spawn};
+use common::{
+    Killed, command_until, command_until_noting, exited_within, free_port, signal, spawn,
+};
 use link::{Inbound, Link};
 
 fn out_dir(name: &str) -> PathBuf {
     common::out_dir(&format!("stop-{name}"))
+}
+
+/// How the shim and the daemon keep time.
+#[derive(Clone, Copy)]
+enum Timing {
+    Lockstep,
+    RealTime,
 }
 
 /// The shim and a daemon flying the hovering L-shape; the ground station's links.
@@ -42,6 +51,14 @@ impl Flight {
 
     /// The daemon with `records` (its record options) writing into `out`.
     async fn start_in(out: PathBuf, records: &[String]) -> Flight {
+        Flight::start_timed(out, records, Timing::Lockstep).await
+    }
+
+    async fn start_timed(out: PathBuf, records: &[String], timing: Timing) -> Flight {
+        let (clock, shim_timing) = match timing {
+            Timing::Lockstep => ("link", "--lockstep"),
+            Timing::RealTime => ("monotonic", "--realtime"),
+        };
         let (px4, gcs, shim_gcs) = (free_port(), free_port(), free_port());
         let s = |v: &str| v.to_string();
         let mut args = vec![
@@ -55,7 +72,7 @@ impl Flight {
             s("--mavlink"),
             format!("udpin:127.0.0.1:{gcs}"),
             s("--clock"),
-            s("link"),
+            s(clock),
         ];
         args.extend_from_slice(records);
         let daemon = spawn(&args, &out, "daemon");
@@ -65,7 +82,7 @@ impl Flight {
                 s("sitl"),
                 s("--scenario"),
                 s("sitl/scenarios/l_shape_mocap_gap.toml"),
-                s("--lockstep"),
+                s(shim_timing),
                 s("--skip-scenario-failures"),
                 s("--out"),
                 out.join("sitl").display().to_string(),
@@ -96,15 +113,26 @@ impl Flight {
 
     /// Heartbeat and ARM until the daemon accepts (it needs PX4's heartbeat first).
     async fn arm(&self) {
+        self.arm_noting(None).await;
+    }
+
+    /// [`Flight::arm`], adding the STATUSTEXTs the daemon sends meanwhile to `texts`.
+    async fn arm_noting(&self, texts: Option<&std::sync::Mutex<String>>) {
         let accepted = |r| r == link::CommandResult::Accepted;
         let arm = link::Command::Arm(true);
         let within = Duration::from_secs(30);
-        let ack = command_until(
+        let note = |m: &Inbound| {
+            if let (Some(into), Inbound::Status(s)) = (texts, m) {
+                into.lock().unwrap().push_str(s.text.as_str());
+            }
+        };
+        let ack = command_until_noting(
             &self.daemon,
             arm,
             within,
             Duration::from_millis(2500),
             accepted,
+            note,
         );
         if !ack.await.is_some_and(accepted) {
             panic!("the daemon did not arm; see {}", self.out.display());
@@ -338,14 +366,19 @@ fn a_full_disk_under_the_records_is_announced_and_the_report_survives() {
     .map(|s| s.to_string())
     .chain([summary.display().to_string()])
     .collect();
-    let mut f = rt.block_on(Flight::start_in(out, &args));
-    rt.block_on(f.arm());
+    // In real time: a failing record is announced again every 5 s (REPORT_EVERY) of wall
+    // time, so the ground station hears it during the flight even if the first
+    // announcement came before it had sent anything (the first errors come at the records'
+    // first flush, 0.5 s after they open). In lockstep the flight would be over first.
+    let mut f = rt.block_on(Flight::start_timed(out, &args, Timing::RealTime));
+    let before = std::sync::Mutex::new(String::new());
+    rt.block_on(f.arm_noting(Some(&before)));
     f.heartbeat(&rt);
     let texts = f.statustexts(&rt);
     let report = land_at(&rt, &mut f, 3.0);
-    // A log line for each file, naming it and the cause; STATUSTEXT too (the controller
-    // record's header fails before the arm, while `arm` reads the link: the tlog's fault,
-    // in flight, is the one this test hears).
+    // A log line for each file, naming it and the cause, and a STATUSTEXT for the tlog
+    // (one for the controller record too, but it may come before the ground station's
+    // first command, when the daemon has no one to send it to).
     let log = f.log();
     for what in ["tlog /dev/full", "controller record /dev/full"] {
         let line = log
@@ -354,7 +387,7 @@ fn a_full_disk_under_the_records_is_announced_and_the_report_survives() {
             .unwrap_or_else(|| panic!("no log line for {what}"));
         assert!(line.contains("No space left on device"), "{line}");
     }
-    let texts = texts.lock().unwrap().clone();
+    let texts = before.into_inner().unwrap() + texts.lock().unwrap().as_str();
     let at = texts
         .find("tlog /dev/full: ")
         .unwrap_or_else(|| panic!("no STATUSTEXT for the tlog: {texts}"));

@@ -91,6 +91,19 @@ pub async fn command_until(
     ack_wait: Duration,
     done: impl Fn(CommandResult) -> bool,
 ) -> Option<CommandResult> {
+    command_until_noting(gcs, cmd, within, ack_wait, done, |_| {}).await
+}
+
+/// [`command_until`], handing every other message read meanwhile to `note` (what the
+/// daemon says while it is being armed: a STATUSTEXT would otherwise be read and lost).
+pub async fn command_until_noting(
+    gcs: &Link,
+    cmd: link::Command,
+    within: Duration,
+    ack_wait: Duration,
+    done: impl Fn(CommandResult) -> bool,
+    mut note: impl FnMut(&Inbound),
+) -> Option<CommandResult> {
     let msg = link::encode::command_long(DAEMON, cmd).unwrap();
     let deadline = Instant::now() + within;
     let mut last = None;
@@ -100,11 +113,13 @@ pub async fn command_until(
         let wait = tokio::time::Instant::now() + ack_wait;
         let mut answer = None;
         while let Ok(Ok((h, m))) = tokio::time::timeout_at(wait, gcs.recv()).await {
-            if let Ok(Inbound::CommandAck(a)) = link::decode::decode(&h, &m)
-                && a.body.command == cmd.id()
-            {
-                answer = Some(a.body.result);
-                break;
+            match link::decode::decode(&h, &m) {
+                Ok(Inbound::CommandAck(a)) if a.body.command == cmd.id() => {
+                    answer = Some(a.body.result);
+                    break;
+                }
+                Ok(other) => note(&other),
+                Err(_) => {}
             }
         }
         match answer {

@@ -197,7 +197,10 @@ pub async fn fly(
             require_signed: signing.is_some(),
             allowed_systems: opts.allowed_systems.clone(),
             sources_signed: require_signed,
-            px4_events: dds.is_none(),
+            px4_events: match dds {
+                None => rx::Px4Events::Mavlink,
+                Some(_) => rx::Px4Events::Dds,
+            },
         };
         rx_tasks.push(tokio::spawn(rx.run()));
     }

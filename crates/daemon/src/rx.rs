@@ -210,9 +210,18 @@ pub(crate) struct Rx {
     pub allowed_systems: Vec<u8>,
     /// PX4's / the mocap bridge's frames must be verified (the links have a key).
     pub sources_signed: RequireSigned,
-    /// PX4's HEARTBEAT and COMMAND_ACK are the core's inputs (MAVLink backend); with the
-    /// DDS backend they come from DDS, and PX4's MAVLink ones are not forwarded.
-    pub px4_events: bool,
+    /// Where the core's PX4 events (its armed state and command ACKs) come from.
+    pub px4_events: Px4Events,
+}
+
+/// The backend that carries PX4's armed state and command ACKs to the core: with
+/// [`Px4Events::Mavlink`] they are PX4's HEARTBEAT and COMMAND_ACK on this link; with
+/// [`Px4Events::Dds`] they come from DDS (`dds.rs`), and PX4's MAVLink ones, which the
+/// MAVLink telemetry port still sends, are not forwarded (one source for each).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub(crate) enum Px4Events {
+    Mavlink,
+    Dds,
 }
 
 /// Why a frame was dropped before it reached the snapshot task.
@@ -506,7 +515,7 @@ impl Rx {
                 Some(Event::GcsHeartbeat { system: hb.system })
             }
             Inbound::Heartbeat(mut hb)
-                if self.px4_events
+                if self.px4_events == Px4Events::Mavlink
                     && hb.autopilot == MAV_AUTOPILOT_PX4
                     && hb.component == MAV_COMP_ID_AUTOPILOT1
                     && hb.system == self.me.system =>
@@ -534,7 +543,11 @@ impl Rx {
                 link: self.index,
                 cmd: c,
             }),
-            Inbound::CommandAck(a) if self.px4_events && a.is_for(self.me) => Some(Event::Ack(a)),
+            Inbound::CommandAck(a)
+                if self.px4_events == Px4Events::Mavlink && a.is_for(self.me) =>
+            {
+                Some(Event::Ack(a))
+            }
             _ => None,
         };
         match event {

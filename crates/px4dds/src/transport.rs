@@ -148,13 +148,15 @@ impl DdsConfig {
     }
 }
 
+/// What the participant could not do. The messages carry no "DDS" prefix: each caller
+/// says which side it is ("DDS: ...", "DDS face: ...").
 #[derive(Debug, thiserror::Error)]
 pub enum TransportError {
-    #[error("DDS: cannot create {what}: {detail}")]
+    #[error("cannot create {what}: {detail}")]
     Create { what: String, detail: String },
-    #[error("DDS: writing {topic}: {detail}")]
+    #[error("writing {topic}: {detail}")]
     Write { topic: String, detail: String },
-    #[error("DDS: reading {topic}: {detail}")]
+    #[error("reading {topic}: {detail}")]
     Read { topic: String, detail: String },
     #[error("{0} is not written by this participant (the other side writes it)")]
     NotWritable(Px4Topic),
@@ -487,5 +489,18 @@ mod tests {
         assert_eq!(q.reliability(), Some(Reliability::BestEffort));
         assert_eq!(q.durability(), Some(Durability::Volatile));
         assert_eq!(q.history(), Some(History::KeepLast { depth: 16 }));
+    }
+
+    /// The daemon logs "DDS: {e}": the error itself must not say "DDS" again.
+    #[test]
+    fn errors_leave_the_side_to_the_caller() {
+        let e = TransportError::Write {
+            topic: "fmu/in/actuator_motors".into(),
+            detail: "no route".into(),
+        };
+        assert_eq!(
+            format!("DDS: {e}"),
+            "DDS: writing fmu/in/actuator_motors: no route"
+        );
     }
 }

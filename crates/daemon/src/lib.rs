@@ -317,10 +317,9 @@ pub async fn fly(
     let tick_report = tick_thread.as_ref().map(|t| t.report().clone());
 
     let mut shell = shell.run(events_rx, tick_rx, stops).await;
-    // Deadlines the thread skipped show up as gaps in the tick index (counted by the core).
-    if let Some(t) = tick_thread {
-        t.stop();
-    }
+    // Deadlines the thread skipped also show up as gaps in the tick index (counted by the
+    // core with the ticks it did not pick up in time); the report gives both.
+    let tick_thread_skipped = tick_thread.map(|t| t.stop());
     // The writer sends the last (zero, disarmed) motor message, then ends.
     fanout.writer_done().await;
     shell.finish().await;
@@ -347,6 +346,7 @@ pub async fn fly(
             started.elapsed().as_secs_f64(),
             Outside {
                 tick_thread: tick_report,
+                tick_thread_skipped,
                 pose_clock: pose_clock.map(|p| report::PoseClockReport {
                     fallback_ticks: p.fallbacks(),
                     poses_too_soon: p.too_soon(),

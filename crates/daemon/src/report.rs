@@ -33,6 +33,10 @@ pub struct FlightReport {
     /// thread overran by a whole period, or a tick not picked up before the next one;
     /// monotonic clock), plus snapshots the writer fell behind on.
     pub skipped_ticks: u64,
+    /// Of `skipped_ticks`, the deadlines the tick thread itself overran by a whole period
+    /// and skipped (monotonic clock; the pose clock's fallback thread); the rest were ticks
+    /// that the snapshot task did not pick up before the next one.
+    pub tick_thread_skipped: Option<u64>,
     /// Tick thread: emission time minus the absolute deadline (monotonic clock; the pose
     /// clock's fallback ticks).
     pub tick_lateness_us: Option<Stats>,
@@ -193,6 +197,7 @@ pub struct Rejections {
 /// failsafe's events.
 pub(crate) struct Outside {
     pub tick_thread: Option<TickReport>,
+    pub tick_thread_skipped: Option<u64>,
     pub pose_clock: Option<PoseClockReport>,
     pub decode_errors: u64,
     pub link_skipped_frames: u64,
@@ -292,6 +297,7 @@ impl Metrics {
     ) -> FlightReport {
         let Outside {
             tick_thread,
+            tick_thread_skipped,
             pose_clock,
             decode_errors,
             link_skipped_frames,
@@ -314,6 +320,7 @@ impl Metrics {
             ticks: self.ticks,
             flying_ticks: self.flying_ticks,
             skipped_ticks: self.skipped_ticks,
+            tick_thread_skipped,
             tick_lateness_us: monotonic.then(|| self.lateness.total.stats()),
             tick_dispatch_us: monotonic.then(|| self.dispatch.total.stats()),
             compute_time_us: self.compute.total.stats(),

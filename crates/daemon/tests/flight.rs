@@ -131,6 +131,10 @@ async fn all_robots_handshake_hover_failure_latch_shutdown() {
 
     // Shutdown: the last motor message is all zeros, disarmed; PX4 gets a disarm.
     let report = daemon.stop().await;
+    assert_eq!(
+        report.tick_thread_skipped, None,
+        "lockstep has no tick thread"
+    );
     vehicle
         .wait_for("disarm after shutdown", |s| s.disarm >= 1)
         .await;
@@ -373,6 +377,10 @@ async fn monotonic_clock_flies_and_measures_lateness() {
         r.late_robot_results
     );
     assert!(r.flying_ticks >= 150, "{r:?}");
+    let thread_skipped = r
+        .tick_thread_skipped
+        .expect("the monotonic clock has a tick thread");
+    assert!(thread_skipped <= r.skipped_ticks, "{r:?}");
     assert!(late.count >= r.ticks);
     assert!(late.p50_us < 2_000, "median lateness {late}");
 }

@@ -357,22 +357,20 @@ pub struct TickThread {
 }
 
 impl TickThread {
-    /// Deadlines the thread overran by more than a period and skipped.
-    pub fn skipped(&self) -> u64 {
-        self.skipped.load(Ordering::Relaxed)
-    }
-
     /// What the thread got of its [`TickSetup`].
     pub fn report(&self) -> &TickReport {
         &self.report
     }
 
+    /// Stop the thread; returns the deadlines it overran by more than a period and
+    /// skipped (always 0 for the pose clock's fallback, whose deadline follows the last
+    /// tick).
     pub fn stop(mut self) -> u64 {
         self.stop.store(true, Ordering::Relaxed);
         if let Some(h) = self.handle.take() {
             let _ = h.join();
         }
-        self.skipped()
+        self.skipped.load(Ordering::Relaxed)
     }
 }
 

@@ -16,13 +16,47 @@ use tokio::sync::{broadcast, mpsc, oneshot};
 use tokio::task::JoinHandle;
 
 use crate::robot::{Answers, RobotCmd, Snapshot, robot_task};
-use crate::writer::Writer;
+use crate::startup::HostedRobot;
+use crate::writer::{Writer, WriterRobot};
 
 /// One hosted robot's task inputs.
 pub(crate) struct RobotTask {
     pub id: u32,
     pub controller: control::RobotController,
     pub cmds: mpsc::UnboundedReceiver<RobotCmd>,
+}
+
+/// The hosted robots, split for the fan-out: the shell's command sender of each robot, the
+/// robot tasks' inputs and the writer's channel map, all in hosting order.
+pub(crate) struct Hosting {
+    pub cmds: Vec<mpsc::UnboundedSender<RobotCmd>>,
+    pub tasks: Vec<RobotTask>,
+    pub writer: Vec<WriterRobot>,
+}
+
+impl Hosting {
+    pub fn new(hosted: &[HostedRobot]) -> Self {
+        let mut h = Self {
+            cmds: Vec::new(),
+            tasks: Vec::new(),
+            writer: Vec::new(),
+        };
+        for r in hosted {
+            let (tx, rx) = mpsc::unbounded_channel();
+            h.cmds.push(tx);
+            h.tasks.push(RobotTask {
+                id: r.id,
+                controller: r.controller,
+                cmds: rx,
+            });
+            h.writer.push(WriterRobot {
+                id: r.id,
+                channel: r.channel,
+                curve: r.curve,
+            });
+        }
+        h
+    }
 }
 
 /// The running fan-out.

@@ -13,17 +13,17 @@ use std::time::{Duration, Instant};
 use control::{BroadcastError, Measurement, Reference};
 use link::{Endpoint, LinkSet};
 use nalgebra::Vector3;
-use tokio::sync::{broadcast, mpsc};
+use tokio::sync::broadcast;
 
 use crate::clock::Tick;
-use crate::fanout::{FanOut, RobotTask};
+use crate::fanout::{FanOut, Hosting};
 use crate::hist::Stats;
 use crate::options::{Clock, FlyOptions};
 use crate::record::ControllerCsv;
 use crate::report::Metrics;
 use crate::robot::Snapshot;
 use crate::rx::Shared;
-use crate::writer::{Writer, WriterRobot};
+use crate::writer::Writer;
 
 /// Where the snapshot source (the core's stand-in), the robot tasks and the writer run.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -122,27 +122,11 @@ pub fn run(
             .open(&format!("udpout:127.0.0.1:{port}"), me)
             .await?;
         let (snap_tx, _) = broadcast::channel(64);
-        let mut cmd_senders = Vec::new();
-        let mut robots = Vec::new();
-        let mut writer_robots = Vec::new();
-        for h in &setup.hosted {
-            let (tx, rx) = mpsc::unbounded_channel();
-            cmd_senders.push(tx);
-            robots.push(RobotTask {
-                id: h.id,
-                controller: h.controller,
-                cmds: rx,
-            });
-            writer_robots.push(WriterRobot {
-                id: h.id,
-                channel: h.channel,
-                curve: h.curve,
-            });
-        }
+        let hosting = Hosting::new(&setup.hosted);
         let writer = Writer {
             output: FlyOptions::new(config, gains).output,
             links: vec![Arc::new(link)],
-            robots: writer_robots,
+            robots: hosting.writer,
             result_wait: period / 2,
             metrics: metrics.clone(),
             record,
@@ -153,7 +137,7 @@ pub fn run(
             Some(rt) => {
                 let fanout = {
                     let _on = rt.enter();
-                    FanOut::start(robots, writer, &snap_tx)
+                    FanOut::start(hosting.tasks, writer, &snap_tx)
                 };
                 let (stop, stopped) = tokio::sync::oneshot::channel::<()>();
                 let t = std::thread::spawn(move || {
@@ -163,13 +147,13 @@ pub fn run(
                 });
                 (fanout, Some((stop, t)))
             }
-            None => (FanOut::start(robots, writer, &snap_tx), None),
+            None => (FanOut::start(hosting.tasks, writer, &snap_tx), None),
         };
         drive(&snap_tx, ticks, period).await;
         fanout.writer_done().await;
         drop(snap_tx);
         fanout.join().await;
-        drop(cmd_senders);
+        drop(hosting.cmds);
         if let Some((stop, t)) = driver {
             let _ = stop.send(());
             let _ = t.join();

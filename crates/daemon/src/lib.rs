@@ -57,12 +57,12 @@ pub use startup::{Setup, prepare};
 
 use crate::core::{Core, CoreConfig};
 use crate::failsafe::Failsafe;
-use crate::fanout::{FanOut, RobotTask};
+use crate::fanout::{FanOut, Hosting};
 use crate::report::{Metrics, Outside};
 use crate::rx::{Rx, Shared};
 use crate::shell::Shell;
 use crate::state::{Estimator, Freshness};
-use crate::writer::{Writer, WriterRobot};
+use crate::writer::Writer;
 
 /// How long the writer waits for the robots' results of one tick: half a period on the
 /// monotonic clock (then the last value goes out and the robot is counted late), longer in
@@ -216,27 +216,11 @@ pub async fn fly(
     }
     drop(events_tx);
 
-    let mut robot_cmds = Vec::new();
-    let mut robot_tasks = Vec::new();
-    let mut writer_robots = Vec::new();
-    for h in &setup.hosted {
-        let (tx, rx) = mpsc::unbounded_channel();
-        robot_cmds.push(tx);
-        robot_tasks.push(RobotTask {
-            id: h.id,
-            controller: h.controller,
-            cmds: rx,
-        });
-        writer_robots.push(WriterRobot {
-            id: h.id,
-            channel: h.channel,
-            curve: h.curve,
-        });
-    }
+    let hosting = Hosting::new(&setup.hosted);
     let writer = Writer {
         output: opts.output,
         links: links.clone(),
-        robots: writer_robots,
+        robots: hosting.writer,
         result_wait: result_wait(opts.clock, period),
         metrics: metrics.clone(),
         record,
@@ -249,7 +233,7 @@ pub async fn fly(
         },
         shared: shared.clone(),
     };
-    let mut fanout = FanOut::start(robot_tasks, writer, &snap_tx);
+    let mut fanout = FanOut::start(hosting.tasks, writer, &snap_tx);
 
     let core = Core::new(
         CoreConfig {
@@ -280,7 +264,7 @@ pub async fn fly(
         links: links.clone(),
         shared: shared.clone(),
         metrics: metrics.clone(),
-        robot_cmds,
+        robot_cmds: hosting.cmds,
         snapshots: Some(snap_tx),
         dds,
         me,

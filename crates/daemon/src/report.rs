@@ -34,8 +34,9 @@ pub struct FlightReport {
     /// monotonic clock), plus snapshots the writer fell behind on.
     pub skipped_ticks: u64,
     /// Of `skipped_ticks`, the deadlines the tick thread itself overran by a whole period
-    /// and skipped (monotonic clock; the pose clock's fallback thread); the rest were ticks
-    /// that the snapshot task did not pick up before the next one.
+    /// and skipped (monotonic clock; 0 on the pose clock, whose fallback deadline follows
+    /// the last tick); the rest were ticks that the snapshot task did not pick up before
+    /// the next one.
     pub tick_thread_skipped: Option<u64>,
     /// Tick thread: emission time minus the absolute deadline (monotonic clock; the pose
     /// clock's fallback ticks).

@@ -338,28 +338,40 @@ async fn arm_fails_without_px4_and_on_heartbeat_loss_motors_stop() {
     assert_eq!(report.handshakes_failed, 1);
 }
 
+/// A daemon on `clock` against a real-time vehicle (motors on HIL_ACTUATOR_CONTROLS, a
+/// mocap bridge on its own port) and a ground station, once the pre-flight motor stream
+/// runs.
+async fn real_time_flight(clock: daemon::Clock) -> (Daemon, Vehicle, Gcs) {
+    let ports = free_ports();
+    let output = MotorOutput::HilActuatorControls;
+    let mut opts = options(ports, output, None);
+    opts.clock = clock;
+    let daemon = start(opts);
+    let vehicle = vehicle_with(ports[0], ports[2], output, 0, true).await;
+    let gcs = Gcs::connect(ports[1]).await;
+    vehicle
+        .wait_for("pre-flight motor stream", |s| s.motors.len() >= 10)
+        .await;
+    (daemon, vehicle, gcs)
+}
+
+/// The last motor message holds every robot at its hover thrust, within 1e-3.
+fn assert_hovering(vehicle: &Vehicle) {
+    let m = vehicle.last_motor(0).unwrap();
+    for &(id, ch, want) in &hover_commands() {
+        let got = f64::from(m.controls[ch as usize]);
+        assert!((got - want).abs() < 1e-3, "robot {id}: {got} vs {want}");
+    }
+}
+
 /// The monotonic clock end to end against a real-time vehicle: ticks at 5 ms on the tick
 /// thread, lateness measured. Timing is only reported (shared machine), barely asserted.
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn monotonic_clock_flies_and_measures_lateness() {
-    let ports = free_ports();
-    let output = MotorOutput::HilActuatorControls;
-    let mut opts = options(ports, output, None);
-    opts.clock = daemon::Clock::Monotonic;
-    let daemon = start(opts);
-    let mut vehicle = vehicle_with(ports[0], ports[2], output, 0, true).await;
-    let mut gcs = Gcs::connect(ports[1]).await;
-    vehicle
-        .wait_for("pre-flight motor stream", |s| s.motors.len() >= 10)
-        .await;
+    let (daemon, mut vehicle, mut gcs) = real_time_flight(daemon::Clock::Monotonic).await;
     gcs.arm().await;
     vehicle.wait_steps(200).await; // about a second of flight
-    let hover = hover_commands();
-    let m = vehicle.last_motor(0).unwrap();
-    for &(id, ch, want) in &hover {
-        let got = f64::from(m.controls[ch as usize]);
-        assert!((got - want).abs() < 1e-3, "robot {id}: {got} vs {want}");
-    }
+    assert_hovering(&vehicle);
     let r = daemon.stop().await;
     let late = r
         .tick_lateness_us
@@ -391,16 +403,7 @@ async fn monotonic_clock_flies_and_measures_lateness() {
 /// the motor stream going.
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn pose_clock_ticks_on_each_pose_and_falls_back_to_the_deadline() {
-    let ports = free_ports();
-    let output = MotorOutput::HilActuatorControls;
-    let mut opts = options(ports, output, None);
-    opts.clock = daemon::Clock::Pose;
-    let daemon = start(opts);
-    let mut vehicle = vehicle_with(ports[0], ports[2], output, 0, true).await;
-    let mut gcs = Gcs::connect(ports[1]).await;
-    vehicle
-        .wait_for("pre-flight motor stream", |s| s.motors.len() >= 10)
-        .await;
+    let (daemon, mut vehicle, mut gcs) = real_time_flight(daemon::Clock::Pose).await;
 
     // No pose for 300 ms before arming: the deadline ticks every period + grace.
     vehicle
@@ -423,12 +426,7 @@ async fn pose_clock_ticks_on_each_pose_and_falls_back_to_the_deadline() {
 
     gcs.arm().await;
     vehicle.wait_steps(200).await; // about a second of flight
-    let hover = hover_commands();
-    let m = vehicle.last_motor(0).unwrap();
-    for &(id, ch, want) in &hover {
-        let got = f64::from(m.controls[ch as usize]);
-        assert!((got - want).abs() < 1e-3, "robot {id}: {got} vs {want}");
-    }
+    assert_hovering(&vehicle);
     let r = daemon.stop().await;
     let pose = r
         .pose_to_send_us

@@ -21,8 +21,10 @@ step; docs/performance.md records a run.
 """
 
 import argparse
+import importlib
 import os
 import re
+import site
 import subprocess
 import sys
 import tempfile
@@ -43,6 +45,9 @@ def ensure_cvxpy():
         base = [sys.executable, "-m", "pip", "install", "--quiet", "--user"]
         if subprocess.run(base + pkgs).returncode != 0:
             subprocess.run(base + ["--break-system-packages"] + pkgs, check=True)
+        # A user site that did not exist when Python started is not on the path yet.
+        site.addsitedir(site.getusersitepackages())
+        importlib.invalidate_caches()
 
 
 def cargo_bench_cmd(extra):

@@ -14,8 +14,9 @@
 //! difference to the committed gain file's kappa, the verify verdict) and one
 //! `RESULT key=value ...` line per run for scripts (tools/rfc_vs_cvxpy.py). Each run's
 //! certificate is checked by `rfc::verify` over every vertex, and so is the committed gain
-//! file. `--initial N` and `--add-per-round K` override vertex generation's first round
-//! (N vertices with all their blocks) and growth per round. `--export PATH` writes the design problem of the (single) shape as TOML:
+//! file. `--initial N`, `--add-per-round K` and `--drop-above X` override vertex
+//! generation's first round (N vertices with all their blocks), growth per round and the
+//! margin above which blocks are dropped before the last solve. `--export PATH` writes the design problem of the (single) shape as TOML:
 //! `a`, `c`, `tau`, `margin` and `[[vertices]]` with `label`, `b`, `d` (row-major), and
 //! the diagonal congruence scaling `rfc::solve` applies to every LMI block (`scale_*`).
 
@@ -99,6 +100,7 @@ struct Args {
     /// Vertex generation's first round and growth (default: the design's).
     initial: usize,
     add_per_round: usize,
+    drop_above: f64,
 }
 
 fn parse_args() -> Result<Args, String> {
@@ -108,6 +110,7 @@ fn parse_args() -> Result<Args, String> {
     let VertexGeneration {
         mut initial,
         mut add_per_round,
+        mut drop_above,
         ..
     } = VertexGeneration::default();
     let count = |flag: &str, v: Option<String>| -> Result<usize, String> {
@@ -140,6 +143,13 @@ fn parse_args() -> Result<Args, String> {
             "--export" => export = Some(PathBuf::from(it.next().ok_or("--export needs a path")?)),
             "--initial" => initial = count("--initial", it.next())?,
             "--add-per-round" => add_per_round = count("--add-per-round", it.next())?,
+            "--drop-above" => {
+                drop_above = it
+                    .next()
+                    .and_then(|v| v.parse().ok())
+                    .filter(|v: &f64| *v > 0.0)
+                    .ok_or("--drop-above needs a positive number (inf: drop none)")?
+            }
             other => return Err(format!("unknown argument {other:?}")),
         }
     }
@@ -156,6 +166,7 @@ fn parse_args() -> Result<Args, String> {
         export,
         initial,
         add_per_round,
+        drop_above,
     })
 }
 
@@ -208,6 +219,7 @@ fn main() {
                     min_vertices: 1,
                     initial: args.initial,
                     add_per_round: args.add_per_round,
+                    drop_above: args.drop_above,
                     ..VertexGeneration::default()
                 }),
                 ..DesignSettings::default()

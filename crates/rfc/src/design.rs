@@ -85,6 +85,14 @@ pub struct VertexGeneration {
     pub retry_margin_factor: f64,
     /// Give up (and solve over all vertices) after this many rounds.
     pub max_rounds: usize,
+    /// Before the first solve at the design's tolerance, the active blocks whose scaled
+    /// margin at the last point is above this are dropped: most of the blocks added while
+    /// the point was far from the optimum are slack there, and the last solve, the most
+    /// expensive, shrinks with them (rectangle: 59 of 84 blocks kept at 1e-3,
+    /// docs/performance.md). A dropped block that a later point violates joins again, as
+    /// any violated block does; the drop happens once, so the loop still ends.
+    /// `f64::INFINITY` keeps every block.
+    pub drop_above: f64,
 }
 
 impl Default for VertexGeneration {
@@ -98,6 +106,7 @@ impl Default for VertexGeneration {
             tight_below: 2e-2,
             retry_margin_factor: 100.0,
             max_rounds: 30,
+            drop_above: 1e-3,
         }
     }
 }
@@ -476,6 +485,7 @@ impl Runner<'_> {
         // rounds at the loose tolerance until no block is violated, then the same set at
         // the design's tolerance; a block violated there restarts the loose rounds
         let mut tight = vg.round_tol <= set.solver.tol_feas;
+        let mut dropped = false;
         for round in 1..=vg.max_rounds {
             let (solver, tol_note) = if tight {
                 (&set.solver, String::new())
@@ -521,6 +531,7 @@ impl Runner<'_> {
                 }
                 self.note_more("again at the design tolerance");
                 tight = true;
+                self.drop_slack(&mut active, &mut dropped, &margin, vg.drop_above);
                 continue;
             }
             // close to the end (only small violations left): the next round is likely the
@@ -544,9 +555,33 @@ impl Runner<'_> {
             ));
             active.extend(violated);
             active.sort_unstable();
+            if tight {
+                self.drop_slack(&mut active, &mut dropped, &margin, vg.drop_above);
+            }
         }
         self.note_more("round limit: solving over all vertices");
         Ok(Generation::Stopped)
+    }
+
+    /// Before the first solve at the design's tolerance (once): drop the active blocks
+    /// whose scaled margin at the last point is above `above` ([`VertexGeneration::drop_above`]).
+    fn drop_slack(
+        &mut self,
+        active: &mut Vec<(usize, Family)>,
+        dropped: &mut bool,
+        margin: &impl Fn(&(usize, Family)) -> f64,
+        above: f64,
+    ) {
+        if *dropped || !above.is_finite() {
+            return;
+        }
+        *dropped = true;
+        let before = active.len();
+        active.retain(|b| margin(b) <= above);
+        self.note_more(format!(
+            "{} of {before} blocks kept for the design tolerance (margin <= {above:.0e})",
+            active.len()
+        ));
     }
 
     fn diagnose(&mut self) -> Result<Diagnosis, DesignError> {

@@ -81,9 +81,10 @@ pub struct Args {
     /// require_signed`.
     #[arg(long, value_delimiter = ',', value_name = "px4,mocap")]
     require_signed: Vec<SignedSource>,
-    /// Run the daemon's runtime threads (receive, core, robot tasks, writer) at
-    /// SCHED_FIFO priority 5, below the tick thread's 10 (docs/daemon.md, "Tick source and
-    /// jitter"): a pose or a tick no longer waits behind normal processes for a core.
+    /// Run the daemon's runtime threads (the receive tasks; the core, robot tasks and
+    /// writer are on the flight thread, SCHED_FIFO 8 when permitted) at SCHED_FIFO
+    /// priority 5, below the tick thread's 10 (docs/daemon.md, "Tick source and jitter"):
+    /// a pose no longer waits behind normal processes for a core.
     /// Needs root, CAP_SYS_NICE or an rtprio limit; refused, the threads stay normal and
     /// the daemon says so.
     #[arg(long)]

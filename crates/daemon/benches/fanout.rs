@@ -6,24 +6,20 @@
 //! a socket that reads them. Three layouts (and the daemon's with the flight records that
 //! `demo` writes too) in one run, interleaved round by round, each round's figures also as a
 //! ratio to the round's multi-thread row (the machine is shared and noisy: compare ratios
-//! of one run).
+//! of one run). First, the floor: what the tick's one `sendto` alone costs after a period
+//! asleep, against the same from a thread that spins.
 
 use std::path::PathBuf;
 use std::time::Duration;
 
-use daemon::fanout_bench::{Design, Run, run};
+use daemon::fanout_bench::{Design, Idle, Run, run, sendto_floor};
 
 /// (layout, flight records as `demo` writes them, name).
 const ROWS: [(Design, bool, &str); 4] = [
     (
         Design::MultiThread,
         false,
-        "all on a 2-worker multi-thread runtime (the daemon's)",
-    ),
-    (
-        Design::MultiThread,
-        true,
-        "the same, with the .tlog and controller CSV",
+        "all on a 2-worker multi-thread runtime (the daemon's before the flight thread)",
     ),
     (
         Design::Dedicated,
@@ -33,7 +29,12 @@ const ROWS: [(Design, bool, &str); 4] = [
     (
         Design::SingleThread,
         false,
-        "all on one current-thread runtime",
+        "all on one current-thread runtime (the daemon's flight thread)",
+    ),
+    (
+        Design::SingleThread,
+        true,
+        "the same, with the .tlog and controller CSV",
     ),
 ];
 
@@ -49,6 +50,22 @@ fn main() {
         "fan-out: 10 robots, {ticks} ticks at {} Hz per row, {rounds} round(s)",
         1.0 / period.as_secs_f64()
     );
+    println!(
+        "the floor: one 120-byte sendto on loopback after each 5 ms idle period (1 000 sends)"
+    );
+    println!("| the thread, between sends | p50 us | p99 us | max us |");
+    println!("|---|---|---|---|");
+    for (idle, name) in [
+        (
+            Idle::Asleep,
+            "asleep (as the flight thread waits for its tick)",
+        ),
+        (Idle::Spinning, "spinning (never leaves the core)"),
+    ] {
+        let f = sendto_floor(idle, period, 1_000).expect("sendto floor");
+        println!("| {name} | {} | {} | {} |", f.p50_us, f.p99_us, f.max_us);
+    }
+    println!();
     println!(
         "| round | layout | p50 us | p99 us | max us | mean us | p99 / multi-thread | late results | sent / received |"
     );

@@ -43,6 +43,10 @@ pub enum Error {
     },
     #[error("the start-up checks panicked")]
     StartupPanicked,
+    /// The flight thread (the core, the robot tasks and the writer) panicked: its panic
+    /// message is in the log before this.
+    #[error("the flight thread panicked")]
+    FlightThreadPanicked,
 }
 
 impl Error {

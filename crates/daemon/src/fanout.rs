@@ -3,12 +3,11 @@
 //! shares no mutable state; the writer is woken once per tick, by the last robot's answer
 //! ([`Answers`]).
 //!
-//! They run on the caller's runtime: the daemon's is the 2-worker multi-thread runtime of
-//! `scratchteam fly`. `cargo bench -p daemon --bench fanout` compares that with the fan-out
-//! on a current-thread runtime of its own thread and with everything on one current-thread
-//! runtime (docs/performance.md, "Fan-out"): the last is the fastest in the bench, since no
-//! snapshot crosses a thread, but in the real-time demo on the loaded 2-core machine the
-//! receive tasks then waited behind the rest and the pose stream went stale.
+//! They run on the caller's runtime: the daemon's is the flight thread's current-thread
+//! runtime, beside the core that sends the snapshots ([`crate::flight_thread`]).
+//! `cargo bench -p daemon --bench fanout` compares that with the fan-out on a 2-worker
+//! multi-thread runtime and on a current-thread runtime of its own thread, fed from another
+//! (docs/performance.md, "Fan-out").
 
 use std::sync::Arc;
 

@@ -28,12 +28,14 @@ use crate::writer::Writer;
 /// Where the snapshot source (the core's stand-in), the robot tasks and the writer run.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum Design {
-    /// All on one 2-worker multi-thread runtime (the daemon's layout).
+    /// All on one 2-worker multi-thread runtime (the daemon's layout before the flight
+    /// thread).
     MultiThread,
     /// The source on a 2-worker multi-thread runtime, the robot tasks and the writer on a
     /// current-thread runtime of their own thread.
     Dedicated,
-    /// All on one current-thread runtime, no thread crossed.
+    /// All on one current-thread runtime, no thread crossed: the daemon's flight thread,
+    /// where the core builds the snapshot beside the robot tasks and the writer.
     SingleThread,
 }
 
@@ -218,4 +220,47 @@ async fn drive(tx: &broadcast::Sender<Arc<Snapshot>>, ticks: u64, period: Durati
             last,
         }));
     }
+}
+
+/// How the floor of "compute" was measured: the one `sendto` of a tick alone.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Idle {
+    /// The thread sleeps a period between sends, as the flight thread waits for its tick.
+    Asleep,
+    /// The thread spins through the period, never leaving the core.
+    Spinning,
+}
+
+/// One plain `std` `sendto` of a motor datagram's size (120 bytes) on loopback after each
+/// of `n` idle periods of `period`, to a socket nobody reads: what the kernel's send path
+/// costs when it starts cold after a period asleep (its caches evicted by whoever ran on
+/// the core meanwhile), against the same send from a thread that never left the core.
+pub fn sendto_floor(
+    idle: Idle,
+    period: Duration,
+    n: u32,
+) -> Result<Stats, Box<dyn std::error::Error>> {
+    let rx = UdpSocket::bind("127.0.0.1:0")?;
+    rx.set_nonblocking(true)?;
+    let tx = UdpSocket::bind("127.0.0.1:0")?;
+    let to = rx.local_addr()?;
+    let datagram = [0x5au8; 120];
+    let mut hist = crate::hist::Histogram::new();
+    let mut buf = [0u8; 512];
+    for _ in 0..n {
+        match idle {
+            Idle::Asleep => std::thread::sleep(period),
+            Idle::Spinning => {
+                let until = Instant::now() + period;
+                while Instant::now() < until {
+                    std::hint::spin_loop();
+                }
+            }
+        }
+        let t = Instant::now();
+        tx.send_to(&datagram, to)?;
+        hist.record_duration(t.elapsed());
+        while rx.recv(&mut buf).is_ok() {}
+    }
+    Ok(hist.stats())
 }

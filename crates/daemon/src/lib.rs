@@ -5,11 +5,12 @@
 //!
 //! ```text
 //! link rx tasks (1 per link) --decode--> latest-state store  +  ordered events
-//!                                                  |                 |
+//!  (multi-thread runtime)                          |                 |
 //! tick (thread, pose or IMU) -----------> snapshot task (core): estimator, reference,
 //!                                          handshake, commands, heartbeat, logs
 //!                                                  | Arc<Snapshot> (broadcast: same for all)
 //!                           robot task 1..n (own RobotController) --mpsc--> writer --> PX4
+//!                           (the core, the robot tasks and the writer: the flight thread)
 //! ```
 //!
 //! [`fly`] returns a [`FlightReport`] of what the daemon measured of itself.
@@ -23,6 +24,7 @@ pub mod failsafe;
 mod fanout;
 #[doc(hidden)]
 pub mod fanout_bench;
+pub mod flight_thread;
 mod handshake;
 pub mod hist;
 pub mod inbound;
@@ -233,8 +235,6 @@ pub async fn fly(
         },
         shared: shared.clone(),
     };
-    let mut fanout = FanOut::start(hosting.tasks, writer, &snap_tx);
-
     let core = Core::new(
         CoreConfig {
             clock: opts.clock,
@@ -265,7 +265,8 @@ pub async fn fly(
         shared: shared.clone(),
         metrics: metrics.clone(),
         robot_cmds: hosting.cmds,
-        snapshots: Some(snap_tx),
+        // Set on the flight thread, once the fan-out has subscribed.
+        snapshots: None,
         dds,
         me,
         recorders: tlog
@@ -300,14 +301,26 @@ pub async fn fly(
     };
     let tick_report = tick_thread.as_ref().map(|t| t.report().clone());
 
-    let mut shell = shell.run(events_rx, tick_rx, stops).await;
-    // Deadlines the thread skipped also show up as gaps in the tick index (counted by the
-    // core with the ticks it did not pick up in time); the report gives both.
-    let tick_thread_skipped = tick_thread.map(|t| t.stop());
-    // The writer sends the last (zero, disarmed) motor message, then ends.
-    fanout.writer_done().await;
-    shell.finish().await;
-    fanout.join().await;
+    // The shell, the robot tasks and the writer on the flight thread; the receive tasks
+    // stay here.
+    let robot_tasks = hosting.tasks;
+    let ((shell, tick_thread_skipped), flight_thread) =
+        flight_thread::run(opts.clock != Clock::Link, move |got| async move {
+            tracing::info!("flight thread: {}", got.describe());
+            let mut fanout = FanOut::start(robot_tasks, writer, &snap_tx);
+            let mut shell = shell;
+            shell.snapshots = Some(snap_tx);
+            let mut shell = shell.run(events_rx, tick_rx, stops).await;
+            // Deadlines the thread skipped also show up as gaps in the tick index (counted
+            // by the core with the ticks it did not pick up in time); the report gives both.
+            let tick_thread_skipped = tick_thread.map(|t| t.stop());
+            // The writer sends the last (zero, disarmed) motor message, then ends.
+            fanout.writer_done().await;
+            shell.finish().await;
+            fanout.join().await;
+            (shell, tick_thread_skipped)
+        })
+        .await?;
     for t in &rx_tasks {
         t.abort();
     }
@@ -331,6 +344,7 @@ pub async fn fly(
             Outside {
                 tick_thread: tick_report,
                 tick_thread_skipped,
+                flight_thread,
                 pose_clock: pose_clock.map(|p| report::PoseClockReport {
                     fallback_ticks: p.fallbacks(),
                     poses_too_soon: p.too_soon(),

@@ -11,6 +11,7 @@ use std::time::Instant;
 
 use crate::clock::{Tick, TickReport};
 use crate::failsafe::FailsafeEvent;
+use crate::flight_thread::FlightThreadReport;
 use crate::hist::{Stats, Windowed};
 
 /// What the daemon measured of itself over the run.
@@ -21,6 +22,8 @@ pub struct FlightReport {
     /// What the tick thread (monotonic; the pose clock's fallback) asked for and got:
     /// its wait, spin and whether SCHED_FIFO / mlockall / pinning were granted.
     pub tick_thread: Option<TickReport>,
+    /// What the flight thread (the core, the robot tasks, the writer) asked for and got.
+    pub flight_thread: FlightThreadReport,
     /// Robot ids this daemon hosted.
     pub robots: Vec<u32>,
     /// Wall time from start-up to shutdown [s].
@@ -199,6 +202,7 @@ pub struct Rejections {
 pub(crate) struct Outside {
     pub tick_thread: Option<TickReport>,
     pub tick_thread_skipped: Option<u64>,
+    pub flight_thread: FlightThreadReport,
     pub pose_clock: Option<PoseClockReport>,
     pub decode_errors: u64,
     pub link_skipped_frames: u64,
@@ -299,6 +303,7 @@ impl Metrics {
         let Outside {
             tick_thread,
             tick_thread_skipped,
+            flight_thread,
             pose_clock,
             decode_errors,
             link_skipped_frames,
@@ -316,6 +321,7 @@ impl Metrics {
         FlightReport {
             clock: clock.name().to_owned(),
             tick_thread,
+            flight_thread,
             robots,
             duration_s,
             ticks: self.ticks,

@@ -103,6 +103,9 @@ impl Shell {
             Instant::now(),
         );
         self.perform(out).await;
+        // On the flight thread's one-thread runtime: let the robot tasks and the writer
+        // this tick woke run before the next event is handled.
+        tokio::task::yield_now().await;
     }
 
     async fn event(&mut self, ev: Event) {

@@ -135,6 +135,11 @@ async fn all_robots_handshake_hover_failure_latch_shutdown() {
         report.tick_thread_skipped, None,
         "lockstep has no tick thread"
     );
+    assert_eq!(
+        report.flight_thread.fifo,
+        daemon::clock::Privilege::NotAsked,
+        "the flight thread asks for SCHED_FIFO only on the real-time clocks"
+    );
     vehicle
         .wait_for("disarm after shutdown", |s| s.disarm >= 1)
         .await;
@@ -393,6 +398,12 @@ async fn monotonic_clock_flies_and_measures_lateness() {
         .tick_thread_skipped
         .expect("the monotonic clock has a tick thread");
     assert!(thread_skipped <= r.skipped_ticks, "{r:?}");
+    assert_ne!(
+        r.flight_thread.fifo,
+        daemon::clock::Privilege::NotAsked,
+        "on the monotonic clock the flight thread asks for SCHED_FIFO (granted or refused): {:?}",
+        r.flight_thread
+    );
     assert!(late.count >= r.ticks);
     assert!(late.p50_us < 2_000, "median lateness {late}");
 }

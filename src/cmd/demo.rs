@@ -337,12 +337,14 @@ pub fn run(args: &Args) -> anyhow::Result<ExitCode> {
     // The scenario's events and the crash (the shim's summary), and what the failsafes of
     // the daemons did.
     let mut events = super::plot::event_marks(&summary);
+    let mut timing = Vec::new();
     for k in 0..n {
         let path = out.join(format!("daemon{k}.json"));
         if let Ok(text) = std::fs::read_to_string(&path) {
             let report: serde_json::Value = serde_json::from_str(&text)
                 .with_context(|| format!("{}: not JSON", path.display()))?;
             events.extend(super::plot::event_marks(&report));
+            timing.push(format!("daemon{k} timing: {}", timing_line(&report)));
         }
     }
     let figures = plot::plot_all(
@@ -394,6 +396,9 @@ pub fn run(args: &Args) -> anyhow::Result<ExitCode> {
         sim_s / wall_s,
         report["missed_steps"]
     );
+    for line in &timing {
+        println!("{line}");
+    }
     for (t, what, result) in &log.actions {
         println!("  {t:7.2} s  {what}: {result}");
     }
@@ -413,4 +418,66 @@ pub fn run(args: &Args) -> anyhow::Result<ExitCode> {
         println!("figure:      {}", f.display());
     }
     Ok(ExitCode::SUCCESS)
+}
+
+/// The daemon's own timing from its flight report (docs/daemon.md, "What is measured"):
+/// the percentiles docs/performance.md compares, those the clock has.
+fn timing_line(report: &serde_json::Value) -> String {
+    let pct = |key: &str| {
+        let s = &report[key];
+        s["p99_us"].as_u64().map(|p99| {
+            format!(
+                "{} p50 / p99 {} / {p99} us",
+                key.trim_end_matches("_us").replace('_', " "),
+                s["p50_us"].as_u64().unwrap_or(0)
+            )
+        })
+    };
+    let skipped = format!(
+        "skipped ticks {}{}",
+        report["skipped_ticks"],
+        report["tick_thread_skipped"]
+            .as_u64()
+            .map(|k| format!(" ({k} by the tick thread)"))
+            .unwrap_or_default()
+    );
+    ["compute_time_us", "pose_to_send_us", "tick_lateness_us"]
+        .iter()
+        .filter_map(|k| pct(k))
+        .chain([skipped])
+        .collect::<Vec<_>>()
+        .join(", ")
+}
+
+#[cfg(test)]
+mod tests {
+    use super::timing_line;
+
+    #[test]
+    fn the_timing_line_has_what_the_clock_measured() {
+        let pose = serde_json::json!({
+            "compute_time_us": {"p50_us": 52, "p99_us": 148},
+            "pose_to_send_us": {"p50_us": 97, "p99_us": 267},
+            "tick_lateness_us": {"p50_us": 0, "p99_us": 135},
+            "skipped_ticks": 4,
+            "tick_thread_skipped": 0,
+        });
+        assert_eq!(
+            timing_line(&pose),
+            "compute time p50 / p99 52 / 148 us, pose to send p50 / p99 97 / 267 us, \
+             tick lateness p50 / p99 0 / 135 us, skipped ticks 4 (0 by the tick thread)"
+        );
+        // Lockstep: no pose clock, no tick thread.
+        let lockstep = serde_json::json!({
+            "compute_time_us": {"p50_us": 43, "p99_us": 166},
+            "pose_to_send_us": null,
+            "tick_lateness_us": null,
+            "skipped_ticks": 0,
+            "tick_thread_skipped": null,
+        });
+        assert_eq!(
+            timing_line(&lockstep),
+            "compute time p50 / p99 43 / 166 us, skipped ticks 0"
+        );
+    }
 }

@@ -70,6 +70,7 @@ fn main() {
         "| round | layout | p50 us | p99 us | max us | mean us | p99 / multi-thread | late results | sent / received |"
     );
     println!("|---|---|---|---|---|---|---|---|---|");
+    let mut daemon_p99 = Vec::new();
     for round in 1..=rounds {
         let mut base: Option<Run> = None;
         for (design, records, name) in ROWS {
@@ -86,6 +87,9 @@ fn main() {
             .expect("bench run");
             let _ = std::fs::remove_dir_all(&dir);
             let c = r.compute;
+            if design == Design::SingleThread && !records {
+                daemon_p99.push(c.p99_us);
+            }
             let b = *base.get_or_insert(r);
             println!(
                 "| {round} | {name} | {} | {} | {} | {:.1} | {:.2} | {} | {} / {} |",
@@ -100,4 +104,19 @@ fn main() {
             );
         }
     }
+    let worst = daemon_p99.iter().copied().max().unwrap_or(0);
+    println!(
+        "goal (#15): compute p99 < {GOAL_P99_US} us for 10 robots, the daemon's layout: p99 {daemon_p99:?} us: {}",
+        if worst < GOAL_P99_US {
+            "met".to_owned()
+        } else {
+            format!(
+                "not met ({:.1}x at worst)",
+                worst as f64 / GOAL_P99_US as f64
+            )
+        }
+    );
 }
+
+/// Issue #15: compute p99 below this, for 10 robots.
+const GOAL_P99_US: u64 = 50;

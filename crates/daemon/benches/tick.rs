@@ -113,7 +113,37 @@ fn main() {
             m.got
         );
     }
+    for ((name, setup), m) in chosen.iter().zip(&results) {
+        if *setup == TickSetup::default() {
+            println!("{}", goal_line(name, m, run));
+        }
+    }
 }
+
+/// Issue #15's tick goal for the daemon's own setup: lateness p99 < 100 us and no
+/// skipped deadline (over ten minutes: `-- 600 NAME`), met or by how much.
+fn goal_line(name: &str, m: &Measured, run: Duration) -> String {
+    let p99 = m.hist.stats().p99_us;
+    let lateness = if p99 < GOAL_P99_US {
+        format!("{p99} us, met")
+    } else {
+        format!(
+            "{p99} us, not met ({:.2}x)",
+            p99 as f64 / GOAL_P99_US as f64
+        )
+    };
+    let skipped = match m.skipped {
+        0 => "none, met".to_owned(),
+        k => format!("{k}, not met"),
+    };
+    format!(
+        "goal (#15) for the daemon's setup ({name}), over {} s: lateness p99 < {GOAL_P99_US} us: {lateness}; no skipped deadline: {skipped}",
+        run.as_secs()
+    )
+}
+
+/// Issue #15: tick lateness p99 below this.
+const GOAL_P99_US: u64 = 100;
 
 /// One option's ticks over all its slices.
 #[derive(Default)]

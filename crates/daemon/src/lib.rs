@@ -265,7 +265,6 @@ pub async fn fly(
         shared: shared.clone(),
         metrics: metrics.clone(),
         robot_cmds: hosting.cmds,
-        // Set on the flight thread, once the fan-out has subscribed.
         snapshots: None,
         dds,
         me,
@@ -308,8 +307,11 @@ pub async fn fly(
         flight_thread::run(opts.clock != Clock::Link, move |got| async move {
             tracing::info!("flight thread: {}", got.describe());
             let mut fanout = FanOut::start(robot_tasks, writer, &snap_tx);
-            let mut shell = shell;
-            shell.snapshots = Some(snap_tx);
+            // The shell gets the snapshot sender once the fan-out has subscribed.
+            let shell = Shell {
+                snapshots: Some(snap_tx),
+                ..shell
+            };
             let mut shell = shell.run(events_rx, tick_rx, stops).await;
             // Deadlines the thread skipped also show up as gaps in the tick index (counted
             // by the core with the ticks it did not pick up in time); the report gives both.

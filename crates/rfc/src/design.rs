@@ -485,7 +485,8 @@ impl Runner<'_> {
         // rounds at the loose tolerance until no block is violated, then the same set at
         // the design's tolerance; a block violated there restarts the loose rounds
         let mut tight = vg.round_tol <= set.solver.tol_feas;
-        let mut dropped = false;
+        // the slack-block drop, taken once (before the first solve at the design tolerance)
+        let mut drop_above = vg.drop_above.is_finite().then_some(vg.drop_above);
         for round in 1..=vg.max_rounds {
             let (solver, tol_note) = if tight {
                 (&set.solver, String::new())
@@ -531,7 +532,9 @@ impl Runner<'_> {
                 }
                 self.note_more("again at the design tolerance");
                 tight = true;
-                self.drop_slack(&mut active, &mut dropped, &margin, vg.drop_above);
+                if let Some(above) = drop_above.take() {
+                    self.drop_slack(&mut active, &margin, above);
+                }
                 continue;
             }
             // close to the end (only small violations left): the next round is likely the
@@ -555,27 +558,22 @@ impl Runner<'_> {
             ));
             active.extend(violated);
             active.sort_unstable();
-            if tight {
-                self.drop_slack(&mut active, &mut dropped, &margin, vg.drop_above);
+            if tight && let Some(above) = drop_above.take() {
+                self.drop_slack(&mut active, &margin, above);
             }
         }
         self.note_more("round limit: solving over all vertices");
         Ok(Generation::Stopped)
     }
 
-    /// Before the first solve at the design's tolerance (once): drop the active blocks
-    /// whose scaled margin at the last point is above `above` ([`VertexGeneration::drop_above`]).
+    /// Drop the active blocks whose scaled margin at the last point is above `above`
+    /// ([`VertexGeneration::drop_above`]), and say so in the solve's notes.
     fn drop_slack(
         &mut self,
         active: &mut Vec<(usize, Family)>,
-        dropped: &mut bool,
         margin: &impl Fn(&(usize, Family)) -> f64,
         above: f64,
     ) {
-        if *dropped || !above.is_finite() {
-            return;
-        }
-        *dropped = true;
         let before = active.len();
         active.retain(|b| margin(b) <= above);
         self.note_more(format!(

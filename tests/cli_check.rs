@@ -36,7 +36,11 @@ fn check_reports_every_error_of_a_broken_file() {
     .unwrap()
     .replace("mass_range = [2.0, 5.5]", "mass_range = [5.5, 2.0]")
     .replacen("quadrant = 4", "quadrant = 5", 1)
-    .replacen("k_low = 7.0", "k_low = 7.0\nk_medium = 9.0", 1);
+    .replacen(
+        "k_low = 16.333333333333332",
+        "k_low = 16.333333333333332\nk_medium = 9.0",
+        1,
+    );
     let path = dir.join("broken.toml");
     std::fs::write(&path, text).unwrap();
     let out = scratchteam().arg("check").arg(&path).output().unwrap();

@@ -71,6 +71,41 @@ fn a_changed_design_makes_the_gain_file_stale() {
     std::fs::remove_dir_all(dir).ok();
 }
 
+/// The gain file states the switching gains of the k_low rule: a config that flies another
+/// k_low is refused naming the field; a gain file from before the rule (no `[switching]`)
+/// still verifies, and the config's pair flies.
+#[test]
+fn the_switching_gains_must_be_the_configs() {
+    let dir = scratch_dir("switching");
+    let original = std::fs::read_to_string(root().join("config/l_shape.toml")).unwrap();
+    let config = dir.join("l_shape.toml");
+    std::fs::write(
+        &config,
+        original.replace("k_low = 16.333333333333332", "k_low = 7.0"),
+    )
+    .unwrap();
+    let gains = root().join("config/l_shape.gains.toml");
+    let out = scratchteam(&[Path::new("verify"), &config, &gains]);
+    assert!(!out.status.success(), "{}", text(&out));
+    assert!(
+        text(&out).contains("design.k_low = 16.333333333333332")
+            && text(&out).contains("the config says 7"),
+        "{}",
+        text(&out)
+    );
+    let gains_text = std::fs::read_to_string(&gains).unwrap();
+    let old = dir.join("old.gains.toml");
+    std::fs::write(&old, &gains_text[..gains_text.find("[switching]").unwrap()]).unwrap();
+    let out = scratchteam(&[Path::new("verify"), &config, &old]);
+    assert!(out.status.success(), "{}", text(&out));
+    assert!(
+        text(&out).contains("not in the gain file"),
+        "{}",
+        text(&out)
+    );
+    std::fs::remove_dir_all(dir).ok();
+}
+
 #[test]
 fn a_tampered_gain_matrix_is_rejected_naming_a_vertex() {
     let dir = scratch_dir("tampered");

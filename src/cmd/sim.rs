@@ -1,4 +1,4 @@
-//! `scratchteam sim SCENARIO --controller vgassc|pid --out DIR`: the closed loop in one
+//! `scratchteam sim SCENARIO --controller vgassc|pid [--pid-tuning paper|vgassc] --out DIR`: the closed loop in one
 //! process (no MAVLink), writing timeseries.csv, summary.json and the figures.
 
 use std::path::{Path, PathBuf};
@@ -16,6 +16,10 @@ pub struct Args {
     /// Which controller flies the team.
     #[arg(long, value_enum, default_value = "vgassc")]
     controller: Controller,
+    /// The PID's tuning: to the paper's PID rise times (the paper's comparison), or to our
+    /// VG-ASSC's rise times on this team.
+    #[arg(long, value_enum, default_value = "paper")]
+    pid_tuning: PidTuning,
     /// Output directory.
     #[arg(long, default_value = "out/sim")]
     out: PathBuf,
@@ -28,6 +32,12 @@ pub struct Args {
 enum Controller {
     Vgassc,
     Pid,
+}
+
+#[derive(Clone, Copy, PartialEq, clap::ValueEnum)]
+enum PidTuning {
+    Paper,
+    Vgassc,
 }
 
 /// The team, and its gain file checked against it (as the daemon does at start-up).
@@ -48,6 +58,7 @@ pub fn run(args: &Args) -> anyhow::Result<ExitCode> {
     let options = RunOptions {
         controller: match args.controller {
             Controller::Vgassc => ControllerKind::Vgassc,
+            Controller::Pid if args.pid_tuning == PidTuning::Vgassc => ControllerKind::PidVgassc,
             Controller::Pid => ControllerKind::Pid,
         },
         rk4_step: args.rk4_step,

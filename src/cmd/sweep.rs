@@ -27,10 +27,19 @@ pub struct Args {
     /// Masses per grid over [m1, m2].
     #[arg(long, default_value_t = 3)]
     masses: usize,
+    /// Controllers to fly, comma-separated: vgassc, pid (tuned to the paper's PID rise
+    /// times), pid_vgassc (tuned to VG-ASSC's).
+    #[arg(long, value_delimiter = ',', default_value = "vgassc,pid", value_parser = parse_controller)]
+    controllers: Vec<scenario::ControllerKind>,
     /// Team name for the survival chart's title when merging (default: the team config's
     /// name; "merged shards" when merging without it).
     #[arg(long)]
     team: Option<String>,
+}
+
+fn parse_controller(s: &str) -> Result<scenario::ControllerKind, String> {
+    scenario::ControllerKind::from_name(s)
+        .ok_or_else(|| format!("unknown controller `{s}` (vgassc, pid, pid_vgassc)"))
 }
 
 fn parse_shard(s: &str) -> Result<(usize, usize), String> {
@@ -89,6 +98,7 @@ fn fly(args: &Args) -> anyhow::Result<Vec<CaseResult>> {
     };
     let spec = SweepSpec {
         masses: args.masses,
+        controllers: args.controllers.clone(),
         ..SweepSpec::default()
     };
     let mut cases = sweep::cases(&team, &spec);

@@ -6,6 +6,7 @@
 //!   slope), so the slope is a free parameter and `phi_p = (U_p - u0)/slope`,
 //!   `phi_n = (U_n - u0)/slope` follow from it.
 //! * [`switching_gain`]: `K = k_high` if `phi eta > 0` else `k_low`.
+//! * [`integrate_phi`]: one control period of `phi' = -K eta`, integrated exactly.
 
 use crate::params::{ParamError, finite, positive};
 use serde::{Deserialize, Serialize};
@@ -90,6 +91,51 @@ pub fn switching_gain(phi: f64, eta: f64, k_low: f64, k_high: f64) -> f64 {
     if phi * eta > 0.0 { k_high } else { k_low }
 }
 
+/// `phi` after one period `h` of `phi' = -K(phi, eta) eta` (eqs. (assc), (sw_gain)) with
+/// `eta` held, integrated exactly, the gain switch included.
+///
+/// While `phi eta > 0`, `phi` runs towards 0 at `k_high |eta|`; if it reaches 0 inside the
+/// period (at `t* = phi / (k_high eta)`), the rest of the period runs at `k_low` away from
+/// 0: `phi_new = -k_low eta (h - t*) = (k_low / k_high) phi - h k_low eta`. With
+/// `phi eta <= 0` the gain is `k_low` for the whole period. The result is continuous in
+/// `phi`: a residue of 1e-13 on either side of 0 gives the same update to within 1e-13, so
+/// rounding no longer chooses between `k_high` and `k_low` (an Euler step with `K` taken at
+/// the start of the period is discontinuous at `phi = 0`).
+#[inline]
+pub fn integrate_phi(phi: f64, eta: f64, h: f64, k_low: f64, k_high: f64) -> PhiStep {
+    if phi * eta > 0.0 {
+        let full = phi - h * k_high * eta;
+        if full * phi > 0.0 {
+            // still on the k_high side at the end of the period
+            PhiStep {
+                phi: full,
+                k: k_high,
+            }
+        } else {
+            let t_switch = phi / (k_high * eta);
+            PhiStep {
+                phi: (k_low / k_high) * phi - h * k_low * eta,
+                k: (k_high * t_switch + k_low * (h - t_switch)) / h,
+            }
+        }
+    } else {
+        PhiStep {
+            phi: phi - h * k_low * eta,
+            k: k_low,
+        }
+    }
+}
+
+/// One period of [`integrate_phi`].
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct PhiStep {
+    /// `phi` at the end of the period.
+    pub phi: f64,
+    /// The gain averaged over the period: `k_low` or `k_high`, or between them when the
+    /// switch fell inside the period.
+    pub k: f64,
+}
+
 /// Gains of one robot's VG-ASSC.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 pub struct AsscGains {
@@ -170,6 +216,43 @@ mod tests {
         assert_eq!(switching_gain(-1.0, 2.0, kl, kh), kl); // - +
         assert_eq!(switching_gain(0.0, 2.0, kl, kh), kl); // boundary: phi eta = 0
         assert_eq!(switching_gain(1.0, 0.0, kl, kh), kl);
+    }
+
+    /// The exact step against a fine Euler integration of the switched ODE, on both sides of
+    /// the switch and across it.
+    #[test]
+    fn integrate_phi_is_the_exact_switched_flow() {
+        let (h, kl, kh) = (0.005, 7.0, 49.0);
+        let fine = |mut phi: f64, eta: f64| {
+            let n = 200_000;
+            for _ in 0..n {
+                phi -= h / n as f64 * switching_gain(phi, eta, kl, kh) * eta;
+            }
+            phi
+        };
+        for &(phi, eta) in &[
+            (0.3, 1.0),    // k_high throughout
+            (0.1, 1.0),    // crosses 0 at t* = 0.1/49 < h
+            (-0.1, -1.0),  // the same, mirrored
+            (0.1, -1.0),   // k_low throughout
+            (0.0, 2.0),    // from 0: k_low
+            (1e-13, 2.0),  // a residue either side of 0 ...
+            (-1e-13, 2.0), // ... gives the same update
+        ] {
+            let exact = integrate_phi(phi, eta, h, kl, kh).phi;
+            // the reference's own error: one sub-step at the wrong gain, h/n k_high |eta| = 5e-6
+            assert!((exact - fine(phi, eta)).abs() < 1e-5, "{phi} {eta}");
+        }
+        let a = integrate_phi(1e-13, 2.0, h, kl, kh).phi;
+        let b = integrate_phi(-1e-13, 2.0, h, kl, kh).phi;
+        assert_eq!(integrate_phi(0.3, 1.0, h, kl, kh).k, kh);
+        assert_eq!(integrate_phi(0.1, -1.0, h, kl, kh).k, kl);
+        let crossing = integrate_phi(0.1, 1.0, h, kl, kh).k;
+        assert!(kl < crossing && crossing < kh);
+        assert!((a - b).abs() < 1e-12, "{a} vs {b}");
+        // the Euler step with K at the start of the period is not continuous there
+        let euler = |phi: f64| phi - h * switching_gain(phi, 2.0, kl, kh) * 2.0;
+        assert!((euler(1e-13) - euler(-1e-13)).abs() > 0.4);
     }
 
     #[test]

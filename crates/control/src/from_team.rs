@@ -29,6 +29,10 @@ pub enum TeamError {
     Robot { id: u32, source: ParamError },
     #[error("PID baseline: {0}")]
     Pid(ParamError),
+    #[error(
+        "PID baseline: the team config's [pid] has no paper_bandwidth (the tuning to the paper's PID rise times); fly --pid-tuning vgassc or add it"
+    )]
+    NoPaperTuning,
 }
 
 /// Slope of rho, eq. (assc) read literally: `(U_p - U_n) / (phi_p - phi_n)`, with the
@@ -82,15 +86,21 @@ pub fn robot_controllers(
         .collect()
 }
 
-/// The team's PID tuning (its `[pid]` section), or the defaults of [`PidBandwidths`].
-pub fn pid_bandwidths(team: &Team) -> PidBandwidths {
+/// The team's PID tuning (its `[pid]` section), or the defaults of [`PidBandwidths`] when it
+/// has none: with `paper`, the outer bandwidths tuned to the paper's PID rise times
+/// (`pid.paper_bandwidth`), else those tuned to VG-ASSC's on this team (`pid.bandwidth`).
+pub fn pid_bandwidths(team: &Team, paper: bool) -> Result<PidBandwidths, TeamError> {
     let mut b = PidBandwidths::default();
     if let Some(p) = &team.config.pid {
-        [b.x, b.y, b.z, b.yaw] = p.bandwidth;
+        [b.x, b.y, b.z, b.yaw] = if paper {
+            p.paper_bandwidth.ok_or(TeamError::NoPaperTuning)?
+        } else {
+            p.bandwidth
+        };
         b.separation = p.separation;
         b.integral_ratio = p.integral_ratio;
     }
-    b
+    Ok(b)
 }
 
 /// The PID baseline with the team's nominal allocation (at the u0 design mass and the

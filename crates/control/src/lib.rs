@@ -27,7 +27,7 @@ pub mod pid;
 pub mod robot;
 
 pub use allocation::NominalAllocation;
-pub use assc::{AsscGains, SwitchingFunction, switching_gain};
+pub use assc::{AsscGains, PhiStep, SwitchingFunction, integrate_phi, switching_gain};
 pub use error::{BroadcastError, Measurement, Reference, STATE_DIM};
 pub use from_team::{TeamError, TeamGains};
 pub use lowpass::LowPass;

@@ -6,8 +6,11 @@
 //! ```text
 //! eta_k   = (G_i C) xi_k + (G_i Dhat) a_k                     eq. (out4)
 //! u_f,k   = -(F xi_k)_i                                      eq. (uf_dec)
-//! K_k     = k_low before the latch, else K(phi_k, eta_k)     eq. (sw_gain)
-//! phi_k+1 = clamp(phi_k - h K_k eta_k, phi_n, phi_p)         Euler step + anti-windup
+//! phi_k+1 = clamp(phi_k - h k_low eta_k, phi_n, phi_p)       before the latch (sec. 5.1)
+//!         = clamp(flow_h(phi_k; eta_k), phi_n, phi_p)        after: phi' = -K(phi, eta) eta
+//!                                                            integrated exactly over h,
+//!                                                            the switch inside the period
+//!                                                            included (eq. (sw_gain))
 //! u_s,k   = rho(phi_k+1) + u0                                eq. (assc), at the updated phi
 //! u_k     = clamp(u_f,k + u_s,k, U_n, U_p)
 //! y_k+1   = y_k + alpha (u_k - y_k), alpha = 1 - exp(-2 pi fc h)   u0 low-pass
@@ -19,7 +22,7 @@
 //! for `a < 1`), this order `z - 1 + a` (stable for `a < 2`): twice the gain margin.
 //! Every type is fixed-size (stack only); `step` performs no allocation.
 
-use crate::assc::{AsscGains, SwitchingFunction, switching_gain};
+use crate::assc::{AsscGains, PhiStep, SwitchingFunction, integrate_phi};
 use crate::error::{BroadcastError, STATE_DIM};
 use crate::lowpass::LowPass;
 use crate::output::{EtaRow, OutputApprox, OutputMatrix};
@@ -99,7 +102,8 @@ pub struct RobotStep {
     pub eta: f64,
     /// `phi_k+1`: the integrator state this step's output used (after the update).
     pub phi: f64,
-    /// Gain `K` used for the integrator update.
+    /// Gain `K` of the integrator update, averaged over the period (between `k_low` and
+    /// `k_high` when the switch fell inside it).
     pub k: f64,
     /// RFC term `u_f = -(F xi)_i`, N.
     pub u_f: f64,
@@ -182,19 +186,21 @@ impl RobotController {
     pub fn step_detailed(&mut self, e: &BroadcastError) -> RobotStep {
         let eta = self.eta_row.eval(e); // eq. (out4), own row only
         let u_f = -self.params.f_row.dot(&e.xi.transpose()); // eq. (uf_dec)
-        let k = if self.latched {
-            switching_gain(
-                self.phi,
-                eta,
-                self.params.gains.k_low,
-                self.params.gains.k_high,
-            )
+        let AsscGains { k_low, k_high, .. } = self.params.gains;
+        let h = self.params.h;
+        // phi' = -K eta (eqs. (assc), (sw_gain)) over the period, before rho is evaluated
+        // (module docs); k_low is the fixed gain until u0 is known (sec. 5.1).
+        let step = if self.latched {
+            integrate_phi(self.phi, eta, h, k_low, k_high)
         } else {
-            self.params.gains.k_low // fixed gain until u0 is known (sec. 5.1)
+            PhiStep {
+                phi: self.phi - h * k_low * eta,
+                k: k_low,
+            }
         };
+        let (phi_next, k) = (step.phi, step.k);
         if !self.failed {
-            // Euler step of phi' = -K eta (eq. (assc)) before rho is evaluated (module docs).
-            self.phi = self.rho.clamp_phi(self.phi - self.params.h * k * eta);
+            self.phi = self.rho.clamp_phi(phi_next);
         }
         let u_s = self.rho.eval(self.phi) + self.u0; // eq. (assc)
         let raw = u_f + u_s;

@@ -23,6 +23,16 @@ pub enum CertifiedError {
         file: String,
         team: String,
     },
+    #[error(
+        "gain file {path} was designed with {field} = {file} ({rule}), the team config says {config}: set {field} = {file} in the config or re-run design"
+    )]
+    Switching {
+        path: PathBuf,
+        field: &'static str,
+        file: f64,
+        config: f64,
+        rule: String,
+    },
     #[error("gain file {path} is not certified for team `{team}`: first violation: {check}")]
     Rejected {
         path: PathBuf,
@@ -39,8 +49,9 @@ pub struct CertifiedGains {
     pub vertices: usize,
 }
 
-/// Load `path` and accept it only if its fingerprint is `team`'s and every certificate check
-/// of [`verify`] passes.
+/// Load `path` and accept it only if its fingerprint is `team`'s, its switching gains (when
+/// it states them) are the ones `team`'s config flies, and every certificate check of
+/// [`verify`] passes.
 pub fn load_certified(team: &Team, path: &Path) -> Result<CertifiedGains, CertifiedError> {
     let gains = GainFile::load(path)?;
     let problem = DesignProblem::for_team(team);
@@ -49,6 +60,17 @@ pub fn load_certified(team: &Team, path: &Path) -> Result<CertifiedGains, Certif
             path: path.to_path_buf(),
             file: gains.fingerprint,
             team: problem.fingerprint,
+        });
+    }
+    if let Some(sw) = &gains.switching
+        && let Some((field, config, file)) = sw.mismatch(&team.config.design)
+    {
+        return Err(CertifiedError::Switching {
+            path: path.to_path_buf(),
+            field,
+            file,
+            config,
+            rule: sw.rule.clone(),
         });
     }
     let report = verify(&problem, &gains);

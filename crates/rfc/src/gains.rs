@@ -14,6 +14,10 @@
 //! g_norm = 1.0
 //! phi_range = 1.0
 //! g_scale = 8.2
+//! [switching]            # optional (files before the k_low rule have none)
+//! k_low = 16.333333333333332
+//! k_high = 49.0
+//! rule = "k_low = k_high / 3"
 //! [solver]
 //! status = "Solved"
 //! iterations = 31
@@ -28,9 +32,11 @@ use nalgebra::SMatrix;
 use serde::{Deserialize, Serialize};
 
 use crate::problem::{NU, NX};
+use crate::switching::Switching;
 
 /// How the gain file was produced.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
 pub struct SolverInfo {
     /// clarabel status of the accepted solve (e.g. `Solved`).
     pub status: String,
@@ -89,6 +95,9 @@ pub struct GainFile {
     pub kappa: f64,
     /// The scale rule and the factor it gave.
     pub scale: Scale,
+    /// The switching gains the design stated ([`Switching`]); `None` in files written before
+    /// the k_low rule (the team config's pair flies then).
+    pub switching: Option<Switching>,
     /// Strictness margin the design imposed.
     pub margin: f64,
     /// Pole region used in the design.
@@ -129,11 +138,28 @@ pub enum GainFileError {
     },
     #[error("gain file {path}: field `{field}` contains a non-finite number")]
     NonFinite { path: PathBuf, field: String },
+    #[error(
+        "gain file {path}: field `{field}` holds {value:e}, out of range: a design's numbers are \
+         at most {MAX_MAGNITUDE:e} in size"
+    )]
+    OutOfRange {
+        path: PathBuf,
+        field: String,
+        value: f64,
+    },
     #[error("gain file {path}: field `{field}` must be > 0, got {value}")]
     NotPositive {
         path: PathBuf,
         field: String,
         value: f64,
+    },
+    #[error(
+        "gain file {path}: need 0 < switching.k_low <= switching.k_high (eq. sw_gain), got {k_low} > {k_high}"
+    )]
+    SwitchingOrder {
+        path: PathBuf,
+        k_low: f64,
+        k_high: f64,
     },
     #[error("cannot serialise gain file: {0}")]
     Serialize(#[from] toml::ser::Error),
@@ -155,6 +181,8 @@ struct Raw {
     #[serde(rename = "Q")]
     q: Vec<Vec<f64>>,
     scale: Scale,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    switching: Option<Switching>,
     solver: SolverInfo,
 }
 
@@ -162,6 +190,30 @@ fn rows<const R: usize, const C: usize>(m: &SMatrix<f64, R, C>) -> Vec<Vec<f64>>
     (0..R)
         .map(|i| (0..C).map(|j| m[(i, j)]).collect())
         .collect()
+}
+
+/// The largest magnitude of any number in a gain file. Designs give |Q| up to about 1e6
+/// and kappa of about 1e2; a number far beyond that is no design, and its squares and
+/// products would overflow the certificate check (1e308 in Q once made verification spin
+/// for ever).
+pub const MAX_MAGNITUDE: f64 = 1e12;
+
+/// `value` of `field`, unless it is not finite or beyond [`MAX_MAGNITUDE`].
+fn in_range(path: &Path, field: &str, value: f64) -> Result<f64, GainFileError> {
+    if !value.is_finite() {
+        return Err(GainFileError::NonFinite {
+            path: path.to_path_buf(),
+            field: field.to_string(),
+        });
+    }
+    if value.abs() > MAX_MAGNITUDE {
+        return Err(GainFileError::OutOfRange {
+            path: path.to_path_buf(),
+            field: field.to_string(),
+            value,
+        });
+    }
+    Ok(value)
 }
 
 fn from_rows<const R: usize, const C: usize>(
@@ -184,13 +236,7 @@ fn from_rows<const R: usize, const C: usize>(
             return Err(shape_err(format!("{} numbers in row {}", row.len(), i + 1)));
         }
         for (j, &x) in row.iter().enumerate() {
-            if !x.is_finite() {
-                return Err(GainFileError::NonFinite {
-                    path: path.to_path_buf(),
-                    field: field.to_string(),
-                });
-            }
-            m[(i, j)] = x;
+            m[(i, j)] = in_range(path, &format!("{field}[{i}][{j}]"), x)?;
         }
     }
     Ok(m)
@@ -210,6 +256,7 @@ impl GainFile {
             g: rows(&self.g),
             q: rows(&self.q),
             scale: self.scale,
+            switching: self.switching.clone(),
             solver: self.solver.clone(),
         };
         let body = toml::to_string(&raw)?;
@@ -225,32 +272,44 @@ impl GainFile {
             path: path.to_path_buf(),
             source: Box::new(e),
         })?;
-        let nonfinite = |field: &str| GainFileError::NonFinite {
-            path: path.to_path_buf(),
-            field: field.into(),
-        };
-        if !raw.kappa.is_finite() {
-            return Err(nonfinite("kappa"));
-        }
-        if !raw.margin.is_finite() {
-            return Err(nonfinite("margin"));
-        }
-        if raw.tau.iter().any(|t| !t.is_finite()) {
-            return Err(nonfinite("tau"));
+        in_range(path, "kappa", raw.kappa)?;
+        in_range(path, "margin", raw.margin)?;
+        for (k, &t) in raw.tau.iter().enumerate() {
+            in_range(path, &format!("tau[{k}]"), t)?;
         }
         for (field, value) in [
             ("scale.g_norm", raw.scale.g_norm),
             ("scale.phi_range", raw.scale.phi_range),
             ("scale.g_scale", raw.scale.g_scale),
         ] {
-            if !value.is_finite() {
-                return Err(nonfinite(field));
-            }
+            in_range(path, field, value)?;
             if value <= 0.0 {
                 return Err(GainFileError::NotPositive {
                     path: path.to_path_buf(),
                     field: field.into(),
                     value,
+                });
+            }
+        }
+        if let Some(sw) = &raw.switching {
+            for (field, value) in [
+                ("switching.k_low", sw.k_low),
+                ("switching.k_high", sw.k_high),
+            ] {
+                in_range(path, field, value)?;
+                if value <= 0.0 {
+                    return Err(GainFileError::NotPositive {
+                        path: path.to_path_buf(),
+                        field: field.into(),
+                        value,
+                    });
+                }
+            }
+            if sw.k_low > sw.k_high {
+                return Err(GainFileError::SwitchingOrder {
+                    path: path.to_path_buf(),
+                    k_low: sw.k_low,
+                    k_high: sw.k_high,
                 });
             }
         }
@@ -260,6 +319,7 @@ impl GainFile {
             q: from_rows::<NX, NX>(path, "Q", &raw.q)?,
             kappa: raw.kappa,
             scale: raw.scale,
+            switching: raw.switching,
             margin: raw.margin,
             tau: raw.tau,
             solver: raw.solver,

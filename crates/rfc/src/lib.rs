@@ -9,6 +9,7 @@
 //! * [`design`] (feature `solver`): clarabel solve, bisection fallback, diagnosis.
 //! * [`verify`]: solver-independent certificate check.
 //! * [`GainFile`]: the TOML gain file; [`load_certified`]: the one loader flights use.
+//! * [`switching`]: the switching gains of eq. (sw_gain) and the design's k_low rule.
 //!
 //! See docs/rfc.md for the derivation and the corrections to the printed equations.
 
@@ -18,6 +19,7 @@ pub mod gains;
 pub mod lmi;
 pub mod packing;
 pub mod problem;
+pub mod switching;
 pub mod verify;
 
 #[cfg(feature = "solver")]
@@ -25,13 +27,10 @@ pub mod design;
 #[cfg(feature = "solver")]
 pub mod solve;
 
-// Link the system OpenBLAS/LAPACK used by clarabel's PSD cones.
-#[cfg(feature = "solver")]
-extern crate openblas_src as _;
-
 pub use certified::{CertifiedError, CertifiedGains, load_certified};
 pub use gains::{GainFile, GainFileError, Scale, SolverInfo};
 pub use problem::{DesignProblem, NU, NX, ProblemError, Vertex};
+pub use switching::Switching;
 pub use verify::{VerifyReport, VerifySettings, verify};
 
 #[cfg(feature = "solver")]

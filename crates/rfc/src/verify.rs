@@ -30,7 +30,8 @@
 
 use std::fmt;
 
-use nalgebra::{DMatrix, SMatrix, linalg::Schur};
+use nalgebra::linalg::{SVD, Schur, SymmetricEigen};
+use nalgebra::{DMatrix, SMatrix};
 
 use crate::gains::GainFile;
 use crate::lmi::{self, Family, Vars};
@@ -269,6 +270,25 @@ impl fmt::Display for VerifyReport {
     }
 }
 
+/// Iterations an eigenvalue or singular-value decomposition may take before the check
+/// gives up and fails: verification is bounded whatever the gain file holds (nalgebra's
+/// unbounded defaults spin for ever on some inputs).
+const MAX_ITER: usize = 10_000;
+
+/// The smallest eigenvalue of the symmetric `y`; -inf (a failed check) if it does not
+/// converge within [`MAX_ITER`].
+fn min_eigenvalue(y: DMatrix<f64>) -> f64 {
+    SymmetricEigen::try_new(y, f64::EPSILON, MAX_ITER)
+        .map_or(f64::NEG_INFINITY, |e| e.eigenvalues.min())
+}
+
+/// The spectral norm of `m`; +inf (a failed check) if it does not converge within
+/// [`MAX_ITER`].
+fn norm2<const R: usize, const C: usize>(m: &SMatrix<f64, R, C>) -> f64 {
+    SVD::try_new(dm(m), false, false, f64::EPSILON, MAX_ITER)
+        .map_or(f64::INFINITY, |s| s.singular_values.max())
+}
+
 /// Dimensionless margin of `x > 0` (Jacobi-scaled minimum eigenvalue) and the raw minimum eigenvalue.
 pub fn posdef_margin(x: &DMatrix<f64>) -> (f64, f64) {
     let n = x.nrows();
@@ -276,7 +296,7 @@ pub fn posdef_margin(x: &DMatrix<f64>) -> (f64, f64) {
     if y.iter().any(|v| !v.is_finite()) {
         return (f64::NEG_INFINITY, f64::NEG_INFINITY);
     }
-    let raw = y.clone().symmetric_eigenvalues().min();
+    let raw = min_eigenvalue(y.clone());
     let dmax = (0..n).map(|i| y[(i, i)].abs()).fold(0.0, f64::max);
     let dmin = (0..n).map(|i| y[(i, i)]).fold(f64::INFINITY, f64::min);
     if dmin <= 0.0 {
@@ -286,7 +306,7 @@ pub fn posdef_margin(x: &DMatrix<f64>) -> (f64, f64) {
     }
     let d: Vec<f64> = (0..n).map(|i| 1.0 / y[(i, i)].sqrt()).collect();
     let ys = DMatrix::from_fn(n, n, |i, j| y[(i, j)] * d[i] * d[j]);
-    (ys.symmetric_eigenvalues().min(), raw)
+    (min_eigenvalue(ys), raw)
 }
 
 fn dm<const R: usize, const C: usize>(m: &SMatrix<f64, R, C>) -> DMatrix<f64> {
@@ -360,7 +380,7 @@ pub fn verify_with(
     ));
 
     let c = gains.scale.g_scale;
-    let g_norm = gains.g.singular_values().max();
+    let g_norm = norm2(&gains.g);
     let scale_ok =
         c > 0.0 && (g_norm - gains.scale.g_norm).abs() <= set.kappa_rtol * gains.scale.g_norm.abs();
     checks.push(bool_check(
@@ -394,7 +414,7 @@ pub fn verify_with(
         detail: String::new(),
     });
     // ||F Q||_2 <= kappa (1 + kappa_rtol), eq. (lmi_c4), with kappa > 0.
-    let fq = r.singular_values().max();
+    let fq = norm2(&r);
     let bound = gains.kappa * (1.0 + set.kappa_rtol);
     let gain_ok = gains.kappa > 0.0 && fq <= bound;
     checks.push(Check {

@@ -54,3 +54,33 @@ fn a_tampered_kappa_is_refused_by_the_gain_check() {
     let e = load_certified(&team, &tmp("missing.gains.toml")).unwrap_err();
     assert!(matches!(e, CertifiedError::File(_)), "{e}");
 }
+
+/// The committed gain files state the k_low rule's pair; a team config that flies another
+/// pair is refused naming the field, and the same file without `[switching]` (as written
+/// before the rule) loads with the config's pair.
+#[test]
+fn a_gain_file_flies_only_the_switching_gains_it_states() {
+    let mut team = Team::load(root().join("config/l_shape.toml")).unwrap().team;
+    let path = root().join("config/l_shape.gains.toml");
+    let g = load_certified(&team, &path).unwrap().gains;
+    let sw = g.switching.clone().expect("the committed file states them");
+    assert_eq!(sw, rfc::Switching::by_rule(49.0));
+    team.config.design.k_low = 7.0;
+    match load_certified(&team, &path).unwrap_err() {
+        e @ CertifiedError::Switching { field, .. } => {
+            assert_eq!(field, "design.k_low");
+            assert!(e.to_string().contains("l_shape.gains.toml"), "{e}");
+        }
+        e => panic!("expected Switching, got {e}"),
+    }
+    let mut old = g;
+    old.switching = None;
+    let old_path = tmp("old.gains.toml");
+    old.save(&old_path).unwrap();
+    assert!(
+        !std::fs::read_to_string(&old_path)
+            .unwrap()
+            .contains("[switching]")
+    );
+    load_certified(&team, &old_path).unwrap();
+}

@@ -28,6 +28,7 @@ fn dummy() -> GainFile {
             phi_range: 1.0,
             g_scale: 1.0,
         },
+        switching: None,
         margin: 1e-3,
         tau: [0.4, 60.0, 0.6],
         solver: SolverInfo {

@@ -1,5 +1,5 @@
 //! Prints the cascade PID gains a team config's `[pid]` tuning gives, as a Markdown table
-//! (docs/results.md states them): `cargo run -p scenario --example pid_gains -- config/l_shape.toml`.
+//! (docs/results.md states them), both tunings: `cargo run -p scenario --example pid_gains -- config/l_shape.toml`.
 
 use control::PidGains;
 
@@ -12,8 +12,21 @@ fn main() {
                 std::process::exit(1);
             }
         };
-        let g = PidGains::from_bandwidths(&control::from_team::pid_bandwidths(&team));
-        println!("{path}\n");
+        for (tuning, paper) in [("paper", true), ("vgassc", false)] {
+            match control::from_team::pid_bandwidths(&team, paper) {
+                Ok(b) => print_gains(
+                    &format!("{path}, {tuning} tuning"),
+                    &PidGains::from_bandwidths(&b),
+                ),
+                Err(e) => eprintln!("{path}, {tuning} tuning: {e}"),
+            }
+        }
+    }
+}
+
+fn print_gains(title: &str, g: &PidGains) {
+    {
+        println!("{title}\n");
         println!("| loop | kp | ki [1/s] | kd [s] |\n|---|---|---|---|");
         for (axis, t) in [("x", g.x), ("y", g.y), ("z", g.z)] {
             println!("| {axis} position -> velocity | {:.4} | - | - |", t.pos_kp);

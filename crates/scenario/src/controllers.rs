@@ -18,8 +18,11 @@ pub enum ControllerKind {
     /// The paper's decentralized VG-ASSC + RFC.
     #[default]
     Vgassc,
-    /// The cascade PID baseline of the appendix.
+    /// The cascade PID baseline of the appendix, tuned to the paper's PID rise times
+    /// (`[pid] paper_bandwidth`): the paper's comparison.
     Pid,
+    /// The same PID tuned to our VG-ASSC's rise times on this team (`[pid] bandwidth`).
+    PidVgassc,
 }
 
 impl ControllerKind {
@@ -27,7 +30,15 @@ impl ControllerKind {
         match self {
             Self::Vgassc => "vgassc",
             Self::Pid => "pid",
+            Self::PidVgassc => "pid_vgassc",
         }
+    }
+
+    /// The kind a name of [`Self::name`] stands for.
+    pub fn from_name(name: &str) -> Option<Self> {
+        [Self::Vgassc, Self::Pid, Self::PidVgassc]
+            .into_iter()
+            .find(|k| k.name() == name)
     }
 }
 
@@ -52,8 +63,11 @@ impl TeamController {
     pub fn new(kind: ControllerKind, team: &Team, gains: &TeamGains) -> Result<Self, TeamError> {
         Ok(match kind {
             ControllerKind::Vgassc => Self::Vgassc(robot_controllers(team, gains)?),
-            ControllerKind::Pid => Self::Pid {
-                pid: Box::new(pid_controller(team, &pid_bandwidths(team))?),
+            ControllerKind::Pid | ControllerKind::PidVgassc => Self::Pid {
+                pid: Box::new(pid_controller(
+                    team,
+                    &pid_bandwidths(team, kind == ControllerKind::Pid)?,
+                )?),
                 quadrants: team.robots.iter().map(|r| r.quadrant).collect(),
                 limits: team.robots.iter().map(|r| thrust_limits(&r.kind)).collect(),
                 failed: vec![false; team.robots.len()],

@@ -46,7 +46,20 @@ pub fn static_hover(
     com: [f64; 2],
     failed: Option<u32>,
 ) -> Option<StaticHover> {
-    if failed.is_some_and(|id| team.robots.iter().all(|r| r.id != id)) {
+    static_hover_without(team, mass, com, failed.as_slice())
+}
+
+/// [`static_hover`] with every robot of `failed` (ids) off.
+pub fn static_hover_without(
+    team: &Team,
+    mass: f64,
+    com: [f64; 2],
+    failed: &[u32],
+) -> Option<StaticHover> {
+    if failed
+        .iter()
+        .any(|&id| team.robots.iter().all(|r| r.id != id))
+    {
         return None;
     }
     let mut lp = Problem::new(OptimizationDirection::Maximize);
@@ -55,7 +68,7 @@ pub fn static_hover(
         .robots
         .iter()
         .enumerate()
-        .filter(|(_, r)| Some(r.id) != failed)
+        .filter(|(_, r)| !failed.contains(&r.id))
         .map(|(k, r)| (k, r, lp.add_var(0.0, (r.kind.min_thrust, f64::INFINITY))))
         .collect();
     let row = |f: &dyn Fn(&team::Robot) -> f64| -> Vec<_> {
@@ -125,6 +138,76 @@ pub fn quadrant_headroom(
         })
         .fold(f64::INFINITY, f64::min);
     Some(headroom)
+}
+
+/// A design polytope vertex (`team::model::vertices`) that some of its robot-level
+/// realizations cannot hover.
+#[derive(Debug, Clone, PartialEq)]
+pub struct UnhoverableVertex {
+    /// The vertex's label, e.g. `m=5.5 com=(0.050,0.100) b=(1/2,1,1,1)`.
+    pub label: String,
+    /// Each realization without a hover: the ids of its failed robots and its headroom
+    /// (`None`: not even without upper limits).
+    pub failing: Vec<(Vec<u32>, Option<f64>)>,
+    /// How many robot-level realizations the vertex has.
+    pub realizations: usize,
+}
+
+/// The design envelope checked robot by robot: every vertex of the design polytope at
+/// every robot-level realization of its failure factors (b_i = 1/n_i: one robot of quadrant
+/// i left, each in turn; b_i = 1: all working), with the static hover of [`static_hover`].
+/// The design model assumes every vertex can hover (sec. 4.1.2); this lists those where it
+/// cannot.
+pub fn unhoverable_vertices(team: &Team) -> Vec<UnhoverableVertex> {
+    team::model::vertices(team)
+        .into_iter()
+        .filter_map(|v| {
+            // per quadrant, the possible sets of failed robot ids
+            let choices: Vec<Vec<Vec<u32>>> = team
+                .quadrants
+                .iter()
+                .zip(v.failure)
+                .map(|(q, b)| {
+                    let ids: Vec<u32> = q.robots.iter().map(|&k| team.robots[k].id).collect();
+                    if b < 1.0 {
+                        (0..ids.len())
+                            .map(|keep| {
+                                (ids.iter().enumerate())
+                                    .filter(|&(k, _)| k != keep)
+                                    .map(|(_, &id)| id)
+                                    .collect()
+                            })
+                            .collect()
+                    } else {
+                        vec![Vec::new()]
+                    }
+                })
+                .collect();
+            let mut realizations = vec![Vec::new()];
+            for quadrant in &choices {
+                realizations = realizations
+                    .iter()
+                    .flat_map(|r: &Vec<u32>| {
+                        quadrant.iter().map(move |c| [r.as_slice(), c].concat())
+                    })
+                    .collect();
+            }
+            let com = [v.com.x, v.com.y];
+            let failing: Vec<(Vec<u32>, Option<f64>)> = realizations
+                .iter()
+                .filter_map(|failed| {
+                    let h = static_hover_without(team, v.mass, com, failed).map(|h| h.headroom);
+                    (!h.is_some_and(|h| h >= 0.0)).then(|| (failed.clone(), h))
+                })
+                .collect();
+            let realizations = realizations.len();
+            (!failing.is_empty()).then_some(UnhoverableVertex {
+                label: v.label,
+                failing,
+                realizations,
+            })
+        })
+        .collect()
 }
 
 #[cfg(test)]
@@ -225,6 +308,32 @@ mod tests {
         assert!((intact - (1.0 - share / 19.0)).abs() < 1e-9, "{intact}");
         let failed = quadrant_headroom(&t, 2.0, [0.0, 0.0], Some(1)).unwrap();
         assert!((failed - (1.0 - share / 7.0)).abs() < 1e-9, "{failed}");
+    }
+
+    /// The rectangle at 2 kg with the nominal failure factors hovers; at 5.5 kg with quadrant
+    /// 1 down to its A robot (7 N) it cannot: its quadrant share alone is more than 7 N.
+    #[test]
+    fn the_envelope_check_names_the_vertices_that_cannot_hover() {
+        let t = team("rectangle");
+        let bad = unhoverable_vertices(&t);
+        assert!(
+            !bad.iter()
+                .any(|v| v.label.starts_with("m=2 ") && v.label.ends_with("b=(1,1,1,1)"))
+        );
+        let v = bad
+            .iter()
+            .find(|v| v.label == "m=5.5 com=(0.050,0.100) b=(1/2,1,1,1)")
+            .expect("listed");
+        assert_eq!(v.realizations, 2);
+        // robot 1 (B) off leaves robot 2 (A, 7 N): the case of the independent solver above
+        let (ids, h) = v.failing.iter().find(|(ids, _)| ids == &[1]).unwrap();
+        assert_eq!(ids, &[1]);
+        assert!((h.unwrap() + 1.505_053_571_428_571).abs() < 1e-6);
+        for v in &bad {
+            for (ids, h) in &v.failing {
+                assert!(h.is_none_or(|h| h < 0.0), "{} {ids:?}", v.label);
+            }
+        }
     }
 
     #[test]

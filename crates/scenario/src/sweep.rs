@@ -288,11 +288,8 @@ pub fn read_csv(path: &Path) -> Result<Vec<CaseResult>, SweepCsvError> {
             f[i].parse()
                 .map_err(|_| err(k + 1, format!("field `{name}`: `{}` is not a number", f[i])))
         };
-        let controller = match f[1] {
-            "vgassc" => ControllerKind::Vgassc,
-            "pid" => ControllerKind::Pid,
-            other => return Err(err(k + 1, format!("field `controller`: unknown `{other}`"))),
-        };
+        let controller = ControllerKind::from_name(f[1])
+            .ok_or_else(|| err(k + 1, format!("field `controller`: unknown `{}`", f[1])))?;
         out.push(CaseResult {
             case: Case {
                 index: num(0, "index")? as usize,

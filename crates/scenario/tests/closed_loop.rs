@@ -85,16 +85,33 @@ fn vgassc_rise_times_are_within_thirty_percent_of_the_papers() {
     }
 }
 
+fn horizontal(s: &scenario::Sample) -> f64 {
+    ((s.position[0] - s.reference[0]).powi(2) + (s.position[1] - s.reference[1]).powi(2)).sqrt()
+}
+
 /// Sec. 6: take-off from the floor, the goal 3 m away with the COM shift, a failure, and the
-/// landing on the 0.5 m platform near the goal.
+/// landing on the 0.5 m platform near the goal, with the paper's equal u0 split (the
+/// committed config): within 0.1 m of the goal.
 #[test]
 fn the_prototype_takes_off_and_lands_on_the_platform_near_the_goal() {
     let (file, team, gains) = load("prototype_flight.toml");
+    assert_eq!(team.config.flight.u0_split, team::U0Split::Equal);
     let r = fly(&file, &team, &gains, ControllerKind::Vgassc);
     assert!(r.summary.survived, "{:?}", r.summary);
-    let horizontal = |s: &scenario::Sample| {
-        ((s.position[0] - s.reference[0]).powi(2) + (s.position[1] - s.reference[1]).powi(2)).sqrt()
-    };
+    let last = r.samples.last().unwrap();
+    assert!((last.position[2] - 0.5).abs() < 0.01, "{last:?}");
+    assert!(horizontal(last) < 0.1, "{last:?}");
+}
+
+/// The hover-trim option (`flight.u0_split = "hover_trim"`) removes the equal split's roll
+/// torque at take-off: the drift before the 50 s move stays under 0.1 m.
+#[test]
+fn the_prototype_takes_off_without_drift_from_the_hover_trim() {
+    let (mut file, mut team, gains) = load("prototype_flight.toml");
+    team.config.flight.u0_split = team::U0Split::HoverTrim;
+    file.scenario.duration = 50.0;
+    let r = fly(&file, &team, &gains, ControllerKind::Vgassc);
+    assert!(r.summary.survived, "{:?}", r.summary);
     let take_off = r
         .samples
         .iter()
@@ -102,9 +119,6 @@ fn the_prototype_takes_off_and_lands_on_the_platform_near_the_goal() {
         .map(horizontal)
         .fold(0.0, f64::max);
     assert!(take_off < 0.1, "take-off drift {take_off} m");
-    let last = r.samples.last().unwrap();
-    assert!((last.position[2] - 0.5).abs() < 0.01, "{last:?}");
-    assert!(horizontal(last) < 0.3, "{last:?}");
 }
 
 #[test]
@@ -156,9 +170,9 @@ fn step_rise_times_follow_the_ten_to_ninety_rule() {
     assert!(rise > 0.5 && rise < 10.0, "{rise}");
 }
 
-/// The appendix's tuning rule: the PID baseline's rise times are within 10 % of VG-ASSC's
-/// for every axis of both shapes (3.5 kg, COM at the centre), with the `[pid]` tuning of
-/// the shipped configs.
+/// The appendix's tuning rule: the PID baseline tuned to VG-ASSC (`--pid-tuning vgassc`) has
+/// rise times within 10 % of VG-ASSC's for every axis of both shapes (3.5 kg, COM at the
+/// centre), with the `[pid] bandwidth` of the shipped configs.
 #[test]
 fn pid_rise_times_are_within_ten_percent_of_vgassc() {
     for shape in ["rectangle", "l_shape"] {
@@ -172,7 +186,10 @@ fn pid_rise_times_are_within_ten_percent_of_vgassc() {
                     .next()
                     .expect("reaches 90 %")
             };
-            let (v, p) = (rise(ControllerKind::Vgassc), rise(ControllerKind::Pid));
+            let (v, p) = (
+                rise(ControllerKind::Vgassc),
+                rise(ControllerKind::PidVgassc),
+            );
             assert!(
                 (p - v).abs() <= 0.1 * v,
                 "{shape} {axis}: vgassc {v:.3} s, pid {p:.3} s"
@@ -189,14 +206,14 @@ fn pid_rise_times_are_within_ten_percent_of_vgassc() {
 fn the_pid_baseline_needs_its_fast_rate_loops_for_the_com_step() {
     for name in ["rectangle_fluctuation.toml", "l_shape_fluctuation.toml"] {
         let (file, team, gains) = load(name);
-        let s = fly(&file, &team, &gains, ControllerKind::Pid).summary;
+        let s = fly(&file, &team, &gains, ControllerKind::PidVgassc).summary;
         assert!(s.survived, "{name}: {s:?}");
     }
     let (file, mut team, gains) = load("rectangle_fluctuation.toml");
     let pid = team.config.pid.as_mut().unwrap();
     pid.separation = 3.0;
     pid.bandwidth = [0.4053, 0.4451, 0.7702, 0.7455];
-    let r = fly(&file, &team, &gains, ControllerKind::Pid);
+    let r = fly(&file, &team, &gains, ControllerKind::PidVgassc);
     assert!(!r.summary.survived, "{:?}", r.summary);
     assert_eq!(r.summary.crash_reason.as_deref(), Some("Tilt"));
     assert!((50.0..50.5).contains(&r.summary.crash_time_s.unwrap()));
@@ -210,5 +227,48 @@ fn the_pid_baseline_needs_its_fast_rate_loops_for_the_com_step() {
         if s.euler[1].abs() < 45f64.to_radians() {
             assert!(!saturated(s), "saturated at {} s: {:?}", s.t, s.thrust);
         }
+    }
+}
+
+/// The paper's comparison (`--controller pid`, `[pid] paper_bandwidth`): the PID tuned by the
+/// appendix's rule to the paper's own PID rise times (Table table:f) is within 10 % of them
+/// on every axis of both shapes.
+#[test]
+fn the_paper_tuned_pid_has_the_papers_pid_rise_times() {
+    let paper_pid = [
+        ("rectangle", [2.76, 2.99, 2.13, 2.21]),
+        ("l_shape", [2.55, 2.73, 2.06, 2.11]),
+    ];
+    for (shape, times) in paper_pid {
+        for (axis, t_paper) in ["x", "y", "z", "psi"].into_iter().zip(times) {
+            let (file, team, gains) = load(&format!("{shape}_step_{axis}.toml"));
+            let s = fly(&file, &team, &gains, ControllerKind::Pid).summary;
+            let r = s.rise_time_s.clone().unwrap();
+            let t = [r.x, r.y, r.z, r.psi].into_iter().flatten().next().unwrap();
+            assert!(
+                (t - t_paper).abs() <= 0.1 * t_paper,
+                "{shape} {axis}: {t:.3} s vs the paper's PID {t_paper} s"
+            );
+            assert!(s.overshoot.unwrap() <= 0.05, "{shape} {axis}: {s:?}");
+        }
+    }
+}
+
+/// Sec. 5's claim against the paper's comparison: through the 50 s mass/COM step VG-ASSC's
+/// excursion is below the paper-tuned PID's on both shapes, and under 0.3 m.
+#[test]
+fn vgassc_fluctuates_less_than_the_paper_tuned_pid() {
+    for name in ["rectangle_fluctuation.toml", "l_shape_fluctuation.toml"] {
+        let (file, team, gains) = load(name);
+        let v = fly(&file, &team, &gains, ControllerKind::Vgassc).summary;
+        let p = fly(&file, &team, &gains, ControllerKind::Pid).summary;
+        let (ev, ep) = (
+            v.max_position_error_after_fluctuation_m.unwrap(),
+            p.max_position_error_after_fluctuation_m.unwrap(),
+        );
+        assert!(
+            v.survived && ev < 0.3 && ev < ep,
+            "{name}: vgassc {ev} m, pid {ep} m"
+        );
     }
 }

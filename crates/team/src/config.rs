@@ -134,8 +134,13 @@ impl Default for FailsafeConfig {
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct PidTuning {
-    /// Outer-loop bandwidths of x, y, z and yaw [rad/s].
+    /// Outer-loop bandwidths of x, y, z and yaw [rad/s], tuned to VG-ASSC's rise times on
+    /// this team (`--pid-tuning vgassc`).
     pub bandwidth: [f64; 4],
+    /// The same, tuned to the paper's PID rise times (appendix, Table table:f): the paper's
+    /// comparison (`--controller pid`). None: the team has no paper tuning.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub paper_bandwidth: Option<[f64; 4]>,
     /// Bandwidth ratio between successive loops of the cascade.
     pub separation: f64,
     /// Inner-loop PI zero at (inner bandwidth / integral_ratio).

@@ -492,6 +492,9 @@ fn check_design(d: &DesignConfig, f: &mut Findings) {
 
 fn check_pid(p: &PidTuning, f: &mut Findings) {
     f.all_within("pid.bandwidth", &p.bandwidth, limits::PID_BANDWIDTH);
+    if let Some(b) = &p.paper_bandwidth {
+        f.all_within("pid.paper_bandwidth", b, limits::PID_BANDWIDTH);
+    }
     f.within("pid.separation", p.separation, limits::PID_SEPARATION);
     f.within(
         "pid.integral_ratio",

@@ -149,7 +149,9 @@ fn fingerprint_ignores_formatting_and_non_design_fields() {
 fn hover_trim_u0s_balance_the_design_model_and_the_equal_split_does_not() {
     let path = concat!(env!("CARGO_MANIFEST_DIR"), "/../../config/prototype.toml");
     let mut team = Team::load(path).unwrap().team;
-    assert_eq!(team.config.flight.u0_split, team::U0Split::HoverTrim);
+    // the prototype flies the paper's equal split; hover trim is the option
+    assert_eq!(team.config.flight.u0_split, team::U0Split::Equal);
+    team.config.flight.u0_split = team::U0Split::HoverTrim;
     let com = Vector2::new(team.config.payload.com[0], team.config.payload.com[1]);
     let m = model::accel_map(&team, team.u0_design_mass(), com);
     let quadrant_sums = |u: &[f64], team: &Team| {

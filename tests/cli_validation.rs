@@ -226,13 +226,13 @@ fn sixty_five_robots_are_refused_by_every_tool() {
 }
 
 #[test]
-fn dev_zero_as_the_team_file_is_refused_by_every_tool_at_the_cap() {
+fn dev_zero_as_the_team_file_is_refused_by_every_tool_as_a_device() {
     let (dir, _) = team_file("devzero", "");
     every_tool_refuses(
         &dir,
         Path::new("/dev/zero"),
         "(top level)",
-        "cannot read the file: it is longer than 1048576 bytes, the cap for a config file",
+        "cannot read the file: it is a device, not a regular file",
     );
     std::fs::remove_dir_all(dir).ok();
 }
@@ -250,7 +250,7 @@ fn an_error_cause_is_printed_once() {
 }
 
 #[test]
-fn dev_zero_as_the_faults_file_is_refused_at_the_cap() {
+fn dev_zero_as_the_faults_file_is_refused_as_a_device() {
     let stderr = refused(
         scratchteam()
             .arg("sitl")
@@ -260,15 +260,15 @@ fn dev_zero_as_the_faults_file_is_refused_at_the_cap() {
     );
     assert!(
         stderr.contains(
-            "/dev/zero: error: (top level): cannot read the file: it is longer than 1048576 bytes, the cap for a config file"
+            "/dev/zero: error: (top level): cannot read the file: it is a device, not a regular file"
         ),
         "{stderr}"
     );
 }
 
 #[test]
-fn dev_zero_as_the_scenario_or_the_gain_file_is_refused_at_the_cap() {
-    let cap = "it is longer than 1048576 bytes, the cap for a config file";
+fn dev_zero_as_the_scenario_or_the_gain_file_is_refused_as_a_device() {
+    let cap = "it is a device, not a regular file";
     let stderr = refused(scratchteam().args(["sim", "/dev/zero"]));
     assert!(
         stderr.contains("/dev/zero") && stderr.contains(cap),

@@ -2,7 +2,7 @@
 //! side (state, commands, ActuatorMotors) on uXRCE-DDS between the daemon and the shim's
 //! DDS face, and must fly the same numbers as the MAVLink demo.
 //!
-//! DDS stays on 127.0.0.1: the demo gives both processes `--dds-loopback` (rustdds'
+//! DDS stays on 127.0.0.1: both processes use the default, a loopback-only participant (rustdds'
 //! only-networks filter: discovery and data on the loopback interface only). The domain
 //! is this test's own (from its process id), so another DDS run on the machine cannot
 //! join it. The CycloneDDS interop tests run in a loopback-only network namespace instead

@@ -2,9 +2,9 @@
 //! lockstep (the L-shape hovering at 2 m over a floor), `scratchteam fly`, and this test as
 //! the ground station.
 //!
-//! * SIGTERM to the flying daemon: the first signal must land the team (the controlled
-//!   descent, motors running, then touchdown and stop), not cut the motors; a second
-//!   signal cuts at once.
+//! * SIGTERM (and SIGHUP, SIGQUIT) to the flying daemon: the first signal must land the
+//!   team (the controlled descent, motors running, then touchdown and stop), not cut the
+//!   motors; a second signal cuts at once.
 //! * Failing records: a full disk under the tlog and the controller CSV (`/dev/full`) is
 //!   announced in flight (STATUSTEXT, log line, counters), the report reaches stdout and
 //!   the summary is written whole; a controller-CSV FIFO whose reader stalls drops rows
@@ -61,19 +61,7 @@ impl Flight {
         };
         let (px4, gcs, shim_gcs) = (free_port(), free_port(), free_port());
         let s = |v: &str| v.to_string();
-        let mut args = vec![
-            s("fly"),
-            s("--config"),
-            s("config/l_shape.toml"),
-            s("--gains"),
-            s("config/l_shape.gains.toml"),
-            s("--mavlink"),
-            format!("udpin:127.0.0.1:{px4}"),
-            s("--mavlink"),
-            format!("udpin:127.0.0.1:{gcs}"),
-            s("--clock"),
-            s(clock),
-        ];
+        let mut args = common::l_shape_fly_args(px4, gcs, clock);
         args.extend_from_slice(records);
         let daemon = spawn(&args, &out, "daemon");
         std::thread::sleep(Duration::from_millis(300));
@@ -240,12 +228,30 @@ fn runtime() -> tokio::runtime::Runtime {
 
 #[test]
 fn sigterm_in_flight_lands_the_team_then_stops() {
+    lands_on("land", libc::SIGTERM);
+}
+
+/// A closed terminal or a dropped ssh session (SIGHUP) lands the team as SIGTERM does,
+/// with its report; before, it killed `fly` at once, motors holding their last command.
+#[test]
+fn sighup_in_flight_lands_the_team_with_a_report() {
+    lands_on("hup", libc::SIGHUP);
+}
+
+/// Ctrl-\ (SIGQUIT) too.
+#[test]
+fn sigquit_in_flight_lands_the_team_with_a_report() {
+    lands_on("quit", libc::SIGQUIT);
+}
+
+/// `sig` at 5 s of hover: the controlled descent, touchdown, the report.
+fn lands_on(name: &str, sig: i32) {
     let rt = runtime();
-    let mut f = rt.block_on(Flight::start("land"));
+    let mut f = rt.block_on(Flight::start(name));
     rt.block_on(f.arm());
     f.heartbeat(&rt);
     let t_signal = rt.block_on(f.until(5.0));
-    signal(f.daemon_process(), libc::SIGTERM);
+    signal(f.daemon_process(), sig);
     let report = f.report(Duration::from_secs(30));
     let (stop, all) = stop_events(&report);
     eprintln!("{stop:?} / {all:?}");

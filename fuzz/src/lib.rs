@@ -4,7 +4,7 @@
 //!
 //! raw bytes -> `link::parse_frames` (rust-mavlink's frame decoder, CRC, MAVLink 2 only,
 //! signature verification with a fixed key: what `Link::recv_frame` does) -> `link::decode`
-//! -> `daemon::inbound::sensor_sample` + `Sample::store` into a `daemon::state::Latest`
+//! -> `decide::inbound::sensor_sample` + `Sample::store` into a `decide::state::Latest`
 //! (what the receive task does) -> after every frame `Estimator::measure` under both
 //! clocks (`Clock::Monotonic` and `Clock::Link`) -> `control::BroadcastError::new`, the
 //! controller input, against a fixed reference, the first pose (the daemon's initial
@@ -19,13 +19,12 @@
 //! previous one (so samples go stale and fresh again on the monotonic clock), and the link
 //! clock ticks on PX4's HIGHRES_IMU stamps as in lockstep.
 
-use std::sync::LazyLock;
 use std::time::{Duration, Instant};
 
 use control::{BroadcastError, Measurement, Reference};
-use daemon::inbound::{self, Sample};
-use daemon::state::{Estimator, Freshness, Inputs, Latest, MAX_INPUT_AGE};
-use daemon::{Clock, FlyOptions};
+use decide::inbound::{self, Sample};
+use decide::options::{Clock, DEFAULT_MOCAP_SYSTEM, DEFAULT_SYSTEM_ID};
+use decide::state::{Estimator, Freshness, Inputs, Latest, MAX_INPUT_AGE};
 use link::decode::{MAX_POSITION_M, MAX_RATE_RAD_S, MAX_SPECIFIC_FORCE_M_S2, MAX_SPEED_M_S};
 use link::{Command, Endpoint, Inbound, SigningConfig};
 use nalgebra::{UnitQuaternion, Vector3};
@@ -37,8 +36,21 @@ pub const KEY: [u8; 32] = *b"scratchteam fuzz key, not secret";
 const PERIOD_S: f64 = 0.005;
 const G: f64 = 9.81;
 
-/// The daemon's defaults: who "me" (PX4's system) and the mocap bridge are.
-static DEFAULTS: LazyLock<FlyOptions> = LazyLock::new(|| FlyOptions::new("", ""));
+/// The daemon's defaults: who "me" (PX4's system) and the mocap bridge are, and the
+/// estimator's cut-off (what `daemon::FlyOptions::new` starts from).
+struct Defaults {
+    system_id: u8,
+    component_id: u8,
+    mocap_system: u8,
+    angular_accel_cutoff_hz: f64,
+}
+
+const DEFAULTS: Defaults = Defaults {
+    system_id: DEFAULT_SYSTEM_ID,
+    component_id: link::MAV_COMP_ID_ONBOARD_COMPUTER,
+    mocap_system: DEFAULT_MOCAP_SYSTEM,
+    angular_accel_cutoff_hz: decide::estimator::DEFAULT_CUTOFF_HZ,
+};
 
 /// One estimator as the snapshot task runs it, under one clock.
 struct Lane {
@@ -64,7 +76,7 @@ pub struct Reached {
 /// Run `data` through the inbound path; panics on a finding (see the module docs).
 pub fn check_inbound_bytes(data: &[u8]) -> Reached {
     let mut reached = Reached::default();
-    let opts = &*DEFAULTS;
+    let opts = &DEFAULTS;
     let me = Endpoint::new(opts.system_id, opts.component_id);
     let lane = |clock| Lane {
         estimator: Estimator::new(opts.angular_accel_cutoff_hz, PERIOD_S, G),

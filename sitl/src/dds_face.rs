@@ -11,7 +11,9 @@
 //!   answered UNSUPPORTED here.
 //! - ActuatorMotors goes to the shim as the HIL_ACTUATOR_CONTROLS it stands for, stamped
 //!   with its `timestamp_sample` (the lockstep step it answers); slot c drives the robot on
-//!   channel c, and NaN (motor stopped) becomes 0.
+//!   channel c, and NaN (motor stopped) becomes 0. As in PX4's client, the latest sample
+//!   wins whatever its stamp (`MotorCommands::latest_wins`), and a sample that does not
+//!   decode (on any topic) is dropped and counted in the log; the face goes on.
 //! - A message_format_request is answered as PX4's uxrce_dds_client does: the uORB name
 //!   after the last `/` looked up, with this release's format hash.
 //! - The stream is live while the last OffboardControlMode with `direct_actuator` is at
@@ -42,6 +44,8 @@ pub const DEFAULT_COM_OF_LOSS_T: Duration = Duration::from_secs(1);
 pub const STATE_PERIOD: Duration = Duration::from_millis(100);
 /// How often the face drains its readers.
 const POLL: Duration = Duration::from_millis(1);
+/// At most one warning per this interval about dropped samples.
+const BAD_WARN_EVERY: Duration = Duration::from_secs(1);
 
 /// vehicle_status.nav_state of manual and arming_state of standby (PX4's values).
 const NAV_STATE_MANUAL: u8 = 0;
@@ -54,8 +58,8 @@ pub struct DdsFaceOptions {
     pub domain: u16,
     pub namespace: Option<String>,
     pub release: Release,
-    /// Discovery and data on 127.0.0.1 only.
-    pub loopback: bool,
+    /// Interfaces (by address) besides 127.0.0.1 (`px4dds::transport::only_networks`).
+    pub interfaces: Vec<std::net::IpAddr>,
     /// PX4's COM_OF_LOSS_T: heartbeat age at which the offboard-loss failsafe acts.
     pub com_of_loss_t: Duration,
 }
@@ -177,12 +181,11 @@ impl DdsFace {
         state: Arc<AtomicU8>,
     ) -> Result<(Self, tokio::task::JoinHandle<()>), TransportError> {
         let mut config = DdsConfig::px4_side(o.domain, o.namespace.clone(), o.release);
-        if o.loopback {
-            config.only_networks = vec![std::net::Ipv4Addr::LOCALHOST.into()];
-        }
+        config.only_networks = px4dds::transport::only_networks(&o.interfaces);
         let dds = Px4Dds::new(&config)?;
         info!(
             domain = o.domain,
+            networks = %px4dds::transport::describe_networks(&config.only_networks),
             release = %o.release,
             status = %dds.topic_name(Px4Topic::VehicleStatus),
             motors = %dds.topic_name(Px4Topic::ActuatorMotors),
@@ -270,22 +273,38 @@ impl Inner {
         );
     }
 
-    /// Everything that arrived, as messages for the shim (or answered here).
-    fn drain(&self, state: u8) -> Result<Vec<(MavHeader, MavMessage)>, String> {
+    /// Everything that arrived, as messages for the shim (or answered here), and the
+    /// errors of the samples dropped: as PX4's client does, a sample that does not
+    /// decode is dropped and the rest taken.
+    fn drain(&self, state: u8) -> (Vec<(MavHeader, MavMessage)>, Vec<String>) {
         let release = self.release;
-        let (motors, heartbeats, commands, formats) = {
+        let mut bad = Vec::new();
+        let [motors, heartbeats, commands, formats] = {
             let mut dds = lock(&self.dds);
-            let mut take = |t| dds.take(t).map_err(|e| e.to_string());
-            (
-                take(Px4Topic::ActuatorMotors)?,
-                take(Px4Topic::OffboardControlMode)?,
-                take(Px4Topic::VehicleCommand)?,
-                take(Px4Topic::MessageFormatRequest)?,
-            )
+            [
+                Px4Topic::ActuatorMotors,
+                Px4Topic::OffboardControlMode,
+                Px4Topic::VehicleCommand,
+                Px4Topic::MessageFormatRequest,
+            ]
+            .map(|t| match dds.take(t) {
+                Ok(taken) => {
+                    bad.extend(taken.unreadable.iter().map(|e| e.to_string()));
+                    taken.samples
+                }
+                Err(e) => {
+                    bad.push(e.to_string());
+                    Vec::new()
+                }
+            })
         };
         for s in &formats {
-            let (protocol_version, topic_name) =
-                wire::decode_message_format_request(release, s).map_err(|e| e.to_string())?;
+            let Some((protocol_version, topic_name)) = kept(
+                wire::decode_message_format_request(release, &s.bytes),
+                &mut bad,
+            ) else {
+                continue;
+            };
             let response = format_response(release, protocol_version, topic_name);
             self.publish(
                 Px4Topic::MessageFormatResponse,
@@ -293,24 +312,31 @@ impl Inner {
             );
         }
         for s in &heartbeats {
-            match wire::decode_offboard_direct_actuator(release, s) {
-                Ok(true) => *lock(&self.last_heartbeat) = Some(Instant::now()),
-                Ok(false) => debug!("DDS face: OffboardControlMode without direct_actuator"),
-                Err(e) => return Err(e.to_string()),
+            match kept(
+                wire::decode_offboard_direct_actuator(release, &s.bytes),
+                &mut bad,
+            ) {
+                Some(true) => *lock(&self.last_heartbeat) = Some(Instant::now()),
+                Some(false) => debug!("DDS face: OffboardControlMode without direct_actuator"),
+                None => {}
             }
         }
         let mut out = Vec::new();
         let companion = Endpoint::new(PX4_SYSTEM, link::MAV_COMP_ID_ONBOARD_COMPUTER);
         for s in &motors {
-            let (sample_us, control) =
-                wire::decode_actuator_motors(release, s).map_err(|e| e.to_string())?;
-            out.push((
-                header(companion),
-                hil_of(&control, sample_us, state & HB_ARMED != 0),
-            ));
+            if let Some((sample_us, control)) =
+                kept(wire::decode_actuator_motors(release, &s.bytes), &mut bad)
+            {
+                out.push((
+                    header(companion),
+                    hil_of(&control, sample_us, state & HB_ARMED != 0),
+                ));
+            }
         }
         for s in &commands {
-            let c = wire::decode_vehicle_command(release, s).map_err(|e| e.to_string())?;
+            let Some(c) = kept(wire::decode_vehicle_command(release, &s.bytes), &mut bad) else {
+                continue;
+            };
             if c.target_system != 0 && c.target_system != PX4_SYSTEM {
                 continue; // another vehicle's
             }
@@ -324,8 +350,13 @@ impl Inner {
                 _ => self.ack(from, c.command, RESULT_UNSUPPORTED),
             }
         }
-        Ok(out)
+        (out, bad)
     }
+}
+
+/// The value, or `None` with its error added to `bad`.
+fn kept<T>(r: Result<T, wire::WireError>, bad: &mut Vec<String>) -> Option<T> {
+    r.map_err(|e| bad.push(e.to_string())).ok()
 }
 
 async fn run(
@@ -337,6 +368,7 @@ async fn run(
     let mut poll = tokio::time::interval(POLL);
     poll.set_missed_tick_behavior(tokio::time::MissedTickBehavior::Skip);
     let mut published: Option<(u8, Instant)> = None;
+    let (mut dropped, mut warned): (u64, Option<Instant>) = (0, None);
     loop {
         poll.tick().await;
         let bits = state.load(Ordering::Relaxed);
@@ -344,21 +376,21 @@ async fn run(
             inner.publish_state(bits);
             published = Some((bits, Instant::now()));
         }
-        match inner.drain(bits) {
-            Ok(msgs) => {
-                for (header, message) in msgs {
-                    let r = Received {
-                        face,
-                        header,
-                        message,
-                    };
-                    if tx.send(r).is_err() {
-                        return;
-                    }
-                }
+        let (msgs, bad) = inner.drain(bits);
+        for e in bad {
+            dropped += 1;
+            if warned.is_none_or(|t| t.elapsed() >= BAD_WARN_EVERY) {
+                warn!("DDS face: dropped a sample that does not decode: {e} ({dropped} so far)");
+                warned = Some(Instant::now());
             }
-            Err(e) => {
-                warn!("DDS face: a sample does not decode: {e}; face stopped");
+        }
+        for (header, message) in msgs {
+            let r = Received {
+                face,
+                header,
+                message,
+            };
+            if tx.send(r).is_err() {
                 return;
             }
         }

@@ -35,6 +35,8 @@ pub struct MotorCommands {
     stamp: Vec<Option<u64>>,
     /// Base group of SET_ACTUATOR_CONTROL_TARGET (the configured one, 0 for HIL).
     group: u8,
+    /// Every message's commands are taken, whatever their stamp ([`Self::latest_wins`]).
+    latest_wins: bool,
 }
 
 impl MotorCommands {
@@ -60,6 +62,17 @@ impl MotorCommands {
                 MotorOutput::ActuatorControlTarget { group } => group,
                 MotorOutput::HilActuatorControls => 0,
             },
+            latest_wins: false,
+        }
+    }
+
+    /// The latest message wins, not the largest stamp: PX4's uXRCE-DDS client takes
+    /// every ActuatorMotors sample as it comes, so one sample stamped far ahead is
+    /// overwritten by the next one (the DDS face, docs/sitl.md).
+    pub fn latest_wins(self) -> Self {
+        Self {
+            latest_wins: true,
+            ..self
         }
     }
 
@@ -128,7 +141,7 @@ impl MotorCommands {
             let Some(Some(j)) = self.by_channel.get(channel as usize).copied() else {
                 continue;
             };
-            if self.stamp[j].is_some_and(|s| s > time_us) {
+            if !self.latest_wins && self.stamp[j].is_some_and(|s| s > time_us) {
                 stale += 1;
                 continue;
             }

@@ -178,6 +178,10 @@ pub(crate) async fn run(
 
     let now = Instant::now();
     let motors = MotorCommands::new(&team, opts.output, team.initial_u0());
+    let motors = match &dds {
+        Some(_) => motors.latest_wins(),
+        None => motors,
+    };
     let mut shim = Shim {
         links: LinkFaults::new(opts.faults.as_ref()),
         heard: motors.clone(),

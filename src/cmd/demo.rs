@@ -150,8 +150,7 @@ pub fn run(args: &Args) -> anyhow::Result<ExitCode> {
         .with_context(|| format!("creating {}", args.out.display()))?;
     let out = args.out.canonicalize()?;
     let n = usize::from(args.daemons);
-    let mut px4 = args.px4.clone();
-    px4.dds_loopback = true;
+    let px4 = args.px4.clone();
     if px4.dds().is_some() && n > 1 {
         bail!(
             "--px4 dds flies one daemon (--daemons 1): ActuatorMotors has one writer per vehicle here"

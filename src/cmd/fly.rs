@@ -1,6 +1,8 @@
 //! `scratchteam fly --config C --gains G [--mavlink CONN]... [--robots 1,2,5] [--clock pose|link]`:
 //! the offboard daemon (crate `daemon`, docs/daemon.md) on the companion computer.
 
+use anyhow::Context as _;
+use std::io::Write as _;
 use std::path::PathBuf;
 use std::process::ExitCode;
 
@@ -8,7 +10,8 @@ use crate::cmd::output::OutputArg;
 
 /// How `fly` stops; shown by `scratchteam fly --help` (docs/safety.md).
 const STOP_HELP: &str = "\
-Stopping (SIGTERM, SIGINT / Ctrl-C; `systemctl stop` sends SIGTERM):
+Stopping (SIGTERM, SIGINT / Ctrl-C, SIGHUP (terminal closed), SIGQUIT / Ctrl-\\;
+`systemctl stop` sends SIGTERM):
   not flying   the daemon stops at once (last motor message 0, disarmed).
   flying       the first signal starts the controlled descent of the failsafe (rule
                stop_signal, the team config's descent_rate down to ground_z); the motors
@@ -81,6 +84,11 @@ pub struct Args {
     /// require_signed`.
     #[arg(long, value_delimiter = ',', value_name = "px4,mocap")]
     require_signed: Vec<SignedSource>,
+    /// With --signing-key, let these sources send unsigned frames (comma-separated: px4,
+    /// mocap, gcs). With a key every source must sign by default; each opt-out is a
+    /// warning at start and in the report (`unsigned_allowed`), docs/security.md.
+    #[arg(long, value_delimiter = ',', value_name = "px4,mocap,gcs")]
+    allow_unsigned: Vec<UnsignedSource>,
     /// Run the daemon's runtime threads (the receive tasks; the core, robot tasks and
     /// writer are on the flight thread, SCHED_FIFO 8 when permitted) at SCHED_FIFO
     /// priority 5, below the tick thread's 10 (docs/daemon.md, "Tick source and jitter"):
@@ -128,6 +136,13 @@ enum SignedSource {
     Mocap,
 }
 
+#[derive(Clone, Copy, PartialEq, clap::ValueEnum)]
+enum UnsignedSource {
+    Px4,
+    Mocap,
+    Gcs,
+}
+
 #[derive(Clone, Copy, clap::ValueEnum)]
 enum ClockArg {
     Monotonic,
@@ -137,6 +152,9 @@ enum ClockArg {
 
 pub fn run(args: &Args) -> anyhow::Result<ExitCode> {
     crate::logging::init();
+    if let Some(path) = &args.summary {
+        daemon::summary_path_ok(path).with_context(|| format!("--summary {}", path.display()))?;
+    }
     let mut opts = daemon::FlyOptions::new(&args.config, &args.gains);
     if !args.mavlink.is_empty() {
         opts.mavlink = args.mavlink.clone();
@@ -165,6 +183,12 @@ pub fn run(args: &Args) -> anyhow::Result<ExitCode> {
     opts.require_signed = daemon::RequireSigned {
         px4: args.require_signed.contains(&SignedSource::Px4),
         mocap: args.require_signed.contains(&SignedSource::Mocap),
+        gcs: false,
+    };
+    opts.allow_unsigned = daemon::AllowUnsigned {
+        px4: args.allow_unsigned.contains(&UnsignedSource::Px4),
+        mocap: args.allow_unsigned.contains(&UnsignedSource::Mocap),
+        gcs: args.allow_unsigned.contains(&UnsignedSource::Gcs),
     };
     let mut builder = tokio::runtime::Builder::new_multi_thread();
     builder
@@ -179,8 +203,12 @@ pub fn run(args: &Args) -> anyhow::Result<ExitCode> {
     let report =
         runtime.block_on(async { daemon::fly(opts, crate::shutdown::stop_requests()).await })?;
     // The report on stdout first: a file that cannot be written (a full disk) does not
-    // lose it.
-    println!("{}", serde_json::to_string_pretty(&report)?);
+    // lose it. A stdout that is gone (the terminal closed: SIGHUP) does not lose the
+    // summary either.
+    let text = serde_json::to_string_pretty(&report)?;
+    if let Err(e) = writeln!(std::io::stdout(), "{text}") {
+        tracing::warn!("the report could not go to stdout: {e}");
+    }
     if let Some(path) = &args.summary {
         report.write_json(path)?;
     }

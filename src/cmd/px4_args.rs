@@ -25,10 +25,11 @@ pub struct Px4Args {
     /// With --px4 dds: the PX4 release the vehicle runs (its message layouts and topic names).
     #[arg(long, value_name = "1.15|1.16|1.17|1.18", default_value = "1.16", value_parser = release)]
     pub px4_release: Release,
-    /// With --px4 dds: DDS discovery and data on 127.0.0.1 only (PX4's agent on this
-    /// machine; `demo` always sets it).
-    #[arg(long)]
-    pub dds_loopback: bool,
+    /// With --px4 dds: DDS discovery and data also on the interface of this address
+    /// (repeatable; 0.0.0.0: every interface). By default 127.0.0.1 only: PX4's agent runs
+    /// beside the daemon, and nothing on another interface reaches the participant.
+    #[arg(long, value_name = "ADDR")]
+    pub dds_interface: Vec<std::net::IpAddr>,
 }
 
 fn release(s: &str) -> Result<Release, String> {
@@ -42,7 +43,7 @@ impl Px4Args {
             domain: self.dds_domain,
             namespace: self.dds_namespace.clone(),
             release: self.px4_release,
-            loopback: self.dds_loopback,
+            interfaces: self.dds_interface.clone(),
         })
     }
 
@@ -55,7 +56,7 @@ impl Px4Args {
             domain: o.domain,
             namespace: o.namespace,
             release: o.release,
-            loopback: o.loopback,
+            interfaces: o.interfaces,
             com_of_loss_t,
         })
     }
@@ -80,8 +81,8 @@ impl Px4Args {
             "--px4-release".into(),
             o.release.to_string(),
         ];
-        if o.loopback {
-            a.push("--dds-loopback".into());
+        for i in o.interfaces {
+            a.extend(["--dds-interface".into(), i.to_string()]);
         }
         if let Some(ns) = o.namespace {
             a.extend(["--dds-namespace".into(), ns]);

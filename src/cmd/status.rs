@@ -5,9 +5,9 @@
 //!
 //! A listener, not an operator: its heartbeat is MAV_TYPE_GENERIC, which the daemon's
 //! ground-station-loss failsafe does not count (only MAV_TYPE_GCS heartbeats are), so
-//! closing it starts no descent. It still tells the daemon's `udpin` link where to send:
-//! on a port a ground station uses too, the replies follow whichever spoke last
-//! (docs/operations.md).
+//! closing it starts no descent. On the operator's port it is a listener: the daemon
+//! sends it its heartbeat, STATUSTEXT and telemetry, and the replies stay with the
+//! operator (docs/operations.md).
 
 use std::collections::{BTreeMap, BTreeSet};
 use std::io::Write;

@@ -37,6 +37,26 @@ impl Drop for Killed {
     }
 }
 
+/// `fly` for the L-shape team with its committed gains: PX4 on `udpin` port `px4`, the
+/// ground station on `udpin` port `gcs`, `--clock <clock>`; callers add their own flags.
+pub fn l_shape_fly_args(px4: u16, gcs: u16, clock: &str) -> Vec<String> {
+    [
+        "fly",
+        "--config",
+        "config/l_shape.toml",
+        "--gains",
+        "config/l_shape.gains.toml",
+        "--mavlink",
+        &format!("udpin:127.0.0.1:{px4}"),
+        "--mavlink",
+        &format!("udpin:127.0.0.1:{gcs}"),
+        "--clock",
+        clock,
+    ]
+    .map(String::from)
+    .to_vec()
+}
+
 /// An empty directory `scratchteam-<name>-<pid>` under the temporary directory.
 pub fn out_dir(name: &str) -> PathBuf {
     let dir = std::env::temp_dir().join(format!("scratchteam-{name}-{}", std::process::id()));

@@ -98,12 +98,12 @@ def check_release_mismatch(binary):
     px4_port = free_port()
     shim = subprocess.Popen(
         sitl_args(binary, px4_port, skip_scenario_failures=False)
-        + ["--px4", "dds", "--px4-release", "1.16", "--dds-loopback"],
+        + ["--px4", "dds", "--px4-release", "1.16"],
         stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
     try:
         fly = subprocess.run(
             fly_args(binary, px4_port)
-            + ["--clock", "link", "--px4", "dds", "--px4-release", "1.18", "--dds-loopback"],
+            + ["--clock", "link", "--px4", "dds", "--px4-release", "1.18"],
             capture_output=True, text=True, timeout=30)
     finally:
         shim.send_signal(signal.SIGINT)
@@ -120,7 +120,7 @@ class Session:
     def __init__(self, binary, name, shim_extra=()):
         self.out = tempfile.mkdtemp(prefix=f"cyclonedds_daemon_{name}_")
         px4_port, self.gcs_port = free_port(), free_port()
-        dds = ["--px4", "dds", "--px4-release", "1.16", "--dds-loopback"]
+        dds = ["--px4", "dds", "--px4-release", "1.16"]
         self.listener = Listener()
         self.thread = threading.Thread(target=self.listener.run, daemon=True)
         self.thread.start()

@@ -7,13 +7,19 @@
 //! - [`MotorStream`] ([`px4dds::stream`]) is the pure rule of what the writer publishes
 //!   per snapshot: the heartbeat only from the control loop, ActuatorMotors only while
 //!   flying through PX4's open gate, NaN once after flight, then nothing;
-//! - [`Px4Events`] turns PX4's samples into the core's events;
+//! - [`Px4Events`] turns PX4's samples into the core's events, believing a change for
+//!   the worse (disarmed, out of offboard) only once it lasted [`DOWN_CONFIRM`];
 //! - [`Px4DdsSide`] owns the participant ([`px4dds::transport::Px4Dds`]) and the
-//!   receive task.
+//!   receive task, which reads only the participant that answered the format check
+//!   (PX4's agent) and drops and counts every other sample ([`DdsCounters`]).
+//!
+//! Nothing a DDS sample carries is acted on by itself: the motor gate of the writer and
+//! the armed flag the core sees both go through [`Px4Events`], and no sample, however
+//! malformed, ends the receive task.
 
-use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
 use std::sync::{Arc, Mutex};
-use std::time::Duration;
+use std::time::{Duration, Instant};
 
 use link::{Addressed, Command, CommandAck, CommandResult, Endpoint, Heartbeat};
 use px4dds::offboard::{CMD_ARM_DISARM, CMD_DO_SET_MODE, MODE_FLAG_CUSTOM, PX4_MAIN_MODE_OFFBOARD};
@@ -28,7 +34,7 @@ use team::thrust::ThrustCurve;
 
 use crate::options::DdsOptions;
 use crate::robot::Snapshot;
-use crate::rx::Event;
+use crate::rx::{Event, RateLimited};
 
 /// How often the receive task drains the readers: well inside a 5 ms tick.
 const POLL: Duration = Duration::from_millis(1);
@@ -40,28 +46,76 @@ pub(crate) const FORMAT_TIMEOUT: Duration = Duration::from_secs(10);
 const MAV_MODE_FLAG_SAFETY_ARMED: u8 = 128;
 const MAV_MODE_FLAG_CUSTOM_MODE_ENABLED: u8 = 1;
 
-/// PX4's state as vehicle_status and vehicle_control_mode last said, as the core's inputs.
+/// How long PX4's state must say "down" (disarmed; out of offboard or allocation on)
+/// with no sample saying "up" in between before the daemon believes it. A forged sample,
+/// or a burst of them, cannot outvote the real PX4: its own state samples keep saying
+/// "up" (the shim every 100 ms; PX4 on every change and periodically), and each one
+/// resets the wait. PX4's own disarm or mode change lasts and is believed after it. "Up"
+/// is believed at once (the handshake waits for it).
+pub(crate) const DOWN_CONFIRM: Duration = Duration::from_millis(500);
+
+/// One flag of PX4's state as the daemon believes it ([`DOWN_CONFIRM`]).
+#[derive(Debug, Clone, Copy, Default)]
+struct Confirmed {
+    believed: bool,
+    last_up: Option<Instant>,
+}
+
+impl Confirmed {
+    /// The flag to believe after a sample saying `up` at `now`, and whether a "down"
+    /// was held back.
+    fn judge(&mut self, up: bool, now: Instant) -> (bool, bool) {
+        if up {
+            self.believed = true;
+            self.last_up = Some(now);
+            return (true, false);
+        }
+        let recent = self
+            .last_up
+            .is_some_and(|t| now.saturating_duration_since(t) < DOWN_CONFIRM);
+        if self.believed && recent {
+            return (true, true);
+        }
+        self.believed = false;
+        (false, false)
+    }
+}
+
+/// PX4's state as vehicle_status and vehicle_control_mode last said, and as the daemon
+/// believes it, as the core's inputs.
 #[derive(Debug, Default)]
 pub(crate) struct Px4Events {
     status: Option<Status>,
     mode: Option<ControlMode>,
+    armed: Confirmed,
+    gate: Confirmed,
+    /// State samples whose "down" was held back ([`DOWN_CONFIRM`]).
+    pub held: u64,
 }
 
 impl Px4Events {
-    /// Offboard with control allocation off: ActuatorMotors may flow.
+    /// Offboard with control allocation off (as believed): ActuatorMotors may flow.
     pub fn gate_open(&self) -> bool {
-        self.status
-            .is_some_and(|s| s.nav_state == wire::NAV_STATE_OFFBOARD)
-            && self.mode.is_some_and(|m| !m.allocation_enabled)
+        self.gate.believed
+    }
+
+    /// Judges the newest state (both topics heard): whether it is armed and offboard
+    /// with allocation off, as believed.
+    fn judge(&mut self, now: Instant) -> Option<(bool, bool)> {
+        let (s, m) = (self.status?, self.mode?);
+        let armed = s.arming_state == wire::ARMING_STATE_ARMED && m.armed;
+        let gate = s.nav_state == wire::NAV_STATE_OFFBOARD && !m.allocation_enabled;
+        let (armed, held_armed) = self.armed.judge(armed, now);
+        let (gate, held_gate) = self.gate.judge(gate, now);
+        self.held += u64::from(held_armed || held_gate);
+        Some((armed, gate))
     }
 
     /// A PX4 heartbeat as the MAVLink path would have it (system `px4.system`, component
-    /// 1): armed when both vehicle_status and vehicle_control_mode say so, main mode
-    /// OFFBOARD when nav_state is offboard. `None` until both have been heard.
-    fn heartbeat(&self, px4: Endpoint) -> Option<Heartbeat> {
-        let (s, m) = (self.status?, self.mode?);
-        let armed = s.arming_state == wire::ARMING_STATE_ARMED && m.armed;
-        let offboard = s.nav_state == wire::NAV_STATE_OFFBOARD;
+    /// 1): armed and main mode OFFBOARD as believed. `None` until both topics have been
+    /// heard.
+    fn heartbeat(&mut self, px4: Endpoint, now: Instant) -> Option<Heartbeat> {
+        let (armed, offboard) = self.judge(now)?;
         Some(Heartbeat {
             system: px4.system,
             component: px4.component,
@@ -79,14 +133,15 @@ impl Px4Events {
         })
     }
 
-    /// The core's events for one input from PX4: a heartbeat on every state sample, an
-    /// ACK for every vehicle_command_ack addressed to `me`.
+    /// The core's events for one input from PX4 received at `now`: a heartbeat on every
+    /// state sample, an ACK for every vehicle_command_ack addressed to `me`.
     pub fn on_input(
         &mut self,
         input: px4dds::offboard::Input<'_>,
         px4: Endpoint,
         me: Endpoint,
         link: usize,
+        now: Instant,
     ) -> Option<Event> {
         use px4dds::offboard::Input;
         match input {
@@ -95,8 +150,30 @@ impl Px4Events {
             Input::Ack(a) => return ack_event(&a, px4, me),
             _ => return None,
         }
-        self.heartbeat(px4)
+        self.heartbeat(px4, now)
             .map(|hb| Event::Px4Heartbeat { link, hb })
+    }
+}
+
+/// What the DDS receive task dropped or held (the flight report's `dds_*` counters).
+#[derive(Debug, Default)]
+pub(crate) struct DdsCounters {
+    /// Samples that did not decode or could not be read: dropped.
+    pub bad_samples: AtomicU64,
+    /// Samples from a participant other than PX4's agent: refused.
+    pub strangers: AtomicU64,
+    /// State samples whose "down" was not believed yet ([`DOWN_CONFIRM`]).
+    pub downs_held: AtomicU64,
+}
+
+impl DdsCounters {
+    pub fn snapshot(&self) -> crate::report::DdsRejections {
+        let get = |c: &AtomicU64| c.load(Ordering::Relaxed);
+        crate::report::DdsRejections {
+            bad_samples: get(&self.bad_samples),
+            strangers: get(&self.strangers),
+            downs_held: get(&self.downs_held),
+        }
     }
 }
 
@@ -144,18 +221,18 @@ pub(crate) struct Px4DdsSide {
     dds: Mutex<Px4Dds>,
     release: Release,
     gate_open: AtomicBool,
+    pub counters: DdsCounters,
 }
 
 impl Px4DdsSide {
     pub fn new(o: &DdsOptions) -> Result<Arc<Self>, crate::Error> {
         let mut config = DdsConfig::gate(o.domain, o.namespace.clone(), o.release);
-        if o.loopback {
-            config.only_networks = vec![std::net::Ipv4Addr::LOCALHOST.into()];
-        }
+        config.only_networks = px4dds::transport::only_networks(&o.interfaces);
         let dds = Px4Dds::new(&config).map_err(|e| crate::Error::Refused(e.to_string()))?;
         tracing::info!(
-            "DDS: domain {}, PX4 {}: writing {}, {}, {}; reading {}",
+            "DDS: domain {} on {}, PX4 {}: writing {}, {}, {}; reading {}",
             o.domain,
+            px4dds::transport::describe_networks(&config.only_networks),
             o.release,
             dds.topic_name(Px4Topic::OffboardControlMode),
             dds.topic_name(Px4Topic::ActuatorMotors),
@@ -166,6 +243,7 @@ impl Px4DdsSide {
             dds: Mutex::new(dds),
             release: o.release,
             gate_open: AtomicBool::new(false),
+            counters: DdsCounters::default(),
         }))
     }
 
@@ -211,9 +289,13 @@ impl Px4DdsSide {
                 })
             })?;
         tracing::info!(
-            "DDS: PX4's message formats match release {} ({})",
+            "DDS: PX4's message formats match release {} ({}); PX4's samples are read only \
+             from participant {}, the one that answered (others are refused and counted)",
             self.release,
-            format_check::CHECKED.map(|t| t.message()).join(", ")
+            format_check::CHECKED.map(|t| t.message()).join(", "),
+            self.dds()
+                .agent()
+                .map_or_else(|| "?".to_string(), |a| a.to_string())
         );
         Ok(())
     }
@@ -226,9 +308,9 @@ impl Px4DdsSide {
     }
 
     /// Drains PX4's samples every [`POLL`] into the core's events (as PX4 on `link`),
-    /// until the core is gone. A sample that does not decode stops the task with an
-    /// error: a layout mismatch must not pass silently (the PX4 heartbeat then times out
-    /// and the failsafe acts).
+    /// until the core is gone. A sample that does not decode, or comes from another
+    /// participant than PX4's agent, is dropped and counted, with a warning at most once
+    /// a second per cause: nothing that arrives ends the task.
     pub async fn receive(
         self: Arc<Self>,
         events: mpsc::Sender<Event>,
@@ -237,20 +319,36 @@ impl Px4DdsSide {
         link: usize,
     ) {
         let mut state = Px4Events::default();
+        let (mut bad_warn, mut stranger_warn) = (
+            RateLimited::new(Duration::from_secs(1)),
+            RateLimited::new(Duration::from_secs(1)),
+        );
         let mut poll = tokio::time::interval(POLL);
         poll.set_missed_tick_behavior(tokio::time::MissedTickBehavior::Skip);
         loop {
             poll.tick().await;
-            let inputs = match self.dds().poll() {
-                Ok(i) => i,
-                Err(e) => {
-                    tracing::error!("DDS: {e}; no more PX4 input");
-                    return;
+            let polled = self.dds().poll();
+            let now = Instant::now();
+            let c = &self.counters;
+            for e in &polled.bad {
+                c.bad_samples.fetch_add(1, Ordering::Relaxed);
+                if let Some(n) = bad_warn.due(now) {
+                    tracing::warn!("DDS: dropped a sample: {e} (+{n} suppressed)");
                 }
-            };
-            for input in inputs {
-                let ev = state.on_input(input, px4, me, link);
+            }
+            for (topic, from) in &polled.strangers {
+                c.strangers.fetch_add(1, Ordering::Relaxed);
+                if let Some(n) = stranger_warn.due(now) {
+                    tracing::warn!(
+                        "DDS: refused {topic} from participant {from}: not PX4's agent \
+                         (+{n} suppressed)"
+                    );
+                }
+            }
+            for input in polled.inputs {
+                let ev = state.on_input(input, px4, me, link, now);
                 self.gate_open.store(state.gate_open(), Ordering::Relaxed);
+                c.downs_held.store(state.held, Ordering::Relaxed);
                 if let Some(ev) = ev
                     && events.send(ev).await.is_err()
                 {
@@ -304,6 +402,7 @@ mod tests {
         let px4 = Endpoint::new(1, 1);
         let me = Endpoint::new(1, 191);
         let mut e = Px4Events::default();
+        let t = Instant::now();
         let status = Status {
             timestamp_us: 1,
             nav_state: wire::NAV_STATE_OFFBOARD,
@@ -311,7 +410,7 @@ mod tests {
             failsafe: false,
         };
         assert!(
-            e.on_input(Input::Status(status), px4, me, 0).is_none(),
+            e.on_input(Input::Status(status), px4, me, 0, t).is_none(),
             "no mode yet"
         );
         let mode = ControlMode {
@@ -320,7 +419,8 @@ mod tests {
             offboard_enabled: true,
             allocation_enabled: false,
         };
-        let Some(Event::Px4Heartbeat { hb, .. }) = e.on_input(Input::ControlMode(mode), px4, me, 0)
+        let Some(Event::Px4Heartbeat { hb, .. }) =
+            e.on_input(Input::ControlMode(mode), px4, me, 0, t)
         else {
             panic!("a heartbeat")
         };
@@ -334,13 +434,62 @@ mod tests {
             target_component,
         };
         assert!(matches!(
-            e.on_input(Input::Ack(ack(191)), px4, me, 0),
+            e.on_input(Input::Ack(ack(191)), px4, me, 0, t),
             Some(Event::Ack(a)) if a.body.command == 400 && a.body.result == CommandResult::Accepted
         ));
         assert!(
-            e.on_input(Input::Ack(ack(190)), px4, me, 0).is_none(),
+            e.on_input(Input::Ack(ack(190)), px4, me, 0, t).is_none(),
             "someone else's"
         );
+    }
+
+    /// A burst of forged "disarmed, not offboard" samples between PX4's own (every
+    /// 100 ms, as the shim sends them) is never believed; PX4's own disarm is, once it
+    /// has lasted DOWN_CONFIRM.
+    #[test]
+    fn a_burst_of_down_samples_cannot_outvote_px4() {
+        let (px4, me) = (Endpoint::new(1, 1), Endpoint::new(1, 191));
+        let state = |up: bool| {
+            (
+                Status {
+                    timestamp_us: 0,
+                    nav_state: if up { wire::NAV_STATE_OFFBOARD } else { 4 },
+                    arming_state: if up { wire::ARMING_STATE_ARMED } else { 1 },
+                    failsafe: false,
+                },
+                ControlMode {
+                    timestamp_us: 0,
+                    armed: up,
+                    offboard_enabled: up,
+                    allocation_enabled: !up,
+                },
+            )
+        };
+        let t0 = Instant::now();
+        let mut e = Px4Events::default();
+        let feed = |e: &mut Px4Events, up: bool, ms: u64| {
+            let (s, m) = state(up);
+            let at = t0 + Duration::from_millis(ms);
+            e.on_input(Input::Status(s), px4, me, 0, at);
+            match e.on_input(Input::ControlMode(m), px4, me, 0, at) {
+                Some(Event::Px4Heartbeat { hb, .. }) => hb,
+                other => panic!("{other:?}"),
+            }
+        };
+        // 3 s: PX4 says "up" every 100 ms, the forger "down" every 2 ms (500 Hz).
+        for ms in (0..3000).step_by(2) {
+            let hb = feed(&mut e, ms % 100 == 0, ms);
+            assert!(hb.armed && hb.is_offboard() && e.gate_open(), "at {ms} ms");
+        }
+        assert!(e.held > 1000, "{}", e.held);
+        // PX4 itself disarms at 3 s: believed 0.5 s after its last "up" (2.9 s).
+        for ms in (3000..3400).step_by(10) {
+            assert!(feed(&mut e, false, ms).armed, "at {ms} ms");
+        }
+        let hb = feed(&mut e, false, 3410);
+        assert!(!hb.armed && !hb.is_offboard() && !e.gate_open());
+        // "Up" is believed at once.
+        assert!(feed(&mut e, true, 3700).armed && e.gate_open());
     }
 
     #[test]

@@ -16,19 +16,12 @@
 //! [`fly`] returns a [`FlightReport`] of what the daemon measured of itself.
 
 pub mod clock;
-mod core;
 mod dds;
 mod error;
-pub mod estimator;
-pub mod failsafe;
 mod fanout;
 #[doc(hidden)]
 pub mod fanout_bench;
 pub mod flight_thread;
-mod handshake;
-pub mod hist;
-pub mod inbound;
-mod motor_check;
 pub mod options;
 mod record;
 mod recorders;
@@ -37,8 +30,11 @@ mod robot;
 mod rx;
 mod shell;
 pub mod startup;
-pub mod state;
 mod writer;
+
+// The decisions (crates/decide), under the names the daemon's modules and its users know.
+use decide::{core, motor_check};
+pub use decide::{estimator, failsafe, hist, inbound, state};
 
 use std::sync::{Arc, Mutex};
 use std::time::{Duration, Instant};
@@ -51,16 +47,16 @@ pub use core::StopRequest;
 pub use error::Error;
 pub use hist::Stats;
 pub use options::{
-    Clock, DEFAULT_ALLOWED_SYSTEMS, DEFAULT_MAVLINK, DEFAULT_STOP_DESCENT_MAX, DdsOptions,
-    FlyOptions, HandshakeOptions, Px4Backend, RequireSigned,
+    AllowUnsigned, Clock, DEFAULT_ALLOWED_SYSTEMS, DEFAULT_MAVLINK, DEFAULT_STOP_DESCENT_MAX,
+    DdsOptions, FlyOptions, HandshakeOptions, Px4Backend, RequireSigned,
 };
-pub use report::{FlightReport, Rejections};
+pub use report::{FlightReport, Rejections, summary_path_ok};
 pub use startup::{Setup, prepare};
 
 use crate::core::{Core, CoreConfig};
 use crate::failsafe::Failsafe;
 use crate::fanout::{FanOut, Hosting};
-use crate::report::{Metrics, Outside};
+use crate::report::{Metrics, MetricsReport, Outside};
 use crate::rx::{Rx, Shared};
 use crate::shell::Shell;
 use crate::state::{Estimator, Freshness};
@@ -150,7 +146,8 @@ pub async fn fly(
                 address: addr.clone(),
                 error,
             })?
-            .with_peer_rule(rx::peer_rule(me, &opts.allowed_systems, require_signed.px4));
+            .with_peer_rule(rx::peer_rule(me, &opts.allowed_systems, require_signed))
+            .with_judged_peer(rx::peer_hold(links.len()));
         tracing::info!("link {}: {addr}", links.len());
         links.push(Arc::new(l));
     }
@@ -196,7 +193,7 @@ pub async fn fly(
             mocap_system: opts.mocap_system,
             clock: opts.clock,
             pose_clock: pose_clock.clone(),
-            require_signed: signing.is_some(),
+            require_signed: require_signed.gcs,
             allowed_systems: opts.allowed_systems.clone(),
             sources_signed: require_signed,
             px4_events: match dds {
@@ -258,6 +255,7 @@ pub async fn fly(
         },
         Instant::now(),
     );
+    let dds_side = dds.clone();
     let shell = Shell {
         core,
         clock: opts.clock,
@@ -362,7 +360,17 @@ pub async fn fly(
                 controller_csv_dropped: record_file.as_ref().map_or(0, |f| f.dropped()),
                 controller_csv_errors: record_file.as_ref().map_or(0, |f| f.errors()),
                 rejected: shared.rejections(),
+                dds: dds_side.map(|d| d.counters.snapshot()).unwrap_or_default(),
                 failsafe_events: shell.core.failsafe_events().to_vec(),
+                unsigned_allowed: match &opts.signing_key {
+                    Some(_) => opts
+                        .allow_unsigned
+                        .names()
+                        .iter()
+                        .map(|n| n.to_string())
+                        .collect(),
+                    None => Vec::new(),
+                },
             },
         )
     };
@@ -377,35 +385,76 @@ pub async fn fly(
     Ok(report)
 }
 
-/// Which sources must sign: `--require-signed` joined with the config's `[security]
-/// require_signed`, the one place both are checked (a requirement without a key to check
-/// it with is a start-up error naming where it came from).
+/// Which sources must sign. With a key: every one (PX4, the mocap bridge, the ground
+/// stations) but those the operator names in `--allow-unsigned`, each opt-out a warning
+/// that says what it leaves open; `--require-signed` and the config's `[security]
+/// require_signed` are the explicit form, and contradict an opt-out of the same source.
+/// Without a key, none (the start-up warning of [`signing_config`] says what that means),
+/// and a requirement is a start-up error naming where it came from. The one place all of
+/// this is checked.
 fn required_signatures(
     opts: &FlyOptions,
     config: &team::SecurityConfig,
     have_key: bool,
 ) -> Result<RequireSigned, Error> {
-    let required = opts.require_signed.join(config);
-    if required.any() && !have_key {
-        let from = match (opts.require_signed.any(), !config.require_signed.is_empty()) {
-            (true, true) => format!(
-                "--require-signed and [security] require_signed in {}",
-                opts.config.display()
-            ),
-            (true, false) => "--require-signed".to_owned(),
-            _ => format!("[security] require_signed in {}", opts.config.display()),
-        };
+    let explicit = opts.require_signed.join(config);
+    let from = || match (opts.require_signed.any(), !config.require_signed.is_empty()) {
+        (true, true) => format!(
+            "--require-signed and [security] require_signed in {}",
+            opts.config.display()
+        ),
+        (true, false) => "--require-signed".to_owned(),
+        _ => format!("[security] require_signed in {}", opts.config.display()),
+    };
+    if !have_key {
+        if explicit.any() {
+            return Err(Error::Refused(format!(
+                "{} needs a --signing-key to check the signatures with",
+                from()
+            )));
+        }
+        if opts.allow_unsigned.any() {
+            tracing::warn!(
+                "--allow-unsigned has no effect without a --signing-key: nothing is signed"
+            );
+        }
+        return Ok(RequireSigned::default());
+    }
+    let allow = opts.allow_unsigned;
+    let both = RequireSigned {
+        px4: explicit.px4 && allow.px4,
+        mocap: explicit.mocap && allow.mocap,
+        gcs: false,
+    };
+    if both.any() {
         return Err(Error::Refused(format!(
-            "{from} needs a --signing-key to check the signatures with"
+            "{} and --allow-unsigned both name {}",
+            from(),
+            both.names().join(", ")
         )));
     }
-    if required.any() {
-        tracing::info!(
-            "signatures required of: {}{}",
-            if required.px4 { "PX4 " } else { "" },
-            if required.mocap { "mocap" } else { "" }
+    let required = RequireSigned {
+        px4: !allow.px4,
+        mocap: !allow.mocap,
+        gcs: !allow.gcs,
+    };
+    for name in allow.names() {
+        let open = match name {
+            "px4" => {
+                "anyone who can send to PX4's link can claim PX4: feed the estimator attitude and IMU within the input gates, move the motor stream's peer, and keep saying \"disarmed\" (believed after 2.5 s without PX4's own \"armed\")"
+            }
+            "mocap" => {
+                "anyone who can send to the mocap link can claim the bridge and walk the team's pose within the gates (0.1 m + 10 m/s per sample)"
+            }
+            _ => {
+                "anyone who can reach a ground-station link and claim an --allow-system id can arm, disarm, inject failures and move the reference"
+            }
+        };
+        tracing::warn!(
+            "--allow-unsigned {name}: {name}'s unsigned frames are believed: {open} (docs/security.md)"
         );
     }
+    tracing::info!("signatures required of: {}", required.names().join(", "));
     Ok(required)
 }
 
@@ -414,7 +463,7 @@ fn required_signatures(
 fn signing_config(opts: &FlyOptions) -> Result<Option<SigningConfig>, Error> {
     let Some(path) = &opts.signing_key else {
         tracing::warn!(
-            "no --signing-key: commands (arm, failure injection, references) are unauthenticated; anyone who can reach a link and claim a system in {:?} can send them (docs/security.md)",
+            "no --signing-key: nothing is authenticated. Anyone who can send a datagram to a link can claim a ground station in {:?} and arm, disarm, inject failures and move the reference; claim PX4 and feed attitude and IMU within the input gates, or say \"disarmed\" until it is believed (2.5 s without PX4's own \"armed\"); claim the mocap bridge and walk the pose within the gates. An on-path sender can also drop, delay and rewrite every frame (docs/security.md)",
             opts.allowed_systems
         );
         return Ok(None);

@@ -5,59 +5,8 @@ use std::time::Duration;
 
 use link::MotorOutput;
 
-/// Where ticks come from.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize)]
-#[serde(rename_all = "snake_case")]
-pub enum Clock {
-    /// A dedicated OS thread: absolute 5 ms deadlines, sleep until ~200 us before each,
-    /// then spin (real flight, `sitl --realtime`).
-    Monotonic,
-    /// One tick per HIGHRES_IMU with a new time stamp from PX4 (lockstep with the SITL
-    /// shim); the tick's time is that stamp.
-    Link,
-    /// One tick on the arrival of each mocap pose (ODOMETRY / ATT_POS_MOCAP), with a
-    /// deadline a period (+ `clock::POSE_GRACE`) after the last tick as the fallback when
-    /// a pose is late (real flight and `sitl --realtime`, with the mocap at the control
-    /// rate; docs/daemon.md, "Tick sources").
-    Pose,
-}
-
-impl Clock {
-    pub fn name(self) -> &'static str {
-        match self {
-            Clock::Monotonic => "monotonic",
-            Clock::Link => "link",
-            Clock::Pose => "pose",
-        }
-    }
-
-    /// Ticks in wall time (monotonic, pose), not in the sender's (link, lockstep).
-    pub fn real_time(self) -> bool {
-        matches!(self, Clock::Monotonic | Clock::Pose)
-    }
-}
-
-/// Timing of the offboard/arm handshake with PX4.
-#[derive(Debug, Clone, Copy, PartialEq)]
-pub struct HandshakeOptions {
-    /// How long the motor stream must have been running before DO_SET_MODE is sent
-    /// (PX4 wants about a second of setpoints before it switches to OFFBOARD).
-    pub warmup: Duration,
-    /// How long to wait for PX4's COMMAND_ACK of one attempt.
-    pub step_timeout: Duration,
-    /// Attempts per step (DO_SET_MODE, then ARM) before the arm request fails.
-    pub attempts: u32,
-}
-
-impl Default for HandshakeOptions {
-    fn default() -> Self {
-        Self {
-            warmup: Duration::from_secs(1),
-            step_timeout: Duration::from_secs(1),
-            attempts: 3,
-        }
-    }
-}
+pub use decide::options::{Clock, HandshakeOptions};
+use decide::options::{DEFAULT_MOCAP_SYSTEM, DEFAULT_SYSTEM_ID};
 
 /// Where the daemon meets PX4 on DDS (`fly --px4 dds`).
 #[derive(Debug, Clone, PartialEq)]
@@ -68,8 +17,9 @@ pub struct DdsOptions {
     pub namespace: Option<String>,
     /// The PX4 release the vehicle runs: its message layouts and topic names.
     pub release: px4dds::Release,
-    /// Discovery and data on 127.0.0.1 only (PX4's agent on this machine).
-    pub loopback: bool,
+    /// Interfaces (by address) to use besides 127.0.0.1; empty: loopback only, PX4's
+    /// agent on this machine (`px4dds::transport::only_networks`).
+    pub interfaces: Vec<std::net::IpAddr>,
 }
 
 /// Which way the daemon talks to PX4's flight side (docs/px4.md).
@@ -122,9 +72,13 @@ pub struct FlyOptions {
     /// without a key); default: the ground station, 255. PX4's ACKs and heartbeats are
     /// not commands: they are accepted from PX4's own id (the daemon's system, component 1).
     pub allowed_systems: Vec<u8>,
-    /// With `signing_key`: which of PX4's and the mocap bridge's frames must be signed
-    /// (docs/security.md); without a key, a start-up error.
+    /// With `signing_key`: which of PX4's and the mocap bridge's frames must be signed,
+    /// explicitly (docs/security.md; with a key every source must anyway, unless it is in
+    /// `allow_unsigned`); without a key, a start-up error.
     pub require_signed: RequireSigned,
+    /// With `signing_key`: the sources the operator lets send unsigned frames (the
+    /// secure default is none; each is a warning at start and in the report).
+    pub allow_unsigned: AllowUnsigned,
     /// Record every MAVLink frame of every link here (`.tlog`, docs/operations.md).
     pub tlog: Option<PathBuf>,
     /// Write the controller's internals per tick here (CSV, docs/operations.md).
@@ -161,9 +115,9 @@ impl FlyOptions {
             clock: Clock::Monotonic,
             output: MotorOutput::ActuatorControlTarget { group: 0 },
             px4: Px4Backend::Mavlink,
-            system_id: 1,
+            system_id: DEFAULT_SYSTEM_ID,
             component_id: link::MAV_COMP_ID_ONBOARD_COMPUTER,
-            mocap_system: 200,
+            mocap_system: DEFAULT_MOCAP_SYSTEM,
             handshake: HandshakeOptions::default(),
             failsafe: None,
             angular_accel_cutoff_hz: crate::estimator::DEFAULT_CUTOFF_HZ,
@@ -171,6 +125,7 @@ impl FlyOptions {
             signing_key: None,
             allowed_systems: DEFAULT_ALLOWED_SYSTEMS.to_vec(),
             require_signed: RequireSigned::default(),
+            allow_unsigned: AllowUnsigned::default(),
             tlog: None,
             controller_csv: None,
             controller_csv_every: 1,
@@ -180,18 +135,30 @@ impl FlyOptions {
     }
 }
 
-/// Which sources must sign their frames when the daemon has a key (`--require-signed`).
+/// Which sources must sign their frames when the daemon has a key (`--require-signed`;
+/// what the daemon then applies is every source not in [`AllowUnsigned`]).
 #[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
 pub struct RequireSigned {
     /// PX4's frames (our system, component 1).
     pub px4: bool,
     /// The mocap bridge's poses.
     pub mocap: bool,
+    /// The ground stations' commands, references and heartbeats (always, with a key,
+    /// unless `--allow-unsigned gcs`).
+    pub gcs: bool,
 }
 
 impl RequireSigned {
     pub fn any(self) -> bool {
-        self.px4 || self.mocap
+        self.px4 || self.mocap || self.gcs
+    }
+
+    /// The sources it names ("px4", "mocap", "gcs").
+    pub fn names(self) -> Vec<&'static str> {
+        [(self.px4, "px4"), (self.mocap, "mocap"), (self.gcs, "gcs")]
+            .into_iter()
+            .filter_map(|(on, name)| on.then_some(name))
+            .collect()
     }
 
     /// What either requires: `--require-signed` joined with the team config's
@@ -201,6 +168,12 @@ impl RequireSigned {
         Self {
             px4: self.px4 || has(team::SignedSource::Px4),
             mocap: self.mocap || has(team::SignedSource::Mocap),
+            gcs: self.gcs,
         }
     }
 }
+
+/// The sources that may send unsigned frames although the daemon has a key
+/// (`fly --allow-unsigned px4,mocap,gcs`): the operator's named opt-outs of the secure
+/// default, each logged as a warning at start and listed in the report.
+pub type AllowUnsigned = RequireSigned;

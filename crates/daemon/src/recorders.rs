@@ -8,20 +8,10 @@ use std::time::{Duration, Instant};
 
 use link::RecordFile;
 
+pub(crate) use decide::recorder_fault::RecorderFault;
+
 /// A failing record is announced at most this often.
 pub(crate) const REPORT_EVERY: Duration = Duration::from_secs(5);
-
-/// What went wrong with a record since it was opened.
-#[derive(Debug, Clone, PartialEq, Eq)]
-pub(crate) struct RecorderFault {
-    /// "tlog", "controller record".
-    pub what: &'static str,
-    pub path: String,
-    /// The first write error, if any ("write: No space left on device").
-    pub first_error: Option<String>,
-    pub errors: u64,
-    pub dropped: u64,
-}
 
 /// One record and what of its failures was announced.
 pub(crate) struct RecorderWatch {

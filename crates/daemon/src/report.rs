@@ -7,12 +7,10 @@ use std::path::Path;
 
 use serde::Serialize;
 
-use std::time::Instant;
-
-use crate::clock::{Tick, TickReport};
+use crate::clock::TickReport;
 use crate::failsafe::FailsafeEvent;
 use crate::flight_thread::FlightThreadReport;
-use crate::hist::{Stats, Windowed};
+use crate::hist::Stats;
 
 /// What the daemon measured of itself over the run.
 #[derive(Debug, Clone, Serialize)]
@@ -131,21 +129,55 @@ pub struct FlightReport {
     pub held_pose_jumps: u64,
     /// Mocap poses or PX4 attitudes held by the attitude gate.
     pub held_attitude_jumps: u64,
-    /// PX4 "disarmed" heartbeats not believed yet (`daemon::inbound::DISARM_CONFIRM`).
+    /// PX4 "disarmed" reports not believed yet (`daemon::failsafe::DISARM_CONFIRM`).
     pub px4_disarms_held: u64,
+    /// `--px4 dds`: PX4 samples dropped because they did not decode (docs/security.md).
+    pub dds_bad_samples: u64,
+    /// `--px4 dds`: samples on PX4's topics from a participant other than PX4's agent,
+    /// refused.
+    pub dds_refused_strangers: u64,
+    /// `--px4 dds`: PX4 state samples saying disarmed or out of offboard, not believed yet
+    /// (`DOWN_CONFIRM`, 0.5 s without a sample saying armed and offboard).
+    pub dds_downs_held: u64,
+    /// Sources the operator let send unsigned frames although the daemon has a key
+    /// (`--allow-unsigned`: "px4", "mocap", "gcs"); empty without a key (then nothing is
+    /// signed) or in the secure default.
+    pub unsigned_allowed: Vec<String>,
+}
+
+/// The DDS receive side's counters of [`FlightReport`] (zero over MAVLink).
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
+pub struct DdsRejections {
+    pub bad_samples: u64,
+    pub strangers: u64,
+    pub downs_held: u64,
 }
 
 impl FlightReport {
     /// Write the report as JSON to `path`, atomically: into a temporary file beside it,
     /// synced, then renamed over `path`. A reader sees the old file or the whole new one,
     /// never an empty or a partial one (a full disk fails the write and leaves `path` as
-    /// it was).
+    /// it was). Only a regular file is replaced ([`summary_path_ok`]).
     pub fn write_json(&self, path: &Path) -> Result<(), crate::Error> {
         let text = serde_json::to_string_pretty(self).expect("a FlightReport serializes") + "\n";
-        write_atomically(path, text.as_bytes()).map_err(|error| crate::Error::Summary {
-            path: path.to_path_buf(),
-            error,
-        })
+        summary_path_ok(path)
+            .and_then(|()| write_atomically(path, text.as_bytes()))
+            .map_err(|error| crate::Error::Summary {
+                path: path.to_path_buf(),
+                error,
+            })
+    }
+}
+
+/// Ok if the summary may be written at `path`: nothing there yet, or a regular file. A
+/// device, a FIFO or a directory is refused (the atomic write renames over whatever is
+/// there: as root, `--summary /dev/full` would replace the device node with a file).
+/// `fly` checks it at start-up too, so a bad path is refused before the flight.
+pub fn summary_path_ok(path: &Path) -> std::io::Result<()> {
+    match std::fs::metadata(path) {
+        Err(e) if e.kind() == std::io::ErrorKind::NotFound => Ok(()),
+        Err(e) => Err(e),
+        Ok(_) => team::diagnostics::regular_file(path),
     }
 }
 
@@ -194,7 +226,6 @@ pub struct Rejections {
     pub ahead_of_clock: u64,
     pub pose_jumps: u64,
     pub attitude_jumps: u64,
-    pub disarms_held: u64,
 }
 
 /// What the report takes from outside the metrics: the receive side's counters and the
@@ -214,86 +245,26 @@ pub(crate) struct Outside {
     pub tlog_capped: u64,
     pub controller_csv_capped: u64,
     pub rejected: Rejections,
+    pub dds: DdsRejections,
     pub failsafe_events: Vec<FailsafeEvent>,
+    pub unsigned_allowed: Vec<String>,
 }
 
-/// Shared, updated by the snapshot task and the writer.
-#[derive(Debug, Default)]
-pub(crate) struct Metrics {
-    pub lateness: Windowed,
-    pub dispatch: Windowed,
-    pub compute: Windowed,
-    pub tick_to_send: Windowed,
-    pub pose_to_send: Windowed,
-    pub pose_age: Windowed,
-    pub imu_age: Windowed,
-    pub ticks: u64,
-    pub flying_ticks: u64,
-    pub skipped_ticks: u64,
-    pub late_results: BTreeMap<u32, u64>,
-    pub window_late: u64,
-    pub stale_ticks: u64,
-    pub fallback_ticks: u64,
-    pub motor_messages: u64,
-    pub motor_send_errors: u64,
-    pub handshakes_completed: u64,
-    pub handshakes_failed: u64,
-    pub px4_heartbeat_losses: u64,
-    pub gcs_losses: u64,
-    pub commands: u64,
-    pub recorder_faults: u64,
-    pub disarms_refused: u64,
-    /// Per robot id: episodes of its motor at 0 rpm while commanded (`motor_check`).
-    pub dead_motors: BTreeMap<u32, u64>,
+pub(crate) use decide::metrics::Metrics;
+
+/// The [`FlightReport`] of the core's metrics and what the shell measured outside them.
+pub(crate) trait MetricsReport {
+    fn report(
+        &self,
+        clock: crate::Clock,
+        robots: Vec<u32>,
+        duration_s: f64,
+        outside: Outside,
+    ) -> FlightReport;
 }
 
-impl Metrics {
-    /// The motor message(s) of `tick` went out at `done`.
-    pub fn sent(&mut self, tick: &Tick, done: Instant) {
-        let waited = done.saturating_duration_since(tick.deadline);
-        self.tick_to_send.record_duration(waited);
-        if tick.by_pose {
-            self.pose_to_send.record_duration(waited);
-        }
-    }
-
-    /// One log line for the window since the last call, then a new window.
-    pub fn log_window(&mut self, monotonic: bool, decode_errors: u64) {
-        let w = |h: &mut Windowed| {
-            let s = h.window.stats();
-            h.window.reset();
-            s
-        };
-        let compute = w(&mut self.compute);
-        let pose = w(&mut self.pose_age);
-        let imu = w(&mut self.imu_age);
-        let e2e = w(&mut self.tick_to_send);
-        let pose_e2e = w(&mut self.pose_to_send);
-        if pose_e2e.count > 0 {
-            tracing::info!("pose->send {pose_e2e}");
-        }
-        if monotonic {
-            let late = w(&mut self.lateness);
-            let dispatch = w(&mut self.dispatch);
-            tracing::info!(
-                "ticks {} (flying {}, skipped {}); lateness {late}; dispatch {dispatch}; compute {compute}; tick->send {e2e}; pose age {pose}; imu age {imu}; late robot results {}; decode errors {decode_errors}",
-                self.ticks,
-                self.flying_ticks,
-                self.skipped_ticks,
-                self.window_late
-            );
-        } else {
-            tracing::info!(
-                "ticks {} (flying {}); compute {compute}; imu->send {e2e}; pose age {pose}; imu age {imu}; late robot results {}; decode errors {decode_errors}",
-                self.ticks,
-                self.flying_ticks,
-                self.window_late
-            );
-        }
-        self.window_late = 0;
-    }
-
-    pub fn report(
+impl MetricsReport for Metrics {
+    fn report(
         &self,
         clock: crate::Clock,
         robots: Vec<u32>,
@@ -315,7 +286,9 @@ impl Metrics {
             tlog_capped,
             controller_csv_capped,
             rejected,
+            dds,
             failsafe_events,
+            unsigned_allowed,
         } = outside;
         let monotonic = clock.real_time();
         FlightReport {
@@ -369,7 +342,11 @@ impl Metrics {
             refused_future_stamps: rejected.ahead_of_clock,
             held_pose_jumps: rejected.pose_jumps,
             held_attitude_jumps: rejected.attitude_jumps,
-            px4_disarms_held: rejected.disarms_held,
+            px4_disarms_held: self.disarms_held,
+            dds_bad_samples: dds.bad_samples,
+            dds_refused_strangers: dds.strangers,
+            dds_downs_held: dds.downs_held,
+            unsigned_allowed,
         }
     }
 }

@@ -1,44 +1,16 @@
-//! The broadcast snapshot and the per-robot task. A robot task owns exactly one
+//! The per-robot task and the writer's barrier. A robot task owns exactly one
 //! `RobotController` (its parameters, its integrator, its u0 filter) and reads only the
-//! snapshot every robot of the tick receives; it shares no mutable state with anyone.
+//! snapshot every robot of the tick receives (`decide::snapshot`); it shares no mutable state
+//! with anyone.
 
 use std::cmp::Ordering as Cmp;
 use std::sync::Arc;
 use std::sync::atomic::{AtomicU64, Ordering};
-use std::time::Instant;
 
-use control::{BroadcastError, Reference, RobotController, RobotStep};
-use link::Endpoint;
+use control::{RobotController, RobotStep};
 use tokio::sync::{Notify, broadcast, mpsc};
 
-use crate::clock::Tick;
-
-/// One tick's snapshot: the same value for every hosted robot and the writer.
-#[derive(Debug, Clone, Copy)]
-pub(crate) struct Snapshot {
-    pub tick: Tick,
-    /// Controllers run and PX4 is told "armed" (offboard + arm acknowledged).
-    pub flying: bool,
-    /// The broadcast error (eq. (error)); set whenever `flying`.
-    pub error: Option<BroadcastError>,
-    /// The reference `error` is taken against (for the controller record).
-    pub reference: Option<Reference>,
-    /// Failed flag per hosted robot (bit = hosted index): forced to 0 N at the actuator.
-    pub failed: u64,
-    /// Where the motor message goes: PX4's link and address.
-    pub px4: Option<(usize, Endpoint)>,
-    /// When the snapshot was built (compute time is measured from here).
-    pub built: Instant,
-    /// The last snapshot of the run (shutdown): the writer sends zeros and stops.
-    pub last: bool,
-}
-
-/// Requests to a robot task, applied between ticks.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub(crate) enum RobotCmd {
-    LatchU0,
-    SetFailed(bool),
-}
+pub(crate) use decide::snapshot::{RobotCmd, Snapshot};
 
 /// One robot's answer to one tick.
 #[derive(Debug, Clone, Copy)]

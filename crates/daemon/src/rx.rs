@@ -2,7 +2,7 @@
 //! sensor values in the shared store, forward what needs a decision (heartbeats, commands,
 //! references, ACKs, link and pose ticks) to the snapshot task in order.
 
-use std::sync::atomic::{AtomicU64, AtomicUsize, Ordering};
+use std::sync::atomic::{AtomicU64, Ordering};
 use std::sync::{Arc, Mutex};
 use std::time::{Duration, Instant};
 
@@ -10,17 +10,19 @@ use link::mav::{MavHeader, MavMessage, MavType};
 use link::{
     Addressed, Command, CommandAck, DecodeError, Endpoint, Heartbeat, Inbound, Link, LinkError,
     MAV_AUTOPILOT_PX4, MAV_COMP_ID_AUTOPILOT1, MAV_TYPE_GCS, PeerChange, PeerRule, PeerSender,
-    ReferenceCmd, SignatureStatus,
+    PeerVerdict, ReferenceCmd, SignatureStatus,
 };
 use tokio::sync::mpsc;
 
 use crate::clock::{PoseClock, Tick};
-use crate::inbound::{self, Armed, DisarmConfirm, Sample, Stored};
+use crate::inbound::{self, Sample, Stored};
 use crate::motor_check::EscReadings;
 use crate::options::Clock;
 use crate::options::RequireSigned;
 use crate::report::Rejections;
 use crate::state::Latest;
+
+pub(crate) use decide::rate_limit::RateLimited;
 
 /// What the snapshot task decides on, in arrival order.
 #[derive(Debug, Clone)]
@@ -70,17 +72,13 @@ pub(crate) struct Shared {
     pub rejected_bad_signature: AtomicU64,
     pub rejected_replay: AtomicU64,
     pub rejected_system: AtomicU64,
-    /// PX4's or the mocap bridge's identity on a link other than the one it was first
-    /// heard on.
+    /// PX4's identity on another link than [`PX4_LINK`], or the mocap bridge's on another
+    /// than the one its poses come on.
     pub rejected_link: AtomicU64,
     /// Sensor samples a gate of `inbound::Sample::store` held, by `Stored::index`.
     pub held: [AtomicU64; 4],
-    /// PX4 "disarmed" heartbeats passed on as armed until confirmed.
-    pub disarms_held: AtomicU64,
-    /// The link PX4's identity (resp. the mocap bridge's) was first heard on
-    /// (`usize::MAX`: not yet).
-    pub px4_link: AtomicUsize,
-    pub mocap_link: AtomicUsize,
+    /// The link the mocap bridge's poses come on, and when it was last heard there.
+    pub mocap_link: Mutex<Option<(usize, Instant)>>,
     /// PX4's ESC telemetry (ESC_STATUS), for the writer's dead-motor check.
     pub esc: Mutex<EscReadings>,
 }
@@ -99,9 +97,7 @@ impl Shared {
             rejected_system: AtomicU64::new(0),
             rejected_link: AtomicU64::new(0),
             held: std::array::from_fn(|_| AtomicU64::new(0)),
-            disarms_held: AtomicU64::new(0),
-            px4_link: AtomicUsize::new(usize::MAX),
-            mocap_link: AtomicUsize::new(usize::MAX),
+            mocap_link: Mutex::new(None),
             esc: Mutex::new(EscReadings::default()),
         }
     }
@@ -118,7 +114,6 @@ impl Shared {
             ahead_of_clock: n(&self.held[1]),
             pose_jumps: n(&self.held[2]),
             attitude_jumps: n(&self.held[3]),
-            disarms_held: n(&self.disarms_held),
         }
     }
 
@@ -134,63 +129,51 @@ impl Shared {
     }
 }
 
+/// PX4's link: the first `--mavlink` (docs/px4.md). PX4's identity is believed on no
+/// other, whoever speaks first.
+pub(crate) const PX4_LINK: usize = 0;
+/// The mocap bridge's poses belong to the link they come on; they may move to another
+/// link once none came on it for this long (a forged first pose on the wrong link does
+/// not lock the bridge out for the run).
+pub(crate) const MOCAP_REBIND_SILENCE: Duration = Duration::from_millis(500);
+
 /// Repeated IMU stamps (the frozen pre-arm state) make at most one tick per this interval.
 pub(crate) const REPEAT_TICK_INTERVAL: Duration = Duration::from_millis(15);
 
-/// Rate limit of warnings: the first, then at most one per interval with a count.
-pub(crate) struct RateLimited {
-    last: Option<Instant>,
-    suppressed: u64,
-    interval: Duration,
-}
-
-impl RateLimited {
-    pub fn new(interval: Duration) -> Self {
-        Self {
-            last: None,
-            suppressed: 0,
-            interval,
-        }
-    }
-
-    /// `Some(suppressed since the last report)` when a report is due now.
-    pub fn due(&mut self, now: Instant) -> Option<u64> {
-        match self.last {
-            Some(t) if now.saturating_duration_since(t) < self.interval => {
-                self.suppressed += 1;
-                None
-            }
-            _ => {
-                self.last = Some(now);
-                Some(std::mem::take(&mut self.suppressed))
-            }
-        }
-    }
-}
-
-/// Which frames may move a daemon link's reply peer: PX4's (our system, component 1;
-/// unsigned allowed, as PX4 does not sign by default, until it has signed once on the
-/// link, or ever with `--require-signed px4`) and the allowed ground stations' (with a
-/// key only verified). The mocap bridge and
-/// anyone else never move it (docs/security.md).
-pub(crate) fn peer_rule(me: Endpoint, allowed_systems: &[u8], px4_signs: bool) -> PeerRule {
+/// Which frames may move a daemon link's reply peer: PX4's (our system, component 1) and
+/// the allowed ground stations' (any component), with a key only verified unless the
+/// operator let that source send unsigned (`--allow-unsigned`). The mocap bridge and
+/// anyone else never move it (docs/security.md). [`Rx`] judges each frame before it is
+/// shown to the rule (`Link::with_judged_peer`).
+pub(crate) fn peer_rule(me: Endpoint, allowed_systems: &[u8], signed: RequireSigned) -> PeerRule {
     let px4 = PeerSender {
         system: me.system,
         component: Some(MAV_COMP_ID_AUTOPILOT1),
-        unsigned: !px4_signs,
+        unsigned: !signed.px4,
     };
     let gcs = allowed_systems.iter().map(|&system| PeerSender {
         system,
         component: None,
-        unsigned: false,
+        unsigned: !signed.gcs,
     });
     PeerRule::Senders(std::iter::once(px4).chain(gcs).collect())
+}
+
+/// How long a link's reply peer must have been silent before another address takes it
+/// (`link::Peers::hold_while_heard`): on PX4's link a fraction of a second (PX4 streams at
+/// 50-250 Hz; a forged PX4 frame does not divert the motor stream while PX4 speaks), on
+/// the ground-station links two of a ground station's 1 Hz heartbeats.
+pub(crate) fn peer_hold(link: usize) -> Duration {
+    if link == PX4_LINK {
+        Duration::from_millis(300)
+    } else {
+        Duration::from_secs(2)
+    }
 }
 
 /// Per-task state of [`Rx::run`] that [`Rx::route`] updates.
 struct Lanes {
     last_repeat: Option<Instant>,
-    disarm: DisarmConfirm,
     held_warn: RateLimited,
 }
 
@@ -204,7 +187,8 @@ pub(crate) struct Rx {
     pub clock: Clock,
     /// `Clock::Pose`: the tick source a stored mocap pose ticks.
     pub pose_clock: Option<Arc<PoseClock>>,
-    /// Ground-station messages must be signed with the links' key (the links have one).
+    /// Ground-station messages must be signed with the links' key (the links have one and
+    /// the operator did not `--allow-unsigned gcs`).
     pub require_signed: bool,
     /// Systems whose COMMAND_LONG / SET_POSITION_TARGET_LOCAL_NED are accepted.
     pub allowed_systems: Vec<u8>,
@@ -277,13 +261,12 @@ impl Rx {
         let mut auth_warn = Refusal::ALL.map(|_| RateLimited::new(Duration::from_secs(1)));
         let mut lanes = Lanes {
             last_repeat: None,
-            disarm: DisarmConfirm::default(),
             held_warn: RateLimited::new(Duration::from_secs(1)),
         };
         let mut peer_moves = self.link.peer_changes();
         loop {
-            let (header, msg, signature) = match self.link.recv_frame().await {
-                Ok(r) => (r.header, r.message, r.signature),
+            let frame = match self.link.recv_frame().await {
+                Ok(r) => r,
                 Err(LinkError::Closed) => {
                     tracing::warn!("link {}: closed by the peer", self.index);
                     return;
@@ -296,6 +279,8 @@ impl Rx {
                     continue;
                 }
             };
+            let (header, signature) = (frame.header, frame.signature);
+            let msg = &frame.message;
             let received = Instant::now();
             let moves = self.link.peer_changes();
             if moves != peer_moves {
@@ -315,13 +300,13 @@ impl Rx {
             }
             // Authentication before decoding: a refused frame is counted as refused, never
             // as a decode error, and never echoed.
-            if let Some(why) = self.refuse(&header, &msg, signature) {
+            if let Some(why) = self.refuse(&header, msg, signature, received) {
                 self.count(why);
                 if let Some(n) = auth_warn[why.index()].due(received) {
                     tracing::warn!(
                         "link {}: dropped {} from {}/{}: {} (+{n} suppressed)",
                         self.index,
-                        refused_name(&msg),
+                        refused_name(msg),
                         header.system_id,
                         header.component_id,
                         why.reason()
@@ -329,16 +314,20 @@ impl Rx {
                 }
                 continue;
             }
-            if !self.uses(&header, &msg) {
+            if !self.uses(&header, msg) {
+                if self.index != PX4_LINK && self.allowed_systems.contains(&header.system_id) {
+                    self.link.judge_peer(&frame, PeerVerdict::Listener);
+                }
                 continue;
             }
-            match link::decode(&header, &msg) {
+            match link::decode(&header, msg) {
                 Ok(inbound) => {
-                    let verified = signature == SignatureStatus::Verified;
-                    if !self
-                        .route(&header, inbound, received, verified, &mut lanes)
-                        .await
-                    {
+                    // Judged good (identity, signature, decoded content): only now may
+                    // the frame's sender become the link's reply peer.
+                    if let Some(verdict) = self.peer_verdict(&header, msg) {
+                        self.link.judge_peer(&frame, verdict);
+                    }
+                    if !self.route(&header, inbound, received, &mut lanes).await {
                         return;
                     }
                 }
@@ -382,13 +371,14 @@ impl Rx {
         header: &MavHeader,
         msg: &MavMessage,
         signature: SignatureStatus,
+        received: Instant,
     ) -> Option<Refusal> {
         match signature {
             SignatureStatus::Rejected => return Some(Refusal::BadSignature),
             SignatureStatus::Replayed => return Some(Refusal::Replay),
             SignatureStatus::Unsigned | SignatureStatus::Verified | SignatureStatus::Unchecked => {}
         }
-        if let Some(why) = self.bind(header, msg, signature) {
+        if let Some(why) = self.bind(header, msg, signature, received) {
             return Some(why);
         }
         let gated = match msg {
@@ -414,31 +404,78 @@ impl Rx {
         None
     }
 
-    /// Each identity on its own link: PX4's frames only on the link PX4 was first heard
-    /// on, the mocap bridge's poses only on the link they first came on (docs/security.md).
+    /// Each identity on its own link: PX4's frames only on [`PX4_LINK`], the mocap
+    /// bridge's poses only on the link they come on, which may change after
+    /// [`MOCAP_REBIND_SILENCE`] without a pose there (docs/security.md).
     fn bind(
         &self,
         header: &MavHeader,
         msg: &MavMessage,
         signature: SignatureStatus,
+        received: Instant,
     ) -> Option<Refusal> {
-        let (latch, must_sign) = if inbound::is_px4(header, self.me) {
-            (&self.shared.px4_link, self.sources_signed.px4)
-        } else if header.system_id == self.mocap_system
-            && matches!(msg, MavMessage::ODOMETRY(_) | MavMessage::ATT_POS_MOCAP(_))
+        let verified = signature == SignatureStatus::Verified;
+        if inbound::is_px4(header, self.me) {
+            if self.sources_signed.px4 && !verified {
+                return Some(Refusal::Unsigned);
+            }
+            return (self.index != PX4_LINK).then_some(Refusal::WrongLink);
+        }
+        if header.system_id != self.mocap_system
+            || !matches!(msg, MavMessage::ODOMETRY(_) | MavMessage::ATT_POS_MOCAP(_))
         {
-            (&self.shared.mocap_link, self.sources_signed.mocap)
-        } else {
             return None;
-        };
-        if must_sign && signature != SignatureStatus::Verified {
+        }
+        if self.sources_signed.mocap && !verified {
             return Some(Refusal::Unsigned);
         }
-        match latch.compare_exchange(usize::MAX, self.index, Ordering::Relaxed, Ordering::Relaxed) {
-            Ok(_) => None,
-            Err(own) if own == self.index => None,
-            Err(_) => Some(Refusal::WrongLink),
+        let mut bound = self
+            .shared
+            .mocap_link
+            .lock()
+            .unwrap_or_else(|p| p.into_inner());
+        if let Some((own, heard)) = *bound
+            && own != self.index
+        {
+            if received.saturating_duration_since(heard) < MOCAP_REBIND_SILENCE {
+                return Some(Refusal::WrongLink);
+            }
+            tracing::warn!(
+                "link {}: the mocap bridge's poses now come on this link (none on link {own} for {:?})",
+                self.index,
+                MOCAP_REBIND_SILENCE
+            );
         }
+        *bound = Some((self.index, received));
+        None
+    }
+
+    /// Whether a good frame's sender may become this link's reply peer: PX4 on its link
+    /// (where nobody else does); an allowed ground station on another link when it
+    /// commands or heartbeats as one (anything else it sends, `scratchteam status`'s
+    /// heartbeat for one, makes it a listener: it hears the alerts and the telemetry, it
+    /// does not take the replies). The mocap bridge and strangers never do. The link's
+    /// peer rule applies on top.
+    fn peer_verdict(&self, header: &MavHeader, msg: &MavMessage) -> Option<PeerVerdict> {
+        if inbound::is_px4(header, self.me) {
+            return Some(PeerVerdict::Move);
+        }
+        if !self.allowed_systems.contains(&header.system_id) {
+            return None;
+        }
+        if self.index == PX4_LINK {
+            return None;
+        }
+        let operator = match msg {
+            MavMessage::COMMAND_LONG(_) | MavMessage::SET_POSITION_TARGET_LOCAL_NED(_) => true,
+            MavMessage::HEARTBEAT(d) => d.mavtype == MavType::MAV_TYPE_GCS,
+            _ => false,
+        };
+        Some(if operator {
+            PeerVerdict::Move
+        } else {
+            PeerVerdict::Listener
+        })
     }
 
     /// Whether the daemon uses this message from this sender at all (anything else is
@@ -481,7 +518,6 @@ impl Rx {
         h: &MavHeader,
         inbound: Inbound,
         received: Instant,
-        verified: bool,
         lanes: &mut Lanes,
     ) -> bool {
         if let Some(sample) = inbound::sensor_sample(h, &inbound, self.me, self.mocap_system) {
@@ -501,7 +537,11 @@ impl Rx {
                 }
             }
             let tick = match sample {
-                Sample::Imu(s) => self.link_tick(s.time_us, received, &mut lanes.last_repeat),
+                // Every IMU stamp not refused as ahead of the clock ticks (a held one
+                // too, so that lockstep never waits on a gate).
+                Sample::Imu(s) if stored != Stored::AheadOfClock => {
+                    self.link_tick(s.time_us, received, &mut lanes.last_repeat)
+                }
                 Sample::Mocap(_) if stored == Stored::Yes => self.pose_tick(received),
                 _ => None,
             };
@@ -514,21 +554,13 @@ impl Rx {
             Inbound::Heartbeat(hb) if hb.mav_type == MAV_TYPE_GCS => {
                 Some(Event::GcsHeartbeat { system: hb.system })
             }
-            Inbound::Heartbeat(mut hb)
+            // Its armed flag is judged by the core (`failsafe::DisarmConfirm`), as DDS's.
+            Inbound::Heartbeat(hb)
                 if self.px4_events == Px4Events::Mavlink
                     && hb.autopilot == MAV_AUTOPILOT_PX4
                     && hb.component == MAV_COMP_ID_AUTOPILOT1
                     && hb.system == self.me.system =>
             {
-                if lanes.disarm.judge(hb.armed, verified, received) == Armed::Held {
-                    self.shared.disarms_held.fetch_add(1, Ordering::Relaxed);
-                    tracing::warn!(
-                        "link {}: PX4 heartbeat says disarmed; not believed before {:?} of it (or a signed one)",
-                        self.index,
-                        inbound::DISARM_CONFIRM
-                    );
-                    hb.armed = true;
-                }
                 Some(Event::Px4Heartbeat {
                     link: self.index,
                     hb,

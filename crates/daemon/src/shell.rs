@@ -21,6 +21,10 @@ use crate::rx::{Event, Shared};
 /// How recently a sender must have passed a link's peer rule to get the alerts: five
 /// ground-station heartbeats.
 const ALERT_PEERS_WITHIN: Duration = Duration::from_secs(5);
+/// The same for the daemon's heartbeat, STATUSTEXT and telemetry: the link's peer (the
+/// operator) and every listener heard within it (`scratchteam status`, whose frames do
+/// not move the peer: docs/security.md).
+pub(crate) const LISTENERS_WITHIN: Duration = ALERT_PEERS_WITHIN;
 
 /// The housekeeping beat.
 const HOUSEKEEPING: Duration = Duration::from_millis(20);
@@ -170,7 +174,7 @@ impl Shell {
                 Output::Send { link, msg } => self.send(link, &msg).await,
                 Output::SendAll(msg) => {
                     for k in 0..self.links.len() {
-                        self.send(k, &msg).await;
+                        self.send_to_listeners(k, &msg).await;
                     }
                 }
                 Output::Px4Command { to, command, .. } if self.dds.is_some() => {
@@ -256,13 +260,22 @@ impl Shell {
         }
     }
 
-    /// STATUSTEXT on every link.
+    /// STATUSTEXT on every link, to its peer and its listeners.
     async fn status(&self, sev: Severity, text: &str) {
         tracing::info!("STATUSTEXT {sev:?}: {text}");
         for m in encode::statustext(sev, text) {
             for k in 0..self.links.len() {
-                self.send(k, &m).await;
+                self.send_to_listeners(k, &m).await;
             }
+        }
+    }
+
+    async fn send_to_listeners(&self, link: usize, msg: &link::mav::MavMessage) {
+        if let Err(e) = self.links[link]
+            .send_to_recent_peers(msg, LISTENERS_WITHIN)
+            .await
+        {
+            tracing::warn!("link {link}: send failed: {e}");
         }
     }
 }

@@ -236,7 +236,9 @@ impl Writer {
                 for l in &self.links {
                     let me = l.endpoint();
                     let batch: Vec<_> = out.iter().map(|m| (me, m)).collect();
-                    let _ = l.send_batch(&batch).await;
+                    let _ = l
+                        .send_batch_to_recent_peers(&batch, crate::shell::LISTENERS_WITHIN)
+                        .await;
                 }
             }
         }

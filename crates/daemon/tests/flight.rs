@@ -319,23 +319,30 @@ async fn arm_fails_without_px4_and_on_heartbeat_loss_motors_stop() {
         .await;
     gcs.arm().await;
     vehicle.wait_steps(10).await;
-    // PX4 goes silent (heartbeat only; it keeps stepping): the daemon stops the motors.
+    // PX4 goes silent, its heartbeat and its streams (its liveness is every stream of
+    // it, not the heartbeat alone): the daemon cuts the motors.
     vehicle
         .heartbeat
         .store(false, std::sync::atomic::Ordering::Relaxed);
     vehicle
-        .wait_for("zero commands after heartbeat loss", |s| {
-            s.motors.last().is_some_and(|m| {
-                m.armed == Some(false) && m.controls[..10].iter().all(|&c| c == 0.0)
-            })
-        })
-        .await;
-    // The STATUSTEXT and the zero motor command leave at about the same time.
+        .px4_streams
+        .store(false, std::sync::atomic::Ordering::Relaxed);
     vehicle
         .wait_for("the heartbeat-loss STATUSTEXT", |s| {
             s.statustext
                 .iter()
                 .any(|t| t.contains("PX4 heartbeat lost"))
+        })
+        .await;
+    // Its streams back (lockstep: the next tick), the motor stream is zeros, disarmed.
+    vehicle
+        .px4_streams
+        .store(true, std::sync::atomic::Ordering::Relaxed);
+    vehicle
+        .wait_for("zero commands after heartbeat loss", |s| {
+            s.motors.last().is_some_and(|m| {
+                m.armed == Some(false) && m.controls[..10].iter().all(|&c| c == 0.0)
+            })
         })
         .await;
     let report = daemon.stop().await;

@@ -23,6 +23,14 @@ fn header(system_id: u8, component_id: u8) -> MavHeader {
     }
 }
 
+fn unsigned_vehicle() -> daemon::AllowUnsigned {
+    daemon::AllowUnsigned {
+        px4: true,
+        mocap: true,
+        gcs: false,
+    }
+}
+
 fn other_key() -> [u8; 32] {
     let mut k = test_key();
     k[0] ^= 1;
@@ -73,6 +81,8 @@ async fn forged_frames_do_not_divert_the_motor_stream() {
     let output = MotorOutput::HilActuatorControls;
     let mut opts = options(ports, output, None);
     opts.signing_key = Some(write_key_file("divert"));
+    // The fake PX4 and mocap do not sign (`--allow-unsigned px4,mocap`).
+    opts.allow_unsigned = unsigned_vehicle();
     let daemon = start(opts);
     let vehicle = vehicle(ports[0], ports[2], output, 0).await;
     vehicle
@@ -134,6 +144,8 @@ async fn an_unsigned_malformed_command_is_refused_before_decoding() {
     let output = MotorOutput::HilActuatorControls;
     let mut opts = options(ports, output, None);
     opts.signing_key = Some(write_key_file("undecoded"));
+    // The fake PX4 and mocap do not sign (`--allow-unsigned px4,mocap`).
+    opts.allow_unsigned = unsigned_vehicle();
     let daemon = start(opts);
     let vehicle = vehicle(ports[0], ports[2], output, 0).await;
     let mut gcs = Gcs::connect_with(ports[1], 255, Some(SigningConfig::new(test_key(), 1))).await;
@@ -179,8 +191,35 @@ async fn with_require_signed_an_unsigned_px4_is_not_heard_and_gets_no_motors() {
     opts.require_signed = daemon::RequireSigned {
         px4: true,
         mocap: true,
+        gcs: false,
     };
-    unsigned_sources_are_not_heard(opts, ports, "--require-signed needs a --signing-key").await;
+    unsigned_sources_are_not_heard(opts, ports, Some("--require-signed needs a --signing-key"))
+        .await;
+}
+
+/// With a key every source must sign by default: no --require-signed needed.
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn with_a_key_an_unsigned_px4_is_not_heard_by_default() {
+    let ports = free_ports();
+    let opts = options(ports, MotorOutput::HilActuatorControls, None);
+    unsigned_sources_are_not_heard(opts, ports, None).await;
+}
+
+/// Opting a source out of signing and requiring it to sign contradict: refused at start.
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn allowing_unsigned_what_is_required_signed_is_refused() {
+    let ports = free_ports();
+    let mut opts = options(ports, MotorOutput::HilActuatorControls, None);
+    opts.signing_key = Some(write_key_file(&format!("contradict-{}", ports[0])));
+    opts.require_signed.px4 = true;
+    opts.allow_unsigned.px4 = true;
+    let error = start(opts).outcome().await.unwrap_err();
+    assert!(
+        error
+            .to_string()
+            .contains("--require-signed and --allow-unsigned both name px4"),
+        "{error:#}"
+    );
 }
 
 /// The same rule from the team config's `[security] require_signed`, not the option.
@@ -199,20 +238,23 @@ async fn a_config_requiring_signatures_is_the_same_rule() {
         "[security] require_signed in {} needs a --signing-key",
         config.display()
     );
-    unsigned_sources_are_not_heard(opts, ports, &refused).await;
+    unsigned_sources_are_not_heard(opts, ports, Some(&refused)).await;
     std::fs::remove_dir_all(&dir).ok();
 }
 
-/// `opts` requires PX4 and mocap to sign: without a key the daemon refuses to start
-/// (`refused` in the error), with one an unsigned PX4 and mocap are not heard.
+/// With `refused`, `opts` requires PX4 and mocap to sign: without a key the daemon
+/// refuses to start (`refused` in the error). With a key an unsigned PX4 and mocap are
+/// not heard.
 async fn unsigned_sources_are_not_heard(
     mut opts: daemon::FlyOptions,
     ports: [u16; 3],
-    refused: &str,
+    refused: Option<&str>,
 ) {
     let output = opts.output;
-    let error = start(opts.clone()).outcome().await.unwrap_err();
-    assert!(error.to_string().contains(refused), "{error:#}");
+    if let Some(refused) = refused {
+        let error = start(opts.clone()).outcome().await.unwrap_err();
+        assert!(error.to_string().contains(refused), "{error:#}");
+    }
 
     opts.signing_key = Some(write_key_file(&format!("require-{}", ports[0])));
     let daemon = start(opts);

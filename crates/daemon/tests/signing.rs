@@ -58,6 +58,12 @@ async fn with_a_key_only_signed_fresh_commands_are_obeyed() {
     let output = MotorOutput::HilActuatorControls;
     let mut opts = options(ports, output, None);
     opts.signing_key = Some(write_key_file("obeyed"));
+    // The fake vehicle does not sign: this test is about the ground station's commands.
+    opts.allow_unsigned = daemon::AllowUnsigned {
+        px4: true,
+        mocap: true,
+        gcs: false,
+    };
     let daemon = start(opts);
     let mut vehicle = vehicle(ports[0], ports[2], output, 0).await;
     let mut gcs = Gcs::connect_with(ports[1], 255, Some(SigningConfig::new(test_key(), 1))).await;

@@ -89,6 +89,17 @@ pub struct Link {
     /// MAVLink 1 frames received (skipped), and the senders already logged.
     mavlink1: AtomicU64,
     mavlink1_senders: Mutex<HashSet<Endpoint>>,
+    /// The receiver judges each frame and moves the peer itself ([`Link::judge_peer`]).
+    judged_peer: bool,
+}
+
+/// What a receiver that judges its frames ([`Link::with_judged_peer`]) makes of one.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum PeerVerdict {
+    /// A good frame of the link's own party: its sender may become the reply peer.
+    Move,
+    /// A good frame of a listener: its sender hears alerts, it does not take the replies.
+    Listener,
 }
 
 impl Link {
@@ -141,6 +152,7 @@ impl Link {
             drop_log: Mutex::new(LogLimit::new()),
             mavlink1: AtomicU64::new(0),
             mavlink1_senders: Mutex::new(HashSet::new()),
+            judged_peer: false,
         })
     }
 
@@ -159,6 +171,28 @@ impl Link {
             u.peers().set_rule(rule);
         }
         self
+    }
+
+    /// The reply peer moves only when the receiver says so, after judging the whole frame
+    /// (identity, signature, decoded content): [`Link::recv_frame`] no longer shows frames
+    /// to the peer rule, [`Link::judge_peer`] does. The rule still applies on top.
+    /// The peer also stays while it is heard: another address takes it only after the
+    /// current one was silent for `hold` (`Peers::hold_while_heard`).
+    pub fn with_judged_peer(mut self, hold: Duration) -> Self {
+        self.judged_peer = true;
+        if let Transport::Udp(u) = &self.transport {
+            u.peers().hold_while_heard(hold);
+        }
+        self
+    }
+
+    /// A frame [`Link::recv_frame`] returned, judged good by the receiver: show it to the
+    /// peer rule (on a UDP link), which may make its sender the reply peer (`Move`) or a
+    /// recent one (`Listener`).
+    pub fn judge_peer(&self, r: &Received, verdict: PeerVerdict) {
+        if let (Transport::Udp(u), Some(from)) = (&self.transport, r.from) {
+            self.observe_peer(u, from, r, verdict == PeerVerdict::Move);
+        }
     }
 
     /// The telemetry log this link records to, if any.
@@ -267,6 +301,25 @@ impl Link {
     /// frames one after the other. Returns the bytes written: 0 on a `udpin` link that has
     /// no peer yet.
     pub async fn send_batch(&self, msgs: &[(Endpoint, &MavMessage)]) -> Result<usize, LinkError> {
+        self.send_batch_within(msgs, None).await
+    }
+
+    /// [`Link::send_batch`] to the peer and to every sender heard within `within` that
+    /// passed the peer rule, listeners included ([`Link::send_to_recent_peers`]): for
+    /// telemetry every ground station and `status` listener is to see.
+    pub async fn send_batch_to_recent_peers(
+        &self,
+        msgs: &[(Endpoint, &MavMessage)],
+        within: Duration,
+    ) -> Result<usize, LinkError> {
+        self.send_batch_within(msgs, Some(within)).await
+    }
+
+    async fn send_batch_within(
+        &self,
+        msgs: &[(Endpoint, &MavMessage)],
+        recent: Option<Duration>,
+    ) -> Result<usize, LinkError> {
         let _order = self.send_order.lock().await;
         let u = match &self.transport {
             Transport::Udp(u) => u,
@@ -280,23 +333,36 @@ impl Link {
                 return Ok(sent);
             }
         };
-        let Some(to) = u.peers().current() else {
+        let current = u.peers().current();
+        let mut to: Vec<SocketAddr> = current.into_iter().collect();
+        if let Some(within) = recent {
+            for a in self.recent_peers(within) {
+                if !to.contains(&a) {
+                    to.push(a);
+                }
+            }
+        }
+        if to.is_empty() {
             return Ok(0);
-        };
+        }
         let mut datagram = Vec::with_capacity(MAX_BATCH_DATAGRAM);
         let mut sent = 0;
         for (from, msg) in msgs {
             let raw = self.numbered(*from, msg);
             let bytes = raw.raw_bytes();
             if !datagram.is_empty() && datagram.len() + bytes.len() > MAX_BATCH_DATAGRAM {
-                sent += u.send_to(&datagram, to).await?;
+                for a in &to {
+                    sent += u.send_to(&datagram, *a).await?;
+                }
                 datagram.clear();
             }
             datagram.extend_from_slice(bytes);
             self.record(bytes);
         }
         if !datagram.is_empty() {
-            sent += u.send_to(&datagram, to).await?;
+            for a in &to {
+                sent += u.send_to(&datagram, *a).await?;
+            }
         }
         Ok(sent)
     }
@@ -372,9 +438,12 @@ impl Link {
                 self.note_mavlink1(Endpoint::new(v1.system_id(), v1.component_id()));
             }
             match wire::receive_raw(&raw, self.signing.as_ref()) {
-                Some(r) => {
-                    if let (Transport::Udp(u), Some(from)) = (&self.transport, from) {
-                        self.observe_peer(u, from, &r);
+                Some(mut r) => {
+                    r.from = from;
+                    if let (Transport::Udp(u), Some(from), false) =
+                        (&self.transport, from, self.judged_peer)
+                    {
+                        self.observe_peer(u, from, &r, true);
                     }
                     return Ok(r);
                 }
@@ -406,10 +475,10 @@ impl Link {
         }
     }
 
-    fn observe_peer(&self, u: &UdpTransport, from: SocketAddr, r: &Received) {
+    fn observe_peer(&self, u: &UdpTransport, from: SocketAddr, r: &Received, moves: bool) {
         let sender = Endpoint::new(r.header.system_id, r.header.component_id);
         let now = Instant::now();
-        let observed = u.peers().observe(from, sender, r.signature, now);
+        let observed = u.peers().observe_as(from, sender, r.signature, now, moves);
         // Only for a log line: a getsockname(2) per received frame is not free.
         let at = || {
             u.local_addr()

@@ -19,8 +19,12 @@
 //! `error`; nothing imports `connection` but `setup`.
 //!
 //! The MAVLink dialect is rust-mavlink's `common`, re-exported as [`mav`].
+//!
+//! `connection`, `udp` and `setup` (the sockets, tokio, rust-mavlink's transports) are the
+//! `io` feature, on by default; without it the crate is pure (the decision crate's view).
 
 pub mod autopilot;
+#[cfg(feature = "io")]
 pub mod connection;
 pub mod decode;
 pub mod encode;
@@ -29,20 +33,24 @@ pub mod motor;
 pub mod ned;
 pub mod peer;
 pub mod record_file;
+#[cfg(feature = "io")]
 pub mod setup;
 pub mod signing;
 pub mod tlog;
 pub mod types;
+#[cfg(feature = "io")]
 mod udp;
 pub mod wire;
 
-pub use connection::Link;
+#[cfg(feature = "io")]
+pub use connection::{Link, PeerVerdict};
 pub use decode::{DecodeError, decode};
 pub use encode::EncodeError;
 pub use error::{KeyError, LinkError};
 pub use motor::{MotorOutput, decode_motor, motor_message};
 pub use peer::{PeerChange, PeerRule, PeerSender};
 pub use record_file::RecordFile;
+#[cfg(feature = "io")]
 pub use setup::LinkSet;
 pub use signing::{SignatureStatus, SigningConfig};
 pub use tlog::TlogWriter;

@@ -74,6 +74,11 @@ pub(crate) struct Peers {
     recent: Vec<(SocketAddr, Instant)>,
     /// Identities seen with a verified signature on this link.
     signers: HashSet<Endpoint>,
+    /// With `Some(hold)`: the peer moves to another address only once the current one
+    /// has passed the rule for none of its frames for `hold` ([`Peers::hold_while_heard`]).
+    hold: Option<Duration>,
+    /// When the current peer last passed the rule.
+    current_heard: Option<Instant>,
 }
 
 /// What [`Peers::observe`] made of a frame.
@@ -100,7 +105,18 @@ impl Peers {
             last_change: None,
             recent: Vec::new(),
             signers: HashSet::new(),
+            hold: None,
+            current_heard: None,
         }
+    }
+
+    /// The peer stays while it is heard: a frame from another address moves it only when
+    /// the current peer sent no frame that passed the rule for `hold`. A forged frame,
+    /// even one the rule cannot tell from the party's own, does not divert the replies
+    /// while the party speaks; a party that restarts on a new port is followed after
+    /// `hold`.
+    pub fn hold_while_heard(&mut self, hold: Duration) {
+        self.hold = Some(hold);
     }
 
     pub fn set_rule(&mut self, rule: PeerRule) {
@@ -145,12 +161,27 @@ impl Peers {
     }
 
     /// One parsed frame from `addr`, claiming `sender`.
+    #[cfg(test)]
     pub fn observe(
         &mut self,
         addr: SocketAddr,
         sender: Endpoint,
         signature: SignatureStatus,
         now: Instant,
+    ) -> Observed {
+        self.observe_as(addr, sender, signature, now, true)
+    }
+
+    /// [`Peers::observe`], but with `moves` false the frame (when it passes the rule) only
+    /// makes `addr` a recent peer, never the current one: a listener that may hear the
+    /// link's alerts and telemetry but not take its replies.
+    pub fn observe_as(
+        &mut self,
+        addr: SocketAddr,
+        sender: Endpoint,
+        signature: SignatureStatus,
+        now: Instant,
+        moves: bool,
     ) -> Observed {
         if !self.may_move(sender, signature) {
             return Observed::Refused;
@@ -160,9 +191,20 @@ impl Peers {
             self.recent.remove(0);
         }
         self.recent.push((addr, now));
-        if self.fixed {
+        if self.fixed || !moves {
             return Observed::Kept;
         }
+        if self.current == Some(addr) {
+            self.current_heard = Some(now);
+        }
+        if let (Some(hold), Some(heard), Some(current)) =
+            (self.hold, self.current_heard, self.current)
+            && current != addr
+            && now.saturating_duration_since(heard) < hold
+        {
+            return Observed::Kept;
+        }
+        self.current_heard = Some(now);
         match self.current.replace(addr) {
             None => Observed::First(addr),
             Some(old) if old == addr => Observed::Kept,

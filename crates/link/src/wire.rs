@@ -18,6 +18,8 @@ pub struct Received {
     pub header: MavHeader,
     pub message: MavMessage,
     pub signature: SignatureStatus,
+    /// The datagram's source address (UDP links; `None` on serial and TCP).
+    pub from: Option<std::net::SocketAddr>,
 }
 
 /// One message as the MAVLink 2 frame [`crate::Link::send`] puts on the wire: signed with
@@ -71,6 +73,7 @@ pub(crate) fn receive_raw(raw: &MAVLinkMessageRaw, signing: Option<&Signing>) ->
             header,
             message,
             signature,
+            from: None,
         }),
         Err(e) => {
             tracing::debug!(

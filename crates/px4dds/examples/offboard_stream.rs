@@ -120,7 +120,11 @@ fn run(args: &Args) -> Result<(), Box<dyn std::error::Error>> {
         if elapsed >= args.seconds {
             break;
         }
-        for input in dds.poll()? {
+        let polled = dds.poll();
+        for e in &polled.bad {
+            eprintln!("offboard_stream: dropped a sample: {e}");
+        }
+        for input in polled.inputs {
             if let Input::HeartbeatMatched(m) = input {
                 println!(
                     "{{\"event\":\"matched\",\"matched\":{m},\"unix_s\":{:.6}}}",

@@ -27,7 +27,7 @@ use rustdds::no_key::{
 use rustdds::policy::{Durability, History, Reliability};
 use rustdds::{
     DataWriterStatus, DomainParticipant, DomainParticipantBuilder, QosPolicies, QosPolicyBuilder,
-    RepresentationIdentifier, StatusEvented, TopicKind,
+    RTPSEntity, RepresentationIdentifier, StatusEvented, TopicKind,
 };
 
 use crate::Release;
@@ -102,7 +102,11 @@ pub struct DdsConfig {
     /// PX4's UXRCE_DDS_NS namespace, if any.
     pub namespace: Option<String>,
     pub release: Release,
-    /// Interfaces to use for discovery and multicast (e.g. 127.0.0.1 only); all when empty.
+    /// Interfaces to use for discovery and multicast (e.g. 127.0.0.1 only, the daemon's
+    /// default: [`only_networks`]); all when empty. rustdds announces and joins
+    /// multicast only on these, but binds its unicast sockets to every address: a
+    /// participant elsewhere is not discovered and gets no locator to send to, but a
+    /// hand-made RTPS datagram to the port is still read (docs/security.md).
     pub only_networks: Vec<IpAddr>,
     /// Topics to read (`/fmu/out` for the companion, `/fmu/in` for PX4's side).
     pub read: Vec<Px4Topic>,
@@ -145,6 +149,36 @@ impl DdsConfig {
                 Px4Topic::MessageFormatRequest,
             ],
         }
+    }
+}
+
+/// `DdsConfig::only_networks` for a participant on 127.0.0.1 and `extra` (an
+/// unspecified address, 0.0.0.0 or ::, means every interface: empty).
+pub fn only_networks(extra: &[IpAddr]) -> Vec<IpAddr> {
+    if extra.iter().any(|a| a.is_unspecified()) {
+        return Vec::new();
+    }
+    let mut nets = vec![IpAddr::V4(std::net::Ipv4Addr::LOCALHOST)];
+    nets.extend(
+        extra
+            .iter()
+            .filter(|a| !nets.contains(a))
+            .copied()
+            .collect::<Vec<_>>(),
+    );
+    nets
+}
+
+/// `only_networks` for the log: "127.0.0.1 only", "127.0.0.1, 10.0.0.2", "every interface".
+pub fn describe_networks(only_networks: &[IpAddr]) -> String {
+    match only_networks {
+        [] => "every interface".into(),
+        [one] => format!("{one} only"),
+        many => many
+            .iter()
+            .map(|a| a.to_string())
+            .collect::<Vec<_>>()
+            .join(", "),
     }
 }
 
@@ -197,6 +231,8 @@ pub struct Px4Dds {
     readers: Vec<(Px4Topic, DataReader<Payload, RawCdr>)>,
     /// Matched readers of the heartbeat writer, as last reported by rustdds.
     heartbeat_readers: i32,
+    /// The only participant whose samples are read, once pinned ([`Px4Dds::pin`]).
+    agent: Option<Participant>,
     // Dropped last: the endpoints above belong to it.
     _participant: DomainParticipant,
 }
@@ -264,12 +300,25 @@ impl Px4Dds {
             writers,
             readers,
             heartbeat_readers: 0,
+            agent: None,
             _participant: participant,
         })
     }
 
     pub fn release(&self) -> Release {
         self.release
+    }
+
+    /// This participant's id (its GUID prefix), as others see it on its samples.
+    pub fn id(&self) -> Participant {
+        Participant(
+            self._participant
+                .guid()
+                .prefix
+                .as_ref()
+                .try_into()
+                .unwrap_or_default(),
+        )
     }
 
     /// The DDS topic name of `topic` as this participant uses it.
@@ -330,18 +379,29 @@ impl Px4Dds {
         Ok(name)
     }
 
-    /// The message_format_response samples that have arrived, decoded.
-    pub fn format_responses(&mut self) -> Result<Vec<wire::FormatResponse>, TransportError> {
+    /// The message_format_response samples that have arrived and decode, with the
+    /// participant that wrote each; one that does not decode is dropped (a stranger's, or
+    /// another release's: the check waits for a good answer).
+    pub fn format_responses(
+        &mut self,
+    ) -> Result<Vec<(Participant, wire::FormatResponse)>, TransportError> {
         let release = self.release;
-        let samples = self.take(Px4Topic::MessageFormatResponse)?;
-        Ok(samples
+        let taken = self.take(Px4Topic::MessageFormatResponse)?;
+        Ok(taken
+            .samples
             .iter()
-            .map(|s| wire::decode_message_format_response(release, s))
-            .collect::<Result<_, _>>()?)
+            .filter_map(|s| {
+                wire::decode_message_format_response(release, &s.bytes)
+                    .ok()
+                    .map(|r| (s.from, r))
+            })
+            .collect())
     }
 
-    /// Every sample that has arrived on `topic` since the last call, header included.
-    pub fn take(&mut self, topic: Px4Topic) -> Result<Vec<Vec<u8>>, TransportError> {
+    /// Every sample that has arrived on `topic` since the last call, header included,
+    /// with its writer's participant; a sample rustdds could not read (another
+    /// encapsulation) is in `unreadable`, and the ones after it are still taken.
+    pub fn take(&mut self, topic: Px4Topic) -> Result<Taken, TransportError> {
         let name = self.topic_name(topic);
         let reader = self
             .readers
@@ -349,63 +409,137 @@ impl Px4Dds {
             .find(|(t, _)| *t == topic)
             .map(|(_, r)| r)
             .ok_or(TransportError::NotRead(topic))?;
-        let mut out = Vec::new();
-        loop {
+        let mut out = Taken::default();
+        // rustdds moves past a sample it cannot read, so the loop ends; the bound keeps
+        // one poll short whatever arrives.
+        for _ in 0..MAX_TAKE {
             match reader.take_next_sample() {
                 Ok(Some(s)) => {
-                    let mut sample = CDR_LE_HEADER.to_vec();
-                    sample.extend_from_slice(&s.into_value().0);
-                    out.push(sample);
+                    let prefix = s.sample_info().writer_guid().prefix;
+                    let from = Participant(prefix.as_ref().try_into().unwrap_or_default());
+                    let mut bytes = CDR_LE_HEADER.to_vec();
+                    bytes.extend_from_slice(&s.into_value().0);
+                    out.samples.push(Received { from, bytes });
                 }
-                Ok(None) => return Ok(out),
-                Err(e) => {
-                    return Err(TransportError::Read {
-                        topic: name,
-                        detail: e.to_string(),
-                    });
-                }
+                Ok(None) => break,
+                Err(e) => out.unreadable.push(TransportError::Read {
+                    topic: name.clone(),
+                    detail: e.to_string(),
+                }),
             }
         }
+        Ok(out)
+    }
+
+    /// Accepts PX4's samples only from `agent`'s writers from now on (the participant
+    /// that answered the format check: PX4's agent). Until pinned, every writer is read.
+    pub fn pin(&mut self, agent: Participant) {
+        self.agent = Some(agent);
+    }
+
+    /// The participant samples are accepted from, once pinned.
+    pub fn agent(&self) -> Option<Participant> {
+        self.agent
     }
 
     /// The gate's inputs that have arrived: a change in whether PX4's reader of the
     /// heartbeat is matched, then vehicle_status, vehicle_control_mode and
-    /// vehicle_command_ack samples, decoded, in topic order. A sample that does not
-    /// decode is an error naming the message: a layout mismatch must not pass silently.
-    pub fn poll(&mut self) -> Result<Vec<Input<'static>>, TransportError> {
-        let mut inputs = Vec::new();
+    /// vehicle_command_ack samples, decoded, in topic order. Nothing that arrives is
+    /// fatal: a sample that does not decode is dropped and its error listed in
+    /// [`Polled::bad`] (a layout mismatch is the start-up check's to refuse), and once
+    /// [`Px4Dds::pin`]ned, a sample from another participant is dropped and listed in
+    /// [`Polled::strangers`].
+    pub fn poll(&mut self) -> Polled {
+        let mut polled = Polled::default();
         let heartbeat = self.writers.get(&Px4Topic::OffboardControlMode);
         while let Some(status) = heartbeat.and_then(|h| h.try_recv_status()) {
             if let DataWriterStatus::PublicationMatched { current, .. } = status {
                 let was = self.heartbeat_readers > 0;
                 self.heartbeat_readers = current.count();
                 if was != (self.heartbeat_readers > 0) {
-                    inputs.push(Input::HeartbeatMatched(self.heartbeat_readers > 0));
+                    polled
+                        .inputs
+                        .push(Input::HeartbeatMatched(self.heartbeat_readers > 0));
                 }
             }
         }
+        let release = self.release;
         for topic in [
             Px4Topic::VehicleStatus,
             Px4Topic::VehicleControlMode,
             Px4Topic::VehicleCommandAck,
         ] {
-            if !self.readers.iter().any(|(t, _)| *t == topic) {
-                continue;
-            }
-            for s in self.take(topic)? {
-                inputs.push(match topic {
+            let Ok(taken) = self.take(topic) else {
+                continue; // not read by this participant
+            };
+            polled.bad.extend(taken.unreadable);
+            for s in taken.samples {
+                if self.agent.is_some_and(|a| a != s.from) {
+                    polled.strangers.push((topic, s.from));
+                    continue;
+                }
+                let input = match topic {
                     Px4Topic::VehicleStatus => {
-                        Input::Status(wire::decode_vehicle_status(self.release, &s)?)
+                        wire::decode_vehicle_status(release, &s.bytes).map(Input::Status)
                     }
                     Px4Topic::VehicleControlMode => {
-                        Input::ControlMode(wire::decode_vehicle_control_mode(self.release, &s)?)
+                        wire::decode_vehicle_control_mode(release, &s.bytes).map(Input::ControlMode)
                     }
-                    _ => Input::Ack(wire::decode_vehicle_command_ack(self.release, &s)?),
-                });
+                    _ => wire::decode_vehicle_command_ack(release, &s.bytes).map(Input::Ack),
+                };
+                match input {
+                    Ok(i) => polled.inputs.push(i),
+                    Err(e) => polled.bad.push(e.into()),
+                }
             }
         }
-        Ok(inputs)
+        polled
     }
+}
+
+/// At most this many samples per topic and poll.
+const MAX_TAKE: usize = 1024;
+
+/// A DDS participant, by its GUID prefix (the 12 bytes every one of its writers'
+/// GUIDs begins with).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Default)]
+pub struct Participant(pub [u8; 12]);
+
+impl std::fmt::Display for Participant {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        for (k, b) in self.0.iter().enumerate() {
+            if k > 0 && k % 4 == 0 {
+                f.write_str(".")?;
+            }
+            write!(f, "{b:02x}")?;
+        }
+        Ok(())
+    }
+}
+
+/// One sample as it arrived: the encapsulation header and CDR, and who wrote it.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct Received {
+    pub from: Participant,
+    pub bytes: Vec<u8>,
+}
+
+/// What [`Px4Dds::take`] found on one topic.
+#[derive(Debug, Default)]
+pub struct Taken {
+    pub samples: Vec<Received>,
+    /// Samples rustdds could not read, dropped.
+    pub unreadable: Vec<TransportError>,
+}
+
+/// What [`Px4Dds::poll`] found.
+#[derive(Debug, Default)]
+pub struct Polled {
+    pub inputs: Vec<Input<'static>>,
+    /// Samples that did not decode (or could not be read), dropped.
+    pub bad: Vec<TransportError>,
+    /// Samples from another participant than the pinned agent, dropped: topic, writer.
+    pub strangers: Vec<(Px4Topic, Participant)>,
 }
 
 /// Why the start-up format check refused.
@@ -424,13 +558,23 @@ pub enum CheckError {
         messages: Vec<&'static str>,
         timeout: Duration,
     },
+    #[error(
+        "two participants answer PX4's message_format_request: {agent} and {other} (a second \
+         agent or a stranger on the domain; only one may speak for PX4)"
+    )]
+    SecondAgent {
+        agent: Participant,
+        other: Participant,
+    },
 }
 
 /// The start-up check that PX4 runs the layouts of the participant's release: a
 /// message_format_request for each of [`format_check::CHECKED`], sent again every
 /// [`format_check::RETRY`] (waited with `sleep`) until all are answered; each answer is
 /// checked ([`format_check::check_response`]) and handed to `on_checked`. A mismatch, or
-/// no answer within `timeout`, is the error naming the message. `dds` gives the
+/// no answer within `timeout`, is the error naming the message. The participant of the
+/// first answer is pinned ([`Px4Dds::pin`]: PX4's agent, the only one that answers for
+/// PX4); an answer from a second participant refuses. `dds` gives the
 /// participant for each step; it is not held across `sleep`.
 pub async fn check_formats<G, F>(
     mut dds: impl FnMut() -> G,
@@ -461,8 +605,15 @@ where
         sleep(format_check::RETRY).await;
         let mut dds = dds();
         let release = dds.release();
-        for r in dds.format_responses()? {
+        for (from, r) in dds.format_responses()? {
             if let Some((topic, name)) = names.iter().find(|(_, n)| *n == r.topic_name) {
+                match dds.agent() {
+                    Some(agent) if agent != from => {
+                        return Err(CheckError::SecondAgent { agent, other: from });
+                    }
+                    Some(_) => {}
+                    None => dds.pin(from),
+                }
                 format_check::check_response(release, topic.message(), name, &r)?;
                 on_checked(*topic, &r);
                 pending.retain(|t| t != topic);
@@ -489,6 +640,17 @@ mod tests {
         assert_eq!(q.reliability(), Some(Reliability::BestEffort));
         assert_eq!(q.durability(), Some(Durability::Volatile));
         assert_eq!(q.history(), Some(History::KeepLast { depth: 16 }));
+    }
+
+    #[test]
+    fn loopback_by_default_widened_by_address() {
+        let lo: IpAddr = std::net::Ipv4Addr::LOCALHOST.into();
+        let eth: IpAddr = "10.0.0.2".parse().unwrap();
+        assert_eq!(only_networks(&[]), [lo]);
+        assert_eq!(only_networks(&[eth, lo]), [lo, eth]);
+        assert!(only_networks(&["0.0.0.0".parse().unwrap()]).is_empty());
+        assert_eq!(describe_networks(&only_networks(&[])), "127.0.0.1 only");
+        assert_eq!(describe_networks(&[]), "every interface");
     }
 
     /// The daemon logs "DDS: {e}": the error itself must not say "DDS" again.

@@ -241,7 +241,6 @@ pub struct DesignOutcome {
     pub active_vertices: usize,
     /// Per-vertex LMI blocks in the last solve (4 per vertex when all are imposed).
     pub active_blocks: usize,
-    pub assembly_time_s: f64,
 }
 
 impl fmt::Display for DesignOutcome {
@@ -284,7 +283,7 @@ pub enum DesignError {
     #[error("invalid design problem: {0}")]
     Problem(#[from] ProblemError),
     #[error("solver setup failed: {0}")]
-    Setup(String),
+    Setup(#[from] solve::SolveError),
     #[error("RFC design infeasible (last solver status {status}){}\n{diagnosis}", attempts_table(.attempts))]
     Infeasible {
         status: String,
@@ -343,6 +342,7 @@ fn recover(
         q: v.q,
         kappa: v.t.max(0.0).sqrt().max(rnorm),
         scale,
+        switching: None,
         margin: problem.margin,
         tau: problem.tau,
         solver: info,
@@ -361,7 +361,6 @@ struct Runner<'a> {
     /// Vertices and per-vertex blocks in the last solve.
     last_vertices: usize,
     last_blocks: usize,
-    assembly_time: f64,
 }
 
 /// Which vertex blocks a solve imposes (`Q > I` and the gain LMI always).
@@ -400,7 +399,6 @@ impl Runner<'_> {
             Scope::Vertices(v) => solve::assemble_vertices(p, FamilySet::ALL, obj, scale, v),
             Scope::Blocks(b) => solve::assemble_blocks(p, obj, scale, b),
         };
-        self.assembly_time += cp.assembly_time_s;
         self.last_vertices = match scope {
             Scope::All(_) => p.vertices.len(),
             Scope::Vertices(v) => v.len(),
@@ -720,7 +718,6 @@ pub fn design(problem: &DesignProblem, set: &DesignSettings) -> Result<DesignOut
         total_time: 0.0,
         last_vertices: 0,
         last_blocks: 0,
-        assembly_time: 0.0,
     };
 
     let finish = |run: Runner, gains: GainFile, rep: VerifyReport, method: Method| {
@@ -736,7 +733,6 @@ pub fn design(problem: &DesignProblem, set: &DesignSettings) -> Result<DesignOut
             rows: solve::conic_rows(FamilySet::ALL, problem.vertices.len()),
             active_vertices: run.last_vertices,
             active_blocks: run.last_blocks,
-            assembly_time_s: run.assembly_time,
         })
     };
 

@@ -7,8 +7,10 @@
 //! `b = svec(D F_0 D)` and `A[:, k] = -svec(D F_k D)` with a positive diagonal
 //! congruence scaling `D` ([`block_scaling`]), which leaves the feasible set
 //! unchanged (Sylvester) but balances the block's rows.
-
-use std::time::Instant;
+//!
+//! Nothing here reads a clock: the assembly is not timed (a caller that wants its time
+//! measures the call, as `tests/bench_solve.rs` does), and a solve's time is clarabel's own
+//! count ([`SolveResult::solve_time_s`]).
 
 use clarabel::algebra::CscMatrix;
 use clarabel::solver::{
@@ -92,7 +94,6 @@ pub struct ConicProblem {
     pub b: Vec<f64>,
     pub cones: Vec<SupportedConeT<f64>>,
     pub blocks: Vec<Block>,
-    pub assembly_time_s: f64,
 }
 
 impl ConicProblem {
@@ -185,7 +186,6 @@ pub fn assemble_blocks(
     scale: bool,
     vertex_blocks: &[(usize, Family)],
 ) -> ConicProblem {
-    let t0 = Instant::now();
     let eps = problem.margin;
     let mut trip: Vec<(usize, usize, f64)> = Vec::new();
     let mut b: Vec<f64> = Vec::new();
@@ -274,7 +274,6 @@ pub fn assemble_blocks(
         b,
         cones,
         blocks,
-        assembly_time_s: t0.elapsed().as_secs_f64(),
     }
 }
 
@@ -325,8 +324,20 @@ pub struct SolveResult {
     pub r_dual: f64,
 }
 
+/// Why a clarabel call did not run.
+#[derive(Debug, thiserror::Error)]
+pub enum SolveError {
+    /// clarabel refused the [`SolverSettings`] (a value out of range, an unknown
+    /// `direct_solve_method`).
+    #[error("solver settings refused: {0}")]
+    Settings(#[from] clarabel::solver::DefaultSettingsBuilderError),
+    /// clarabel refused the conic program (its dimensions) or the settings at set-up.
+    #[error("clarabel rejected the problem: {0}")]
+    Problem(#[from] clarabel::solver::SolverError),
+}
+
 /// Build clarabel settings.
-pub fn clarabel_settings(s: &SolverSettings) -> Result<DefaultSettings<f64>, String> {
+pub fn clarabel_settings(s: &SolverSettings) -> Result<DefaultSettings<f64>, SolveError> {
     DefaultSettingsBuilder::default()
         .max_iter(s.max_iter)
         .time_limit(s.time_limit_s)
@@ -340,14 +351,14 @@ pub fn clarabel_settings(s: &SolverSettings) -> Result<DefaultSettings<f64>, Str
         .chordal_decomposition_enable(false)
         .verbose(s.verbose)
         .build()
-        .map_err(|e| e.to_string())
+        .map_err(SolveError::Settings)
 }
 
 /// Solve the conic program with clarabel.
-pub fn solve(cp: &ConicProblem, s: &SolverSettings) -> Result<SolveResult, String> {
+pub fn solve(cp: &ConicProblem, s: &SolverSettings) -> Result<SolveResult, SolveError> {
     let settings = clarabel_settings(s)?;
     let mut solver = DefaultSolver::new(&cp.p, &cp.q, &cp.a, &cp.b, &cp.cones, settings)
-        .map_err(|e| format!("clarabel rejected the problem: {e}"))?;
+        .map_err(SolveError::Problem)?;
     solver.solve();
     let sol = &solver.solution;
     Ok(SolveResult {

@@ -21,13 +21,14 @@ fn bench_single_solve() {
     }
     s.verbose = std::env::var("RFC_BENCH_VERBOSE").is_ok();
     let scale = std::env::var("RFC_BENCH_NOSCALE").is_err();
+    let assembly = std::time::Instant::now();
     let cp = assemble(&p, FamilySet::ALL, Objective::MinT, scale);
     println!(
         "{} vertices, {} rows, nnz {}, assembly {:.3}s",
         p.vertices.len(),
         cp.rows(),
         cp.nnz(),
-        cp.assembly_time_s
+        assembly.elapsed().as_secs_f64()
     );
     let t0 = std::time::Instant::now();
     let r = solve(&cp, &s).unwrap();

@@ -175,10 +175,13 @@ impl fmt::Display for ConfigError {
 
 impl std::error::Error for ConfigError {}
 
-/// The UTF-8 text of the file at `path` if it holds at most `cap` bytes. Reads at most
-/// `cap + 1` bytes, so a device such as `/dev/zero` or a growing file cannot exhaust memory.
+/// The UTF-8 text of the file at `path` if it holds at most `cap` bytes. Only a regular
+/// file (or a link to one) is opened: a FIFO would block the open until a writer comes,
+/// and a device is no config. Reads at most `cap + 1` bytes, so a growing file cannot
+/// exhaust memory.
 pub fn read_capped(path: &Path, cap: u64) -> std::io::Result<String> {
     use std::io::Read;
+    regular_file(path)?;
     let mut text = String::new();
     std::fs::File::open(path)?
         .take(cap + 1)
@@ -190,6 +193,30 @@ pub fn read_capped(path: &Path, cap: u64) -> std::io::Result<String> {
         ));
     }
     Ok(text)
+}
+
+/// Ok if `path` is a regular file (a link is followed), else an error saying what it is
+/// (a FIFO, a device, a directory, a socket).
+pub fn regular_file(path: &Path) -> std::io::Result<()> {
+    use std::os::unix::fs::FileTypeExt;
+    let t = std::fs::metadata(path)?.file_type();
+    let what = if t.is_file() {
+        return Ok(());
+    } else if t.is_fifo() {
+        "a FIFO"
+    } else if t.is_char_device() || t.is_block_device() {
+        "a device"
+    } else if t.is_dir() {
+        "a directory"
+    } else if t.is_socket() {
+        "a socket"
+    } else {
+        "not a file"
+    };
+    Err(std::io::Error::new(
+        std::io::ErrorKind::InvalidInput,
+        format!("it is {what}, not a regular file"),
+    ))
 }
 
 /// The field path of the value or key at byte `offset` of a TOML text (for a serde error's

@@ -358,14 +358,14 @@ fn the_edges_of_the_ranges_are_accepted() {
 }
 
 #[test]
-fn a_config_file_larger_than_the_cap_is_refused_naming_file_and_cap() {
+fn a_device_or_a_file_larger_than_the_cap_is_refused_naming_the_file() {
     let e = Team::load("/dev/zero").unwrap_err();
     let text = e.to_string();
     assert!(
-        text.contains("/dev/zero: error: (top level): cannot read the file: it is longer than 1048576 bytes, the cap for a config file"),
+        text.contains("/dev/zero: error: (top level): cannot read the file: it is a device, not a regular file"),
         "{text}"
     );
-    // A file just over the cap is refused the same way; the square, padded to the cap
+    // A file just over the cap is refused naming the cap; the square, padded to the cap
     // with a comment, loads.
     let dir = std::env::temp_dir().join(format!("team-cap-{}", std::process::id()));
     std::fs::create_dir_all(&dir).unwrap();

@@ -65,6 +65,8 @@ pub struct Vehicle {
     /// Steps flown (after arming).
     pub steps: watch::Receiver<u64>,
     pub heartbeat: Arc<std::sync::atomic::AtomicBool>,
+    /// While cleared, PX4 sends none of its streams (attitude, IMU) either: silent.
+    pub px4_streams: Arc<std::sync::atomic::AtomicBool>,
     /// While set, the mocap bridge sends an ODOMETRY with a NaN position before each good
     /// one (a bridge emitting corrupt frames between good ones).
     pub corrupt_mocap: Arc<std::sync::atomic::AtomicBool>,
@@ -156,15 +158,20 @@ async fn publish(px4: &Link, mocap: &Link, t_us: u64, faults: &MocapFaults) {
         }
         let _ = mocap.send(&encode::odometry(&pose)).await;
     }
+    if !on(&faults.px4_streams) {
+        return;
+    }
     let _ = px4.send(&encode::attitude_quaternion(&att)).await;
     // HIGHRES_IMU last: the step's marker.
     let _ = px4.send(&encode::highres_imu(&imu)).await;
 }
 
-/// The mocap bridge's switches ([`Vehicle::corrupt_mocap`], [`Vehicle::mocap_paused`]).
+/// The mocap bridge's switches ([`Vehicle::corrupt_mocap`], [`Vehicle::mocap_paused`])
+/// and PX4's ([`Vehicle::px4_streams`]).
 struct MocapFaults {
     corrupt: Arc<std::sync::atomic::AtomicBool>,
     paused: Arc<std::sync::atomic::AtomicBool>,
+    px4_streams: Arc<std::sync::atomic::AtomicBool>,
 }
 
 /// Start the fake vehicle talking to the daemon's PX4 port and mocap port. `motor_group`
@@ -206,6 +213,7 @@ pub async fn vehicle_with(
     let (stamp_tx, stamp_rx) = watch::channel((0u64, u64::MAX));
     let (steps_tx, steps_rx) = watch::channel(0u64);
     let heartbeat = Arc::new(std::sync::atomic::AtomicBool::new(true));
+    let px4_streams = Arc::new(std::sync::atomic::AtomicBool::new(true));
     let corrupt_mocap = Arc::new(std::sync::atomic::AtomicBool::new(false));
     let mocap_paused = Arc::new(std::sync::atomic::AtomicBool::new(false));
     let mut tasks = Vec::new();
@@ -343,6 +351,7 @@ pub async fn vehicle_with(
         let faults = MocapFaults {
             corrupt: corrupt_mocap.clone(),
             paused: mocap_paused.clone(),
+            px4_streams: px4_streams.clone(),
         };
         let mut stamps = stamp_rx;
         let order = order.clone();
@@ -404,6 +413,7 @@ pub async fn vehicle_with(
         seen,
         steps: steps_rx,
         heartbeat,
+        px4_streams,
         corrupt_mocap,
         mocap_paused,
         tasks,

@@ -6,14 +6,14 @@ use link::PoseSample;
 use nalgebra::{UnitQuaternion, Vector3};
 use team::FailsafeConfig;
 
-const PX4_LINK: usize = 0;
+pub(super) const PX4_LINK: usize = 0;
 const GCS_LINK: usize = 1;
 /// Tick period of the bench [ms].
-const TICK_MS: u64 = 5;
+pub(super) const TICK_MS: u64 = 5;
 const ARM: u16 = link::MAV_CMD_COMPONENT_ARM_DISARM;
 const SET_MODE: u16 = link::MAV_CMD_DO_SET_MODE;
 
-fn px4() -> Endpoint {
+pub(super) fn px4() -> Endpoint {
     Endpoint::new(1, 1)
 }
 
@@ -30,24 +30,27 @@ fn hs_options() -> HandshakeOptions {
 }
 
 /// A core hosting robots 1 and 2 (both in quadrant 1) of a team of 1, 2, 3.
-struct Bench {
-    core: Core,
+pub(super) struct Bench {
+    pub(super) core: Core,
     metrics: Arc<Mutex<Metrics>>,
     t0: Instant,
-    now_ms: u64,
+    pub(super) now_ms: u64,
     tick: u64,
     /// Height of the simulated pose; `follow` makes it track the snapshot reference.
-    z: f64,
-    follow: bool,
+    pub(super) z: f64,
+    pub(super) follow: bool,
     px4_alive: bool,
     px4_armed: bool,
+    /// PX4's IMU stream arrives with every tick (the bench's PX4 has only heartbeats
+    /// otherwise).
+    imu_alive: bool,
     gcs_alive: bool,
     /// Every output so far.
-    log: Vec<Output>,
+    pub(super) log: Vec<Output>,
 }
 
 impl Bench {
-    fn new() -> Self {
+    pub(super) fn new() -> Self {
         let t0 = Instant::now();
         let metrics = Arc::new(Mutex::new(Metrics::default()));
         let core = Core::new(
@@ -79,16 +82,17 @@ impl Bench {
             follow: false,
             px4_alive: true,
             px4_armed: false,
+            imu_alive: false,
             gcs_alive: true,
             log: Vec::new(),
         }
     }
 
-    fn now(&self) -> Instant {
+    pub(super) fn now(&self) -> Instant {
         self.t0 + Duration::from_millis(self.now_ms)
     }
 
-    fn input(&mut self, input: Input<'_>) -> Vec<Output> {
+    pub(super) fn input(&mut self, input: Input<'_>) -> Vec<Output> {
         let out = self.core.handle(input, self.now());
         self.log.extend(out.iter().cloned());
         out
@@ -107,6 +111,23 @@ impl Bench {
             },
             now,
         );
+        if self.imu_alive {
+            latest.imu = Some(crate::state::Stamped {
+                sample: link::ImuSample {
+                    time_us: self.now_ms * 1000,
+                    specific_force_body: Vector3::new(0.0, 0.0, 9.81),
+                    gyro_body: Vector3::zeros(),
+                },
+                received: now,
+            });
+        }
+        self.tick_on(&latest)
+    }
+
+    /// One tick on `latest` as the receive tasks left it (the Bench's own tick stores a
+    /// fresh, gate-free pose and IMU sample instead).
+    pub(super) fn tick_on(&mut self, latest: &Latest) -> Vec<Output> {
+        let now = self.now();
         let tick = Tick {
             index: self.tick,
             deadline: now,
@@ -116,10 +137,7 @@ impl Bench {
             by_pose: false,
         };
         self.tick += 1;
-        let out = self.input(Input::Tick {
-            tick,
-            latest: &latest,
-        });
+        let out = self.input(Input::Tick { tick, latest });
         if self.follow {
             for o in &out {
                 if let Output::Snapshot(s) = o
@@ -132,7 +150,13 @@ impl Bench {
         out
     }
 
-    fn px4_heartbeat(&mut self) -> Vec<Output> {
+    pub(super) fn px4_heartbeat(&mut self) -> Vec<Output> {
+        let armed = self.px4_armed;
+        self.px4_report(armed)
+    }
+
+    /// A PX4 heartbeat saying `armed`, genuine or forged (the core cannot tell).
+    fn px4_report(&mut self, armed: bool) -> Vec<Output> {
         let hb = Heartbeat {
             system: 1,
             component: 1,
@@ -141,7 +165,7 @@ impl Bench {
             base_mode: 0,
             custom_mode: 0,
             system_status: 4,
-            armed: self.px4_armed,
+            armed,
         };
         self.input(Input::Px4Heartbeat { link: PX4_LINK, hb })
     }
@@ -167,7 +191,7 @@ impl Bench {
 
     /// Advance the fake clock by `ms`: a tick every 5 ms, housekeeping every 20 ms,
     /// heartbeats of PX4 and the ground station every 500 ms while they are alive.
-    fn run(&mut self, ms: u64) -> Vec<Output> {
+    pub(super) fn run(&mut self, ms: u64) -> Vec<Output> {
         let mut out = Vec::new();
         let end = self.now_ms + ms;
         while self.now_ms < end && !self.core.finished() {
@@ -201,7 +225,7 @@ impl Bench {
     }
 
     /// Armed and flying.
-    fn fly(&mut self) {
+    pub(super) fn fly(&mut self) {
         self.start_arming();
         let out = self.ack(SET_MODE, CommandResult::Accepted);
         assert_eq!(px4_commands(&out), [Command::Arm(true)]);
@@ -215,7 +239,7 @@ impl Bench {
         lock(&self.metrics)
     }
 
-    fn events(&self) -> Vec<(Rule, crate::failsafe::Action)> {
+    pub(super) fn events(&self) -> Vec<(Rule, crate::failsafe::Action)> {
         self.core
             .failsafe_events()
             .iter()
@@ -629,7 +653,7 @@ fn a_flood_of_valid_commands_is_answered_but_logged_once_a_second() {
 fn a_failing_record_is_announced_and_counted_and_the_flight_goes_on() {
     let mut b = Bench::new();
     b.fly();
-    let out = b.input(Input::RecorderFault(crate::recorders::RecorderFault {
+    let out = b.input(Input::RecorderFault(crate::recorder_fault::RecorderFault {
         what: "tlog",
         path: "/dev/full".into(),
         first_error: Some("write: No space left on device (os error 28)".into()),
@@ -803,4 +827,68 @@ fn take_off_climbs_at_the_rate_and_holds_the_height() {
     b.run(20);
     let out = b.command(takeoff(1000));
     assert_eq!(acks(&out), [(tk, CommandResult::Denied)]);
+}
+
+#[test]
+fn a_burst_of_disarmed_heartbeats_between_px4s_own_does_not_stop_the_flight() {
+    let mut b = Bench::new();
+    b.fly();
+    // 20 Hz of "disarmed" for 5 s (as PX4's identity: the core cannot tell), while PX4's
+    // own heartbeats go on saying "armed".
+    for _ in 0..100 {
+        b.px4_report(false);
+        b.run(50);
+    }
+    assert!(b.core.flying(), "{:?}", b.events());
+    assert!(b.metrics().disarms_held >= 90);
+    // PX4's own disarm: believed once it has said so for DISARM_CONFIRM.
+    b.px4_armed = false;
+    b.run(2000);
+    assert!(b.core.flying());
+    b.run(1500);
+    assert!(!b.core.flying());
+}
+
+#[test]
+fn px4_is_alive_while_any_of_its_streams_is() {
+    let mut b = Bench::new();
+    b.imu_alive = true;
+    b.fly();
+    b.follow = true;
+    // The heartbeats are lost (a flood), its IMU stream goes on: no heartbeat rule.
+    b.px4_alive = false;
+    b.run(5000);
+    assert_eq!(b.metrics().px4_heartbeat_losses, 0);
+    assert!(b.core.flying());
+    // Every stream silent: the rule fires after px4_timeout (1.5 s).
+    b.imu_alive = false;
+    b.run(1400);
+    assert!(b.core.flying());
+    b.run(200);
+    assert_eq!(b.metrics().px4_heartbeat_losses, 1);
+    assert!(!b.core.flying());
+}
+
+#[test]
+fn peer_moves_are_alerted_at_most_once_per_interval_per_link() {
+    let mut b = Bench::new();
+    let to: std::net::SocketAddr = "127.0.0.1:9".parse().unwrap();
+    let mut sent = 0;
+    for k in 0..40u64 {
+        let out = b.input(Input::PeerMoved {
+            link: GCS_LINK,
+            to,
+            moves: k + 1,
+        });
+        sent += alerts(&out).len();
+        b.run(500);
+    }
+    // 20 s of moves twice a second: one alert per 10 s.
+    assert_eq!(sent, 2);
+    let out = b.input(Input::PeerMoved {
+        link: PX4_LINK,
+        to,
+        moves: 1,
+    });
+    assert_eq!(alerts(&out).len(), 1, "another link, another cause");
 }

@@ -26,29 +26,36 @@ use link::{
     Severity, encode, mav::MavMessage,
 };
 
-use crate::clock::Tick;
-use crate::failsafe::{Failsafe, FailsafeEvent, PoseObservation, Rule, State, Verdict};
+use crate::failsafe::{
+    Armed, DISARM_CONFIRM, DisarmConfirm, Failsafe, FailsafeEvent, PoseObservation, Rule, State,
+    Verdict,
+};
 use crate::handshake::{Disarm, Handshake};
+use crate::metrics::Metrics;
 use crate::options::{Clock, HandshakeOptions};
-use crate::recorders::RecorderFault;
-use crate::report::Metrics;
-use crate::robot::{RobotCmd, Snapshot};
-use crate::rx::RateLimited;
+use crate::rate_limit::RateLimited;
+use crate::recorder_fault::RecorderFault;
+use crate::snapshot::{RobotCmd, Snapshot};
 use crate::state::{Estimator, Freshness, Latest, PositionSource};
+use crate::tick::Tick;
 
 /// After arming, a PX4 heartbeat saying "disarmed" is believed only after this long
 /// (heartbeats are 1 Hz and may predate the ARM).
-pub(crate) const ARM_HEARTBEAT_GRACE: Duration = Duration::from_millis(1500);
+pub const ARM_HEARTBEAT_GRACE: Duration = Duration::from_millis(1500);
 /// The daemon's own heartbeat period.
-pub(crate) const HEARTBEAT_PERIOD: Duration = Duration::from_secs(1);
+pub const HEARTBEAT_PERIOD: Duration = Duration::from_secs(1);
 /// A valid command or reference is logged (INFO) at most once per cause in this long;
 /// the next line says how many were not (a flood of valid commands is not a flood of log
 /// lines). Every command is still counted and answered.
-pub(crate) const COMMAND_LOG_INTERVAL: Duration = Duration::from_secs(1);
+pub const COMMAND_LOG_INTERVAL: Duration = Duration::from_secs(1);
+/// A link's "peer moved" alert goes out at most once in this long, with the count of the
+/// moves since (a sender flipping the peer twice a second is not two critical messages a
+/// second to every ground station).
+pub const PEER_ALERT_INTERVAL: Duration = Duration::from_secs(10);
 
 /// What an INFO line about a ground-station input is about, for its rate limit.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord)]
-pub(crate) enum LogCause {
+pub enum LogCause {
     /// COMMAND_LONG of this MAV_CMD.
     Command(u16),
     /// SET_POSITION_TARGET_LOCAL_NED.
@@ -79,7 +86,7 @@ fn suppressed(k: u64) -> String {
 
 /// One thing for the core to decide on.
 #[derive(Debug, Clone)]
-pub(crate) enum Input<'a> {
+pub enum Input<'a> {
     /// A control tick, with the latest sensor values at the moment it is handled.
     Tick {
         tick: Tick,
@@ -136,7 +143,7 @@ pub enum StopRequest {
 
 /// Level of a log record.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub(crate) enum Level {
+pub enum Level {
     Info,
     Warn,
     Error,
@@ -144,7 +151,7 @@ pub(crate) enum Level {
 
 /// One thing for the shell to do.
 #[derive(Debug, Clone)]
-pub(crate) enum Output {
+pub enum Output {
     /// This message on this link.
     Send {
         link: usize,
@@ -199,7 +206,7 @@ struct Px4 {
     lost: bool,
 }
 
-pub(crate) struct CoreConfig {
+pub struct CoreConfig {
     pub clock: Clock,
     pub metrics: Arc<Mutex<Metrics>>,
     pub team_ids: Vec<u32>,
@@ -223,7 +230,7 @@ struct Gcs {
     lost: bool,
 }
 
-pub(crate) struct Core {
+pub struct Core {
     c: CoreConfig,
     out: Vec<Output>,
     failed: u64,
@@ -257,6 +264,12 @@ pub(crate) struct Core {
     climb: Option<profiles::Climb>,
     /// Height of the last pose [m] (paper frame): airborne or on the floor.
     last_z: Option<f64>,
+    /// PX4's "disarmed" as the core may believe it (burst-proof, any backend).
+    disarm_confirm: DisarmConfirm,
+    /// The log line about a held "disarmed", at most once a second.
+    disarm_held_log: RateLimited,
+    /// Per link, the rate limit of its "peer moved" alert.
+    peer_alerts: BTreeMap<usize, RateLimited>,
 }
 
 fn lock(m: &Mutex<Metrics>) -> std::sync::MutexGuard<'_, Metrics> {
@@ -295,6 +308,9 @@ impl Core {
             command_logs: CauseLimits(BTreeMap::new()),
             climb: None,
             last_z: None,
+            disarm_confirm: DisarmConfirm::default(),
+            disarm_held_log: RateLimited::new(COMMAND_LOG_INTERVAL),
+            peer_alerts: BTreeMap::new(),
         }
     }
 
@@ -308,10 +324,7 @@ impl Core {
                 Input::Command { link, cmd } => self.on_command(link, cmd, now),
                 Input::Ack(a) => self.on_ack(a, now),
                 Input::GcsHeartbeat { system } => self.on_gcs_heartbeat(system, now),
-                Input::PeerMoved { link, to, moves } => self.alert(
-                    Severity::Critical,
-                    format!("link {link} peer moved to {to} ({moves} moves)"),
-                ),
+                Input::PeerMoved { link, to, moves } => self.on_peer_moved(link, to, moves, now),
                 Input::Malformed {
                     link,
                     from,
@@ -535,6 +548,7 @@ impl Core {
             return; // lockstep: a repeated stamp is not a new step
         }
         self.last_tick = Some(t);
+        self.px4_streams_heard(latest);
         self.poll_stop(now);
 
         let inputs = self
@@ -640,7 +654,56 @@ impl Core {
 
     // ---- PX4 ------------------------------------------------------------------------
 
-    fn on_px4_heartbeat(&mut self, link: usize, hb: Heartbeat, now: Instant) {
+    /// A link's reply peer moved: a critical alert, at most once per
+    /// [`PEER_ALERT_INTERVAL`] per link.
+    fn on_peer_moved(&mut self, link: usize, to: std::net::SocketAddr, moves: u64, now: Instant) {
+        let due = self
+            .peer_alerts
+            .entry(link)
+            .or_insert_with(|| RateLimited::new(PEER_ALERT_INTERVAL))
+            .due(now);
+        if let Some(k) = due {
+            let text = format!(
+                "link {link} peer moved to {to} ({moves} moves){}",
+                suppressed(k)
+            );
+            self.alert(Severity::Critical, text);
+        }
+    }
+
+    /// PX4's liveness from every one of its streams, not its 1 Hz heartbeat alone: the
+    /// newest attitude, IMU or local position stored from it counts as hearing it.
+    fn px4_streams_heard(&mut self, latest: &Latest) {
+        let Some(p) = &mut self.px4 else { return };
+        let heard = [
+            latest.imu.map(|s| s.received),
+            latest.attitude.map(|s| s.received),
+            latest.local.map(|s| s.received),
+        ]
+        .into_iter()
+        .flatten()
+        .max();
+        if let Some(t) = heard
+            && !p.lost
+            && t > p.last_heard
+        {
+            p.last_heard = t;
+        }
+    }
+
+    fn on_px4_heartbeat(&mut self, link: usize, mut hb: Heartbeat, now: Instant) {
+        if self.disarm_confirm.judge(hb.armed, now) == Armed::Held {
+            lock(&self.c.metrics).disarms_held += 1;
+            if let Some(k) = self.disarm_held_log.due(now) {
+                let text = format!(
+                    "PX4 says disarmed; not believed before it has for {:.1} s without an armed report{}",
+                    DISARM_CONFIRM.as_secs_f64(),
+                    suppressed(k)
+                );
+                self.log(Level::Warn, text);
+            }
+            hb.armed = true;
+        }
         let endpoint = Endpoint::new(hb.system, hb.component);
         let (first, back) = match &mut self.px4 {
             None => {
@@ -809,6 +872,8 @@ impl Core {
     }
 }
 
+#[cfg(test)]
+mod adversary;
 mod arming;
 mod commands;
 mod profiles;

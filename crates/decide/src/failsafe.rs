@@ -17,6 +17,8 @@
 //! A controlled descent, once started, lasts until the payload is down (then cut), the
 //! descent has taken 10 s longer than its height needs (then cut), or a cut rule fires.
 
+use std::time::{Duration, Instant};
+
 use control::Reference;
 use team::{FailsafeAction, FailsafeConfig};
 
@@ -445,6 +447,56 @@ impl Failsafe {
     }
 }
 
+/// How long PX4 must keep saying "disarmed", with no "armed" in between, before the core
+/// believes it (docs/security.md, docs/safety.md): longer than two of PX4's 1 Hz
+/// heartbeat periods, so that genuine heartbeats fall inside it, and any "armed" among
+/// them starts it over. A burst of forged "disarmed" reports, however fast, cannot
+/// outlast PX4's own next "armed". The same for every source of PX4's armed state
+/// (MAVLink heartbeats, signed or not, and DDS vehicle_status): PX4 has stopped its motors
+/// itself by the time the core follows.
+pub const DISARM_CONFIRM: Duration = Duration::from_millis(2500);
+/// ... and over at least this many reports.
+pub const DISARM_REPORTS: u32 = 3;
+
+/// The armed flag of PX4's reports as the decision core may act on it: "disarmed" after
+/// "armed" is held back (the report goes on as armed) until PX4 has said so for
+/// [`DISARM_CONFIRM`] over [`DISARM_REPORTS`] reports without an "armed" between.
+#[derive(Debug, Clone, Copy, Default)]
+pub struct DisarmConfirm {
+    /// What the core was last told.
+    armed: bool,
+    /// The first unconfirmed "disarmed" since the last "armed", and the reports since.
+    disarmed_since: Option<(Instant, u32)>,
+}
+
+/// What [`DisarmConfirm::judge`] made of one report of PX4's armed state.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Armed {
+    /// Pass the report's flag on.
+    AsReported(bool),
+    /// A "disarmed" not yet confirmed: pass it on as armed.
+    Held,
+}
+
+impl DisarmConfirm {
+    pub fn judge(&mut self, armed: bool, now: Instant) -> Armed {
+        if armed || !self.armed {
+            self.armed = armed;
+            self.disarmed_since = None;
+            return Armed::AsReported(armed);
+        }
+        let (since, reports) = self.disarmed_since.get_or_insert((now, 0));
+        *reports += 1;
+        if now.saturating_duration_since(*since) >= DISARM_CONFIRM && *reports >= DISARM_REPORTS {
+            self.armed = false;
+            self.disarmed_since = None;
+            Armed::AsReported(false)
+        } else {
+            Armed::Held
+        }
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -609,5 +661,36 @@ mod tests {
             f.tick(us(limit + 0.01), at(1.0, true), r),
             Verdict::Cut(Rule::QuadrantFailed)
         );
+    }
+
+    #[test]
+    fn a_burst_of_disarmed_reports_between_two_armed_ones_is_not_believed() {
+        let t0 = Instant::now();
+        let at = |ms: u64| t0 + Duration::from_millis(ms);
+        let mut d = DisarmConfirm::default();
+        assert_eq!(
+            d.judge(false, at(0)),
+            Armed::AsReported(false),
+            "pre-flight"
+        );
+        assert_eq!(d.judge(true, at(100)), Armed::AsReported(true));
+        // 20 Hz of forged "disarmed" for 10 s, PX4's own "armed" every second.
+        for k in 1..200u64 {
+            let t = 100 + k * 50;
+            let armed = k % 20 == 0;
+            let expect = if armed {
+                Armed::AsReported(true)
+            } else {
+                Armed::Held
+            };
+            assert_eq!(d.judge(armed, at(t)), expect, "at {t} ms");
+        }
+        assert_eq!(d.judge(true, at(10_100)), Armed::AsReported(true));
+        // PX4's own disarm: its heartbeats say so for DISARM_CONFIRM.
+        for k in 0..3u64 {
+            assert_eq!(d.judge(false, at(11_000 + k * 1_000)), Armed::Held);
+        }
+        assert_eq!(d.judge(false, at(13_500)), Armed::AsReported(false));
+        assert_eq!(d.judge(false, at(14_500)), Armed::AsReported(false));
     }
 }

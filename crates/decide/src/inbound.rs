@@ -16,7 +16,7 @@ use link::{
 };
 use nalgebra::UnitQuaternion;
 
-use crate::state::{Latest, StampClock, Stamped};
+use crate::state::{Latest, RestartRun, StampAnchors, StampClock, Stamped};
 
 /// A sensor sample the estimator uses, as it goes into [`Latest`].
 #[derive(Debug, Clone, Copy)]
@@ -55,14 +55,18 @@ pub fn sensor_sample(
 }
 
 /// A sample whose stamp is older than the stored one by less than this was overtaken on
-/// the way (reordered, a late duplicate) and is dropped; older by more, the sender's clock
-/// restarted and it is taken [us].
+/// the way (reordered, a late duplicate) and is dropped; older by more, it may be the
+/// first of a sender whose clock restarted, which [`RESTART_CONFIRM`] judges [us].
 pub const CLOCK_RESTART_US: u64 = 1_000_000;
 
-/// Whether a sample stamped `new` replaces one stamped `old`.
-fn replaces(old: Option<u64>, new: u64) -> bool {
-    old.is_none_or(|old| new >= old || old - new > CLOCK_RESTART_US)
-}
+/// A sender restart (stamps far behind the stored ones, [`CLOCK_RESTART_US`]) is believed
+/// only when its new stamps have run on consistently for this long while the stream's old
+/// stamps were silent (docs/security.md): one datagram stamped in the past is held, and so
+/// is a forged stream while the genuine sender goes on. Until then every sample of the new
+/// run is held as overtaken; the stream goes stale and the failsafe's rules apply.
+pub const RESTART_CONFIRM: Duration = Duration::from_millis(500);
+/// ... and over at least this many samples of the new run.
+pub const RESTART_SAMPLES: u32 = 10;
 
 /// Why [`Sample::store`] did or did not store a sample.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -74,8 +78,8 @@ pub enum Stored {
     AheadOfClock,
     /// A mocap position farther from the last one than the team can move.
     PoseJump,
-    /// An attitude (mocap or PX4's) turned farther from the last one than the body rates
-    /// allow, or PX4's reported rates far from the gyro's.
+    /// An attitude (mocap or PX4's) turned farther from the last one than the gyro's rate
+    /// allows, PX4's reported rates far from the gyro's, or an implausible IMU sample.
     AttitudeJump,
 }
 
@@ -99,7 +103,7 @@ impl Stored {
             Stored::Overtaken => "older than the stored sample",
             Stored::AheadOfClock => "stamped ahead of the receive clock",
             Stored::PoseJump => "position jump",
-            Stored::AttitudeJump => "attitude inconsistent with the body rates",
+            Stored::AttitudeJump => "attitude or IMU inconsistent with the gyro or implausible",
         }
     }
 }
@@ -128,8 +132,20 @@ pub const RATE_SLACK_RAD_S: f64 = 2.0;
 /// Attitude noise allowed on top of the rate bound [rad] (about 3 deg).
 pub const ATTITUDE_JUMP_RAD: f64 = 0.05;
 /// The jump gates compare with the stored sample when it is at most this much older in
-/// sender time [us]; after a longer gap (a new stream, a restart) a sample is taken as is.
+/// sender time [us]; after a longer gap a sample is taken as is (but for the IMU's bounds).
 pub const GATE_WINDOW_US: u64 = 200_000;
+/// The largest body rate a HIGHRES_IMU sample may report [rad/s] (about 570 deg/s; the
+/// team is a rigid payload on several vehicles, its tilt limit is tens of degrees).
+pub const MAX_GYRO_RAD_S: f64 = 10.0;
+/// The largest angular acceleration between two IMU samples [rad/s^2] ...
+pub const MAX_ANGULAR_ACCEL_RAD_S2: f64 = 200.0;
+/// ... plus this much rate noise [rad/s].
+pub const GYRO_JUMP_RAD_S: f64 = 1.0;
+/// The largest specific force a HIGHRES_IMU sample may report [m/s^2] (3 g: hover is 1 g).
+pub const MAX_SPECIFIC_FORCE_M_S2: f64 = 29.4;
+/// The largest change of specific force between two IMU samples [m/s^2] (vibration
+/// included; a forged -40 m/s^2 against the hover's -9.8 is three times that).
+pub const FORCE_JUMP_M_S2: f64 = 10.0;
 
 impl Sample {
     fn time_us(&self) -> u64 {
@@ -152,27 +168,46 @@ impl Sample {
     }
 
     /// Store into `latest`, received at `received`, unless a gate holds it: older than
-    /// the sample of its stream already there (see [`CLOCK_RESTART_US`]), stamped ahead
-    /// of the receive clock ([`MAX_STAMP_LEAD_US`]), or a pose or attitude jump (see
-    /// [`MAX_POSE_SPEED_M_S`], [`RATE_SLACK_RAD_S`]). A held sample changes nothing.
+    /// the sample of its stream already there (a sender restart only once confirmed, see
+    /// [`RESTART_CONFIRM`]), stamped ahead of the receive clock ([`MAX_STAMP_LEAD_US`]), a
+    /// pose or attitude jump (see [`MAX_POSE_SPEED_M_S`], [`RATE_SLACK_RAD_S`]) or an
+    /// implausible IMU sample ([`MAX_GYRO_RAD_S`], [`MAX_SPECIFIC_FORCE_M_S2`]). A held
+    /// sample changes nothing but a restart's confirmation.
     pub fn store(self, latest: &mut Latest, received: Instant) -> Stored {
-        let old = match self {
-            Sample::Attitude(_) => latest.attitude.map(|s| s.sample.time_us),
-            Sample::LocalPosition(_) => latest.local.map(|s| s.sample.time_us),
-            Sample::Imu(_) => latest.imu.map(|s| s.sample.time_us),
-            Sample::Mocap(_) => latest.mocap.map(|s| s.sample.time_us),
+        let stored = match self {
+            Sample::Attitude(_) => latest.attitude.map(|s| (s.sample.time_us, s.received)),
+            Sample::LocalPosition(_) => latest.local.map(|s| (s.sample.time_us, s.received)),
+            Sample::Imu(_) => latest.imu.map(|s| (s.sample.time_us, s.received)),
+            Sample::Mocap(_) => latest.mocap.map(|s| (s.sample.time_us, s.received)),
         };
+        let old = stored.map(|(t, _)| t);
         let stamp = self.time_us();
-        if !replaces(old, stamp) {
-            return Stored::Overtaken;
+        let mut restarted = false;
+        if let Some((old, last_stored)) = stored
+            && stamp < old
+        {
+            if old - stamp <= CLOCK_RESTART_US {
+                return Stored::Overtaken;
+            }
+            if !self.confirm_restart(latest, last_stored, received) {
+                return Stored::Overtaken;
+            }
+            restarted = true;
         }
-        let restarted = old.is_some_and(|old| stamp < old);
-        if !self.within_lead(latest, received, restarted) {
+        let anchors = latest.anchors;
+        if !self.within_lead(latest, received, old, restarted) {
             return Stored::AheadOfClock;
         }
         if let Some(held) = self.jump(latest) {
+            // A held sample carries no anchor: refused samples stamped ahead would
+            // otherwise raise it, and the lead allowed with it, at MAX_ANCHOR_RATE.
+            latest.anchors = StampAnchors {
+                restart: latest.anchors.restart,
+                ..anchors
+            };
             return held;
         }
+        latest.anchors.restart[self.stream()] = None;
         match self {
             Sample::Attitude(sample) => latest.attitude = Some(Stamped { sample, received }),
             Sample::LocalPosition(sample) => latest.local = Some(Stamped { sample, received }),
@@ -182,14 +217,66 @@ impl Sample {
         Stored::Yes
     }
 
-    /// The stamp gate; records the stream's offset when the sample passes.
-    fn within_lead(&self, latest: &mut Latest, received: Instant, restarted: bool) -> bool {
+    /// A sample stamped far behind the stream's stored one: part of a new run of stamps
+    /// (a sender restart), which is believed once it has gone on for [`RESTART_CONFIRM`]
+    /// and [`RESTART_SAMPLES`] with rising stamps, no further apart than the gate window,
+    /// while the stream stored nothing (its old stamps silent: `last_stored` is before the
+    /// run began). A genuine sender that goes on keeps storing and so voids the run.
+    fn confirm_restart(
+        &self,
+        latest: &mut Latest,
+        last_stored: Instant,
+        received: Instant,
+    ) -> bool {
+        let stamp = self.time_us();
+        let slot = &mut latest.anchors.restart[self.stream()];
+        let run = match *slot {
+            Some(r)
+                if last_stored < r.since
+                    && stamp > r.last_stamp
+                    && stamp - r.last_stamp <= GATE_WINDOW_US =>
+            {
+                RestartRun {
+                    last_stamp: stamp,
+                    samples: r.samples + 1,
+                    ..r
+                }
+            }
+            _ => RestartRun {
+                since: received,
+                last_stamp: stamp,
+                samples: 1,
+            },
+        };
+        *slot = Some(run);
+        run.samples >= RESTART_SAMPLES
+            && received.saturating_duration_since(run.since) >= RESTART_CONFIRM
+    }
+
+    /// The stamp gate; records the stream's offset when the sample passes. While the
+    /// sender's stamps stand still (`old` is this stamp: PX4 or the shim frozen before
+    /// take-off), the anchor follows the offset down, so that it is the offset of the
+    /// last frozen sample when the stamps start to move, not of the first one.
+    fn within_lead(
+        &self,
+        latest: &mut Latest,
+        received: Instant,
+        old: Option<u64>,
+        restarted: bool,
+    ) -> bool {
         // i128: stamps are any u64 a sender claims; their differences must not overflow.
         let stamp = i128::from(self.time_us());
         let a = &mut latest.anchors;
         match a.clock {
+            // Lockstep: the IMU is the clock; its stamps may step forward by at most the
+            // gate window (a forged stamp far ahead would stop the genuine ones and move
+            // the tick clock), the other streams' may not lead it.
             StampClock::Imu => match (self, latest.imu) {
-                (Sample::Imu(_), _) | (_, None) => true,
+                (_, None) => true,
+                (Sample::Imu(_), Some(imu)) => {
+                    restarted
+                        || stamp - i128::from(imu.sample.time_us) <= i128::from(GATE_WINDOW_US)
+                }
                 (_, Some(imu)) => {
                     stamp - i128::from(imu.sample.time_us) <= i128::from(MAX_STAMP_LEAD_US)
                 }
@@ -200,6 +287,11 @@ impl Sample {
                 let offset = stamp - rx_us;
                 let slot = &mut a.offset_anchor_us[self.stream()];
                 match *slot {
+                    Some((anchor, _)) if !restarted && old == Some(self.time_us()) => {
+                        if offset < anchor {
+                            *slot = Some((offset, rx_us));
+                        }
+                    }
                     Some((anchor, moved)) if !restarted => {
                         if offset - anchor > i128::from(MAX_STAMP_LEAD_US) {
                             return false;
@@ -222,12 +314,9 @@ impl Sample {
             let new = self.time_us();
             (new >= old && new - old <= GATE_WINDOW_US).then(|| (new - old) as f64 * 1e-6)
         };
-        // The body rate that bounds an attitude change: the gyro's, else PX4's estimate.
-        let rate = latest
-            .imu
-            .map(|i| i.sample.gyro_body.norm())
-            .or(latest.attitude.map(|a| a.sample.body_rates.norm()))
-            .unwrap_or(0.0);
+        // The body rate that bounds an attitude change: the gyro's, the one sensor that
+        // measures it (never a rate the attitude or pose sample claims for itself).
+        let rate = latest.imu.map_or(0.0, |i| i.sample.gyro_body.norm());
         let turned_too_far =
             |from: &UnitQuaternion<f64>, to: &UnitQuaternion<f64>, dt: f64, w: f64| {
                 from.angle_to(to) > (w + RATE_SLACK_RAD_S) * dt + ATTITUDE_JUMP_RAD
@@ -239,8 +328,7 @@ impl Sample {
                 if (p.position - old.position).norm() > MAX_POSE_SPEED_M_S * dt + POSE_JUMP_M {
                     return Some(Stored::PoseJump);
                 }
-                let w = rate.max(p.body_rates.map_or(0.0, |w| w.norm()));
-                turned_too_far(&old.attitude, &p.attitude, dt, w).then_some(Stored::AttitudeJump)
+                turned_too_far(&old.attitude, &p.attitude, dt, rate).then_some(Stored::AttitudeJump)
             }
             Sample::Attitude(s) => {
                 // PX4's rates against the gyro of about the same time.
@@ -254,58 +342,23 @@ impl Sample {
                 }
                 let old = latest.attitude?.sample;
                 let dt = recent(old.time_us)?;
-                let w = rate.max(s.body_rates.norm());
-                turned_too_far(&old.attitude, &s.attitude, dt, w).then_some(Stored::AttitudeJump)
+                turned_too_far(&old.attitude, &s.attitude, dt, rate).then_some(Stored::AttitudeJump)
             }
-            Sample::LocalPosition(_) | Sample::Imu(_) => None,
-        }
-    }
-}
-
-/// How long PX4 must keep reporting "disarmed" on an unauthenticated frame before the
-/// daemon believes it (docs/security.md): a forged heartbeat is one frame, PX4's own
-/// disarm lasts. A verified (signed) heartbeat is believed at once.
-pub const DISARM_CONFIRM: Duration = Duration::from_millis(500);
-
-/// The armed flag of PX4's heartbeats as the decision core may act on it: "disarmed"
-/// after "armed" is held back (the heartbeat goes on as armed) until every PX4 heartbeat
-/// over [`DISARM_CONFIRM`] said so, or a verified one did.
-#[derive(Debug, Clone, Copy, Default)]
-pub struct DisarmConfirm {
-    /// What the core was last told.
-    armed: bool,
-    /// The first unconfirmed "disarmed" since the last "armed".
-    disarmed_since: Option<Instant>,
-}
-
-/// What [`DisarmConfirm::judge`] made of one heartbeat.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub enum Armed {
-    /// Pass the heartbeat's flag on.
-    AsReported(bool),
-    /// A "disarmed" not yet confirmed: pass it on as armed.
-    Held,
-}
-
-impl DisarmConfirm {
-    pub fn judge(&mut self, armed: bool, verified: bool, now: Instant) -> Armed {
-        if armed {
-            self.armed = true;
-            self.disarmed_since = None;
-            return Armed::AsReported(true);
-        }
-        if !self.armed || verified {
-            self.armed = false;
-            self.disarmed_since = None;
-            return Armed::AsReported(false);
-        }
-        let since = *self.disarmed_since.get_or_insert(now);
-        if now.saturating_duration_since(since) >= DISARM_CONFIRM {
-            self.armed = false;
-            self.disarmed_since = None;
-            Armed::AsReported(false)
-        } else {
-            Armed::Held
+            Sample::Imu(s) => {
+                let implausible = s.gyro_body.norm() > MAX_GYRO_RAD_S
+                    || s.specific_force_body.norm() > MAX_SPECIFIC_FORCE_M_S2;
+                if implausible {
+                    return Some(Stored::AttitudeJump);
+                }
+                let old = latest.imu?.sample;
+                let dt = recent(old.time_us)?;
+                let spun = (s.gyro_body - old.gyro_body).norm()
+                    > MAX_ANGULAR_ACCEL_RAD_S2 * dt + GYRO_JUMP_RAD_S;
+                let jolted =
+                    (s.specific_force_body - old.specific_force_body).norm() > FORCE_JUMP_M_S2;
+                (spun || jolted).then_some(Stored::AttitudeJump)
+            }
+            Sample::LocalPosition(_) => None,
         }
     }
 }
@@ -410,9 +463,44 @@ mod tests {
             "a republished stamp is taken"
         );
         assert_eq!(imu(3_000_000).store(&mut l, later(2_950_000)), Stored::Yes);
-        // Far older: the sender restarted its clock.
-        assert_eq!(imu(10).store(&mut l, later(3_000_000)), Stored::Yes);
-        assert_eq!(l.imu.unwrap().sample.time_us, 10);
+        // Far older: one datagram does not make a restart ...
+        assert_eq!(imu(10).store(&mut l, later(3_000_000)), Stored::Overtaken);
+        assert_eq!(l.imu.unwrap().sample.time_us, 3_000_000);
+    }
+
+    #[test]
+    fn a_sender_restart_is_believed_only_after_its_new_stamps_ran_on_alone() {
+        let imu = |t: u64| {
+            Sample::Imu(ImuSample {
+                time_us: t,
+                specific_force_body: Vector3::new(0.0, 0.0, 9.81),
+                gyro_body: Vector3::zeros(),
+            })
+        };
+        let t0 = Instant::now();
+        let at = |us: u64| t0 + Duration::from_micros(us);
+        let mut l = Latest::default();
+        // The genuine stream at 100 Hz, stamps 5 s ahead of the receive clock; a forger
+        // sends stamps restarted at 0 between its samples for a whole second: never taken.
+        for k in 0..100u64 {
+            let rx = k * 10_000;
+            assert_eq!(imu(5_000_000 + rx).store(&mut l, at(rx)), Stored::Yes);
+            assert_eq!(
+                imu(rx + 10).store(&mut l, at(rx + 5_000)),
+                Stored::Overtaken
+            );
+        }
+        // The sender restarts: its old stamps stop, the new ones run on. Held for
+        // RESTART_CONFIRM, then believed.
+        let mut taken = None;
+        for k in 0..100u64 {
+            let rx = 1_000_000 + k * 10_000;
+            if imu(k * 10_000).store(&mut l, at(rx)) == Stored::Yes {
+                taken.get_or_insert(k);
+            }
+        }
+        assert_eq!(taken, Some(50), "after 0.5 s of the new stamps alone");
+        assert_eq!(l.imu.unwrap().sample.time_us, 990_000);
     }
 
     #[test]
@@ -594,31 +682,5 @@ mod tests {
                 "sample {k}"
             );
         }
-    }
-
-    #[test]
-    fn one_unauthenticated_disarmed_heartbeat_is_not_believed() {
-        let t0 = Instant::now();
-        let at = |ms: u64| t0 + Duration::from_millis(ms);
-        let mut d = DisarmConfirm::default();
-        assert_eq!(
-            d.judge(false, false, at(0)),
-            Armed::AsReported(false),
-            "pre-flight"
-        );
-        assert_eq!(d.judge(true, false, at(100)), Armed::AsReported(true));
-        assert_eq!(
-            d.judge(false, false, at(200)),
-            Armed::Held,
-            "one forged frame"
-        );
-        assert_eq!(d.judge(true, false, at(300)), Armed::AsReported(true));
-        // PX4's own disarm: repeated over DISARM_CONFIRM.
-        assert_eq!(d.judge(false, false, at(400)), Armed::Held);
-        assert_eq!(d.judge(false, false, at(700)), Armed::Held);
-        assert_eq!(d.judge(false, false, at(900)), Armed::AsReported(false));
-        // A verified one is believed at once.
-        d.judge(true, true, at(1000));
-        assert_eq!(d.judge(false, true, at(1001)), Armed::AsReported(false));
     }
 }

@@ -48,6 +48,18 @@ pub struct StampAnchors {
     /// Per stream: the anchor of `stamp - received` [us] and the receive time [us since
     /// `epoch`] it was last moved at (see [`crate::inbound::MAX_ANCHOR_RATE`]).
     pub offset_anchor_us: [Option<(i128, i128)>; 4],
+    /// Per stream: a run of stamps far behind the stored ones, not yet believed to be a
+    /// sender restart (`crate::inbound::RESTART_CONFIRM`).
+    pub restart: [Option<RestartRun>; 4],
+}
+
+/// A run of samples whose stamps restarted far behind the stream's stored one.
+#[derive(Debug, Clone, Copy)]
+pub struct RestartRun {
+    /// When its first sample was received.
+    pub since: Instant,
+    pub last_stamp: u64,
+    pub samples: u32,
 }
 
 /// Latest value of every input, with sender stamps and receive instants.

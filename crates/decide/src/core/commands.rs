@@ -5,7 +5,7 @@ use link::{Addressed, Command, CommandResult, Endpoint, ReferenceCmd, Severity};
 
 use super::{Core, Level, LogCause, Output, ids, lock, suppressed};
 use crate::failsafe::{Rule, State};
-use crate::robot::RobotCmd;
+use crate::snapshot::RobotCmd;
 use control::Reference;
 use std::time::Instant;
 

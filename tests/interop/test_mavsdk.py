@@ -1,5 +1,7 @@
 #!/usr/bin/env python3
-"""Interop with MAVSDK-Python 3.x (PyPI `mavsdk<4`, which ships mavsdk_server).
+"""Interop with MAVSDK-Python 3.x, the gRPC wrapper (PyPI `mavsdk-grpc<4`, imported as
+`mavsdk_grpc`, which ships mavsdk_server). PyPI's `mavsdk` name now belongs to another,
+native binding with a different API, so the test names the package that keeps this one.
 
 Usage: python3 tests/interop/test_mavsdk.py path/to/scratchteam
 
@@ -30,10 +32,10 @@ import time
 import tomllib
 
 from common import ROOT, Processes, free_port, sitl_args
-from mavsdk import System
-from mavsdk.failure import FailureType, FailureUnit
-from mavsdk.offboard import ActuatorControl, ActuatorControlGroup
-from mavsdk.telemetry import FlightMode, LandedState
+from mavsdk_grpc import System
+from mavsdk_grpc.failure import FailureType, FailureUnit
+from mavsdk_grpc.offboard import ActuatorControl, ActuatorControlGroup
+from mavsdk_grpc.telemetry import FlightMode, LandedState
 
 SCENARIO = os.path.join(ROOT, "sitl/scenarios/rectangle_step_z.toml")
 ROBOT = 3

@@ -99,10 +99,19 @@ async fn non_finite_input_and_garbage_are_dropped_and_the_flight_goes_on() {
     let daemon = start(options(ports, output, None));
     let mut vehicle = vehicle(ports[0], ports[2], output, 0).await;
     let mut gcs = Gcs::connect(ports[1]).await;
-    vehicle
-        .wait_for("pre-flight motor stream", |s| !s.motors.is_empty())
-        .await;
-    gcs.arm().await;
+    // The twin: the same flight, undisturbed, on ports of its own. The fake vehicle is no
+    // plant: its IMU's 9.81 m/s^2 is an f32 (4.2e-7 above g), so the integral terms drift
+    // by some 1e-6 N per second of flight whatever the inputs, and the twin's command at
+    // the same stamp is the reference, not the hover trim.
+    let twin_ports = free_ports();
+    let twin = start(options(twin_ports, output, None));
+    let twin_vehicle = common::vehicle(twin_ports[0], twin_ports[2], output, 0).await;
+    let mut twin_gcs = Gcs::connect(twin_ports[1]).await;
+    for (v, g) in [(&vehicle, &mut gcs), (&twin_vehicle, &mut twin_gcs)] {
+        v.wait_for("pre-flight motor stream", |s| !s.motors.is_empty())
+            .await;
+        g.arm().await;
+    }
     vehicle.wait_steps(50).await;
 
     // The mocap bridge sends a NaN pose before every good one.
@@ -156,14 +165,32 @@ async fn non_finite_input_and_garbage_are_dropped_and_the_flight_goes_on() {
                 .any(|t| t.starts_with("input dropped: ODOMETRY.x: not finite"))
         })
         .await;
-    // Undisturbed: every step answered, still the hover commands.
-    let hover = hover_commands();
+    // Undisturbed: every step answered, the commands the twin gave at the same stamp.
     let m = vehicle.last_motor(0).unwrap();
-    for &(id, ch, want) in &hover {
-        let got = f64::from(m.controls[ch as usize]);
-        assert!((got - want).abs() < 1e-4, "robot {id}: {got} vs {want}");
+    twin_vehicle
+        .wait_for("the twin at the last stamp", |s| {
+            s.motors
+                .iter()
+                .any(|t| t.group == 0 && t.time_us >= m.time_us)
+        })
+        .await;
+    let reference = twin_vehicle
+        .seen()
+        .motors
+        .iter()
+        .find(|t| t.group == 0 && t.time_us == m.time_us)
+        .cloned()
+        .expect("the twin answered the same stamp");
+    for &(id, ch, hover) in &hover_commands() {
+        let (got, want) = (m.controls[ch as usize], reference.controls[ch as usize]);
+        assert!(
+            (got - want).abs() <= 1e-6,
+            "robot {id} at {} us: {got} vs the twin's {want} (hover trim {hover})",
+            m.time_us
+        );
     }
     assert_eq!(vehicle.seen().missed, 0);
+    twin.stop().await;
     let report = daemon.stop().await;
     eprintln!(
         "decode errors {}, skipped frames {}",

@@ -42,7 +42,8 @@ use crate::{PX4_COMPONENT, PX4_SYSTEM};
 pub const DEFAULT_COM_OF_LOSS_T: Duration = Duration::from_secs(1);
 /// vehicle_status / vehicle_control_mode are re-published this often without a change.
 pub const STATE_PERIOD: Duration = Duration::from_millis(100);
-/// How often the face drains its readers.
+/// How often the face drains its readers and looks at the vehicle's state when no sample
+/// woke it (a sample wakes it at once: `Px4Dds::wake_on_arrival`).
 const POLL: Duration = Duration::from_millis(1);
 /// At most one warning per this interval about dropped samples.
 const BAD_WARN_EVERY: Duration = Duration::from_secs(1);
@@ -365,12 +366,21 @@ async fn run(
     tx: mpsc::UnboundedSender<Received>,
     state: Arc<AtomicU8>,
 ) {
+    let arrived = Arc::new(tokio::sync::Notify::new());
+    {
+        let wake = Arc::clone(&arrived);
+        lock(&inner.dds)
+            .wake_on_arrival(px4dds::transport::waker_calling(move || wake.notify_one()));
+    }
     let mut poll = tokio::time::interval(POLL);
     poll.set_missed_tick_behavior(tokio::time::MissedTickBehavior::Skip);
     let mut published: Option<(u8, Instant)> = None;
     let (mut dropped, mut warned): (u64, Option<Instant>) = (0, None);
     loop {
-        poll.tick().await;
+        tokio::select! {
+            _ = poll.tick() => {}
+            _ = arrived.notified() => {}
+        }
         let bits = state.load(Ordering::Relaxed);
         if published.is_none_or(|(b, at)| b != bits || at.elapsed() >= STATE_PERIOD) {
             inner.publish_state(bits);

@@ -16,8 +16,9 @@ Run 1 (`--stall-after`): the 200 Hz gate streams, engages, and then its control 
 stops. Checks: the mode switch comes after >= 1 s of heartbeat as received here (the gate
 counts from the DDS match of PX4's reader); no ActuatorMotors before
 PX4 is in offboard with allocation off; every sample decodes with the expected controls
-(robot r = 0.1 (r+1) on Motor r+1, NaN elsewhere); motors and heartbeat arrive at
->= 150 Hz; nothing arrives later than 20 ms after the last tick.
+(robot r = 0.1 (r+1) on Motor r+1, NaN elsewhere); motors arrive at >= 150 Hz, the
+heartbeat in flight at 15-25 Hz (with every 10th tick); nothing arrives later than 20 ms
+after the last tick.
 It also asks for the message formats first (message_format_request/response; the fake
 answers with PX4's hash of the field lines below): all must agree.
 Run 2, for v1.16 and again for v1.18 (other VehicleStatus and VehicleControlMode
@@ -43,6 +44,9 @@ from common import rate
 NETNS_FLAG = "PX4DDS_INTEROP_NETNS"
 ROBOTS = 4
 RATE_MIN_HZ = 150.0
+# In flight the heartbeat goes with every 10th tick (px4dds::stream::FLYING_HEARTBEAT_EVERY):
+# 20 Hz at the 200 Hz loop, ten times the 2 Hz PX4 asks for; before the arm step with every tick.
+FLYING_HEARTBEAT_HZ = (15.0, 25.0)
 STALL_SLACK_S = 0.020
 LEAVE_SLACK_S = 0.100
 
@@ -461,7 +465,8 @@ def check_stall(binary):
     motors_hz, hb_hz = rate(motors, t0, t1), rate(hb, t0, t1)
     print(f"cyclonedds: actuator_motors {motors_hz:.1f} Hz, offboard_control_mode {hb_hz:.1f} Hz over {t1 - t0:.2f} s")
     assert motors_hz >= RATE_MIN_HZ, f"actuator_motors at {motors_hz:.1f} Hz"
-    assert hb_hz >= RATE_MIN_HZ, f"offboard_control_mode at {hb_hz:.1f} Hz"
+    lo, hi = FLYING_HEARTBEAT_HZ
+    assert lo <= hb_hz <= hi, f"offboard_control_mode at {hb_hz:.1f} Hz in flight"
     late = max(hb[-1], motors[-1]) - last_tick
     print(f"cyclonedds: last sample {1000 * late:.1f} ms after the last tick; "
           f"received {len(motors)} of {ev['summary']['motors']} motor samples, "

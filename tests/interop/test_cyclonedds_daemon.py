@@ -15,7 +15,7 @@ which re-runs this script there), three processes and a third-party reader:
 
 Checks: once armed, actuator_motors samples of type px4_msgs::msg::dds_::ActuatorMotors_
 arrive at >= 150 Hz and decode (10 robots on Motor 1..10 in [0, 1], Motor 11 and 12 NaN),
-and so does the heartbeat. Then the shim is stopped (SIGSTOP): the daemon's control loop
+and the heartbeat at 15-25 Hz (with every 10th tick in flight). Then the shim is stopped (SIGSTOP): the daemon's control loop
 has no tick any more, and within one tick (5 ms, plus 15 ms for the reader's polling and
 the scheduler) neither heartbeat nor motors arrive. First, a daemon for PX4 1.18 against
 the shim's 1.16 face must refuse at start-up (message_format_request/response: the hash
@@ -161,7 +161,8 @@ def check_rate_and_stop(binary):
               f"offboard_control_mode {hb_hz:.1f} Hz over {t1 - t0:.2f} s")
         assert not s.listener.bad, f"samples that do not decode as expected: {s.listener.bad[:3]}"
         assert motors_hz >= px4.RATE_MIN_HZ, f"actuator_motors at {motors_hz:.1f} Hz"
-        assert hb_hz >= px4.RATE_MIN_HZ, f"offboard_control_mode at {hb_hz:.1f} Hz"
+        lo, hi = px4.FLYING_HEARTBEAT_HZ
+        assert lo <= hb_hz <= hi, f"offboard_control_mode at {hb_hz:.1f} Hz in flight"
 
         # The tick source goes away: the daemon's control loop has nothing to run on.
         os.kill(s.shim.pid, signal.SIGSTOP)

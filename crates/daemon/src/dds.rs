@@ -36,7 +36,8 @@ use crate::options::DdsOptions;
 use crate::robot::Snapshot;
 use crate::rx::{Event, RateLimited};
 
-/// How often the receive task drains the readers: well inside a 5 ms tick.
+/// How often the receive task drains the readers when no sample woke it (the heartbeat
+/// writer's match status is not a sample): well inside a 5 ms tick.
 const POLL: Duration = Duration::from_millis(1);
 
 /// How long PX4 has to answer the message-format check at start-up.
@@ -307,8 +308,9 @@ impl Px4DdsSide {
         )
     }
 
-    /// Drains PX4's samples every [`POLL`] into the core's events (as PX4 on `link`),
-    /// until the core is gone. A sample that does not decode, or comes from another
+    /// Drains PX4's samples into the core's events (as PX4 on `link`) as they arrive
+    /// ([`Px4Dds::wake_on_arrival`]) and at least every [`POLL`] (the heartbeat's match
+    /// status), until the core is gone. A sample that does not decode, or comes from another
     /// participant than PX4's agent, is dropped and counted, with a warning at most once
     /// a second per cause: nothing that arrives ends the task.
     pub async fn receive(
@@ -323,10 +325,17 @@ impl Px4DdsSide {
             RateLimited::new(Duration::from_secs(1)),
             RateLimited::new(Duration::from_secs(1)),
         );
+        let arrived = Arc::new(tokio::sync::Notify::new());
+        let wake = Arc::clone(&arrived);
+        self.dds()
+            .wake_on_arrival(px4dds::transport::waker_calling(move || wake.notify_one()));
         let mut poll = tokio::time::interval(POLL);
         poll.set_missed_tick_behavior(tokio::time::MissedTickBehavior::Skip);
         loop {
-            poll.tick().await;
+            tokio::select! {
+                _ = poll.tick() => {}
+                _ = arrived.notified() => {}
+            }
             let polled = self.dds().poll();
             let now = Instant::now();
             let c = &self.counters;

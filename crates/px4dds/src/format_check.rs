@@ -27,8 +27,10 @@ pub const CHECKED: [Px4Topic; 6] = [
 ];
 
 /// How often the requests still unanswered are sent again (while DDS discovery matches
-/// the endpoints, the first ones reach no one).
-pub const RETRY: Duration = Duration::from_millis(200);
+/// the endpoints, the first ones reach no one). Six small samples per round; at 200 ms the
+/// check took 1.8 s between two processes on loopback, at 20 ms 0.5 s, which is discovery
+/// (docs/performance.md).
+pub const RETRY: Duration = Duration::from_millis(20);
 
 /// 32-bit FNV-1a (offset basis 0x811c9dc5, prime 0x01000193), over bytes.
 pub fn fnv1a32(data: &[u8]) -> u32 {

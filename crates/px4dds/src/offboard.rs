@@ -3,8 +3,10 @@
 //! The caller feeds every event with its time (`handle(input, now_us)`) and publishes
 //! what comes back; nothing here reads a clock or touches the network.
 //!
-//! 1. **Stream.** Every control-loop [`Input::Tick`] publishes the OffboardControlMode
-//!    heartbeat (`direct_actuator`). Heartbeats come only from ticks: when the loop stops,
+//! 1. **Stream.** Control-loop [`Input::Tick`]s publish the OffboardControlMode heartbeat
+//!    (`direct_actuator`): every tick before the arm step, every
+//!    [`crate::stream::FLYING_HEARTBEAT_EVERY`]th from it on. Heartbeats come only from
+//!    ticks: when the loop stops,
 //!    the heartbeat stops, and PX4 leaves offboard after `COM_OF_LOSS_T`. That matters
 //!    because PX4 has no timeout on ActuatorMotors itself: the last sample holds.
 //! 2. **Switch.** After [`Input::Engage`], once the stream has run at more than 2 Hz
@@ -315,7 +317,8 @@ impl OffboardGate {
             _ => {}
         }
         let left = self.phase == Phase::Flying && !(self.gate_open() && self.armed());
-        // The heartbeat first, then the handshake's commands, then the motors. Once PX4
+        // The heartbeat (when it beats) first, then the handshake's commands, then the
+        // motors. Once PX4
         // has left (the gate closed, or a disarm), PX4 flies (or not) by itself: no
         // motors and no NaN that would fight it, just silence.
         let mut out: Vec<Output> = self
@@ -330,7 +333,8 @@ impl OffboardGate {
             .into_iter()
             .map(Output::from)
             .collect();
-        out.splice(1..1, handshake);
+        let after_beat = usize::from(out.first() == Some(&Output::Heartbeat));
+        out.splice(after_beat..after_beat, handshake);
         if left {
             let nav_state = self.status.map_or(0, |(_, s)| s.nav_state);
             let allocation_enabled = self.control_mode.is_none_or(|(_, c)| c.allocation_enabled);
@@ -599,11 +603,10 @@ mod tests {
         let mut b = Bench::new();
         b.fly();
         let out = b.tick(1020);
-        assert_eq!(out.len(), 2, "{out:?}");
-        assert_eq!(out[0], Output::Heartbeat);
-        let Output::Motors(m) = out[1] else {
+        let Some(&Output::Motors(m)) = out.last() else {
             panic!("{out:?}")
         };
+        assert!(out[..out.len() - 1].iter().all(|o| *o == Output::Heartbeat));
         assert_eq!(
             (m[0], m[1]),
             (0.75, 0.25),
@@ -759,16 +762,15 @@ mod tests {
         b.fly();
         b.px4(1021, 4, true, true); // PX4's failsafe took over: AUTO_LOITER, allocation on
         let out = b.tick(1025);
-        assert_eq!(
-            out,
-            vec![
-                Output::Heartbeat,
-                Output::Stopped(StopReason::Px4Left {
-                    nav_state: 4,
-                    allocation_enabled: true,
-                    armed: true
-                })
-            ]
+        let stopped = Output::Stopped(StopReason::Px4Left {
+            nav_state: 4,
+            allocation_enabled: true,
+            armed: true,
+        });
+        assert_eq!(out.last(), Some(&stopped), "{out:?}");
+        assert!(
+            out[..out.len() - 1].iter().all(|o| *o == Output::Heartbeat),
+            "no motors and no NaN that would fight PX4: {out:?}"
         );
         assert!(b.tick(1030).is_empty());
     }

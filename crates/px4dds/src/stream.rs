@@ -2,7 +2,8 @@
 //!
 //! - the OffboardControlMode heartbeat only from the control loop (no tick, no heartbeat:
 //!   PX4 leaves offboard after `COM_OF_LOSS_T` when the loop stops, and it has no timeout
-//!   on ActuatorMotors itself);
+//!   on ActuatorMotors itself): on every snapshot before flight, on every
+//!   [`FLYING_HEARTBEAT_EVERY`]th while flying;
 //! - ActuatorMotors only while flying and PX4's gate is open (offboard with control
 //!   allocation off: outside it the motors would fight PX4's allocator);
 //! - on the first snapshot that is not flying after flight (a failsafe cut, a disarm, the
@@ -13,6 +14,12 @@
 //! ([`crate::offboard::OffboardGate`]) to each tick between its handshake steps.
 
 use crate::motors::{MotorError, MotorMap, NUM_CONTROLS};
+
+/// While flying, the heartbeat goes with every this many snapshots: 20 Hz at the 200 Hz
+/// loop, ten times the 2 Hz PX4 asks for. Each DDS sample costs a wake-up of a DDS thread
+/// on both sides; with a heartbeat per snapshot it was half the samples of a lockstep
+/// step (docs/performance.md). Before flight every snapshot beats.
+pub const FLYING_HEARTBEAT_EVERY: u32 = 10;
 
 /// What to publish for one snapshot, in order.
 #[derive(Debug, Clone, PartialEq)]
@@ -34,6 +41,8 @@ pub struct MotorStream {
     flown: bool,
     stopped: bool,
     fault: Option<MotorError>,
+    /// Flying snapshots since the last heartbeat, modulo [`FLYING_HEARTBEAT_EVERY`].
+    since_beat: u32,
 }
 
 impl MotorStream {
@@ -43,6 +52,7 @@ impl MotorStream {
             flown: false,
             stopped: false,
             fault: None,
+            since_beat: 0,
         }
     }
 
@@ -87,7 +97,10 @@ impl MotorStream {
                 Vec::new()
             };
         }
-        let mut out = vec![Publish::Heartbeat];
+        let mut out = Vec::with_capacity(2);
+        if !flying || self.since_beat == 0 {
+            out.push(Publish::Heartbeat);
+        }
         if flying {
             self.flown = true;
             if gate_open {
@@ -101,6 +114,11 @@ impl MotorStream {
                 }
             }
         }
+        self.since_beat = if flying {
+            (self.since_beat + 1) % FLYING_HEARTBEAT_EVERY
+        } else {
+            0
+        };
         out
     }
 }
@@ -124,12 +142,33 @@ mod tests {
             s.snapshot(true, false, false, &[0.5, 0.25], 5),
             [Publish::Heartbeat]
         );
+        // The second flying snapshot: no heartbeat (every 10th), the motors.
         let out = s.snapshot(true, false, true, &[0.5, 0.25], 10);
-        let Publish::Motors { control, sample_us } = &out[1] else {
+        let [Publish::Motors { control, sample_us }] = &out[..] else {
             panic!("{out:?}")
         };
         assert_eq!((control[2], control[0], *sample_us), (0.5, 0.25, 10));
         assert!(control[1].is_nan(), "a slot nobody drives is stopped");
+    }
+
+    #[test]
+    fn flying_beats_every_tenth_snapshot_and_before_flight_every_one() {
+        let mut s = stream();
+        let beats = |out: &[Publish]| out.iter().filter(|p| **p == Publish::Heartbeat).count();
+        let before: usize = (0..5)
+            .map(|k| beats(&s.snapshot(false, false, false, &[0.0, 0.0], k)))
+            .sum();
+        assert_eq!(before, 5);
+        let flying: Vec<usize> = (0..25)
+            .map(|k| beats(&s.snapshot(true, false, true, &[0.5, 0.25], 5 + k)))
+            .collect();
+        let at: Vec<usize> = (0..25).filter(|&k| flying[k] == 1).collect();
+        assert_eq!(
+            at,
+            [0, 10, 20],
+            "the first flying snapshot, then every 10th"
+        );
+        assert_eq!(FLYING_HEARTBEAT_EVERY, 10);
     }
 
     #[test]

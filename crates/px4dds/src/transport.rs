@@ -8,8 +8,10 @@
 //! matches a volatile reader).
 //!
 //! The API is synchronous and never blocks: [`Px4Dds::publish`] hands a sample to
-//! rustdds (its own threads send it), [`Px4Dds::poll`] drains what has arrived. The
-//! daemon calls both from its control loop. Samples are raw CDR (see [`crate::wire`]);
+//! rustdds (its own threads send it), [`Px4Dds::poll`] drains what has arrived, and the
+//! waker given to [`Px4Dds::wake_on_arrival`] says when there is something to drain (from
+//! rustdds' receive thread, the moment a sample reaches a drained reader). The daemon
+//! calls them from its control loop. Samples are raw CDR (see [`crate::wire`]);
 //! the rustdds adapters below only strip and add the encapsulation header.
 //! [`check_formats`], the start-up format check, waits between its rounds on the
 //! caller's sleep (async, so a shared participant stays free meanwhile).
@@ -18,11 +20,15 @@ use std::collections::HashMap;
 use std::future::Future;
 use std::net::IpAddr;
 use std::ops::DerefMut;
+use std::pin::Pin;
+use std::task::{Context, Poll, Waker};
 use std::time::{Duration, Instant};
+
+use futures_core::Stream;
 
 use rustdds::bytes::Bytes;
 use rustdds::no_key::{
-    DataReader, DataWriter, Decode, DefaultDecoder, DeserializerAdapter, SerializerAdapter,
+    DataReaderStream, DataWriter, Decode, DefaultDecoder, DeserializerAdapter, SerializerAdapter,
 };
 use rustdds::policy::{Durability, History, Reliability};
 use rustdds::{
@@ -228,7 +234,11 @@ pub struct Px4Dds {
     release: Release,
     namespace: Option<String>,
     writers: HashMap<Px4Topic, DataWriter<Payload, RawCdr>>,
-    readers: Vec<(Px4Topic, DataReader<Payload, RawCdr>)>,
+    /// The readers, as rustdds' sample streams: polled with [`Self::waker`], a reader
+    /// that runs dry keeps the waker and rustdds wakes it at the next sample.
+    readers: Vec<(Px4Topic, DataReaderStream<Payload, RawCdr>)>,
+    /// Woken when a drained reader gets a sample ([`Px4Dds::wake_on_arrival`]).
+    waker: Waker,
     /// Matched readers of the heartbeat writer, as last reported by rustdds.
     heartbeat_readers: i32,
     /// The only participant whose samples are read, once pinned ([`Px4Dds::pin`]).
@@ -292,13 +302,14 @@ impl Px4Dds {
             let r = subscriber
                 .create_datareader_no_key::<Payload, RawCdr>(&topic(t)?, Some(reader_qos.clone()))
                 .map_err(create(&format!("reader {t}")))?;
-            readers.push((t, r));
+            readers.push((t, r.async_sample_stream()));
         }
         Ok(Self {
             release: config.release,
             namespace: config.namespace.clone(),
             writers,
             readers,
+            waker: Waker::noop().clone(),
             heartbeat_readers: 0,
             agent: None,
             _participant: participant,
@@ -307,6 +318,14 @@ impl Px4Dds {
 
     pub fn release(&self) -> Release {
         self.release
+    }
+
+    /// From now on `waker` is woken, from rustdds' receive thread, when a sample reaches
+    /// a reader that a [`Px4Dds::take`] or [`Px4Dds::poll`] left empty: a receive loop
+    /// sleeps until then instead of polling on a timer (one waker per participant; the
+    /// last one given wins).
+    pub fn wake_on_arrival(&mut self, waker: Waker) {
+        self.waker = waker;
     }
 
     /// This participant's id (its GUID prefix), as others see it on its samples.
@@ -410,19 +429,20 @@ impl Px4Dds {
             .map(|(_, r)| r)
             .ok_or(TransportError::NotRead(topic))?;
         let mut out = Taken::default();
+        let mut cx = Context::from_waker(&self.waker);
         // rustdds moves past a sample it cannot read, so the loop ends; the bound keeps
-        // one poll short whatever arrives.
+        // one poll short whatever arrives. Pending: drained, the waker kept by rustdds.
         for _ in 0..MAX_TAKE {
-            match reader.take_next_sample() {
-                Ok(Some(s)) => {
+            match Pin::new(&mut *reader).poll_next(&mut cx) {
+                Poll::Ready(Some(Ok(s))) => {
                     let prefix = s.sample_info().writer_guid().prefix;
                     let from = Participant(prefix.as_ref().try_into().unwrap_or_default());
                     let mut bytes = CDR_LE_HEADER.to_vec();
                     bytes.extend_from_slice(&s.into_value().0);
                     out.samples.push(Received { from, bytes });
                 }
-                Ok(None) => break,
-                Err(e) => out.unreadable.push(TransportError::Read {
+                Poll::Ready(None) | Poll::Pending => break,
+                Poll::Ready(Some(Err(e))) => out.unreadable.push(TransportError::Read {
                     topic: name.clone(),
                     detail: e.to_string(),
                 }),
@@ -495,6 +515,21 @@ impl Px4Dds {
         }
         polled
     }
+}
+
+/// A waker that calls `wake`, from whichever thread wakes it: what a receive loop gives
+/// [`Px4Dds::wake_on_arrival`] (e.g. a call that notifies the loop's task).
+pub fn waker_calling(wake: impl Fn() + Send + Sync + 'static) -> Waker {
+    struct Calls<F>(F);
+    impl<F: Fn() + Send + Sync + 'static> std::task::Wake for Calls<F> {
+        fn wake(self: std::sync::Arc<Self>) {
+            (self.0)()
+        }
+        fn wake_by_ref(self: &std::sync::Arc<Self>) {
+            (self.0)()
+        }
+    }
+    Waker::from(std::sync::Arc::new(Calls(wake)))
 }
 
 /// At most this many samples per topic and poll.

@@ -7,7 +7,8 @@
 //! `demo` writes too) in one run, interleaved round by round, each round's figures also as a
 //! ratio to the round's multi-thread row (the machine is shared and noisy: compare ratios
 //! of one run). First, the floor: what the tick's one `sendto` alone costs after a period
-//! asleep, against the same from a thread that spins.
+//! asleep, against the same from a thread that spins. The last line states #27's goal
+//! against that floor, measured in the same run.
 
 use std::path::PathBuf;
 use std::time::Duration;
@@ -53,6 +54,7 @@ fn main() {
     println!(
         "the floor: one 120-byte sendto on loopback after each 5 ms idle period (1 000 sends)"
     );
+    let mut floor_p99 = 0;
     println!("| the thread, between sends | p50 us | p99 us | max us |");
     println!("|---|---|---|---|");
     for (idle, name) in [
@@ -64,6 +66,9 @@ fn main() {
     ] {
         let f = sendto_floor(idle, period, 1_000).expect("sendto floor");
         println!("| {name} | {} | {} | {} |", f.p50_us, f.p99_us, f.max_us);
+        if idle == Idle::Asleep {
+            floor_p99 = f.p99_us;
+        }
     }
     println!();
     println!(
@@ -115,6 +120,11 @@ fn main() {
                 worst as f64 / GOAL_P99_US as f64
             )
         }
+    );
+    let ratio = worst as f64 / floor_p99.max(1) as f64;
+    println!(
+        "goal (#27): compute p99 within 1.5x of the cold sendto p99 ({floor_p99} us, this run), 10 robots: {ratio:.2}x: {}",
+        if ratio <= 1.5 { "met" } else { "not met" }
     );
 }
 

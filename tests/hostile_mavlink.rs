@@ -9,7 +9,8 @@
 //! * Without a key, where every such frame is believed as far as the gates let it: the
 //!   burst is not confirmation (PX4's own "armed" heartbeats void it), the attitude gate
 //!   takes the gyro's rate only, a pose from the past is no restart, the IMU is gated.
-//! * A 150 000/s garbage flood on the PX4 port (real time): PX4 stays alive by its streams.
+//! * A 150 000/s garbage flood on the PX4 port (real time), and 3 s without PX4's
+//!   heartbeat while its streams run: PX4 stays alive by its streams.
 //! * Without a key: ground-station and undecodable frames on the PX4 port do not move the
 //!   motor stream's peer; a forged PX4 heartbeat and pose before PX4 starts do not lock
 //!   PX4 and the mocap out; a `status` listener on the operator's port does not take the
@@ -156,6 +157,11 @@ impl Flight {
     }
 
     fn start_shim(&mut self) {
+        self.start_shim_with(&[]);
+    }
+
+    /// The shim, with `extra` arguments (e.g. `--faults FILE`).
+    fn start_shim_with(&mut self, extra: &[String]) {
         let s = |v: &str| v.to_string();
         let mut args = vec![
             s("sitl"),
@@ -176,6 +182,7 @@ impl Flight {
         if let Some(k) = &self.key {
             args.extend([s("--signing-key"), k.display().to_string()]);
         }
+        args.extend(extra.iter().cloned());
         self.procs.0.push(spawn(&args, &self.out, "sitl"));
     }
 
@@ -486,6 +493,45 @@ fn a_garbage_flood_on_the_px4_port_does_not_cut_the_motors() {
     });
     let report = f.report();
     assert_eq!(report["px4_heartbeat_losses"], 0, "{report}");
+    std::fs::remove_dir_all(&f.out).ok();
+}
+
+/// Item 5's cause without the flood: this machine keeps PX4's 1 Hz heartbeats under the
+/// 150 000/s flood above (that test holds on the code before the fix too), so here the
+/// shim itself sends no HEARTBEAT for 3 s of flight, twice the 1.5 s heartbeat timeout,
+/// while its attitude, IMU and position streams go on. PX4 is alive by its streams: the
+/// team hovers on. Before the fix the daemon declared PX4 lost and cut the motors.
+#[test]
+fn px4_heartbeats_lost_while_its_streams_run_do_not_cut_the_motors() {
+    let rt = runtime();
+    let mut f = rt.block_on(async {
+        let mut f = Flight::daemon_only("heartbeat-gap", true, Timing::RealTime, &[]).await;
+        let faults = f.out.join("heartbeat_gap.toml");
+        std::fs::write(
+            &faults,
+            "[[heartbeat.dropout]]\nstart_s = 2.0\nduration_s = 3.0\n",
+        )
+        .unwrap();
+        f.start_shim_with(&["--faults".into(), faults.display().to_string()]);
+        f
+    });
+    rt.block_on(async {
+        f.arm().await;
+        f.until(2.0).await;
+        f.until(5.5).await;
+        f.assert_hovering("3 s without a PX4 heartbeat");
+    });
+    let report = f.report();
+    assert_eq!(report["px4_heartbeat_losses"], 0, "{report}");
+    common::signal(&f.procs.0[1], libc::SIGINT);
+    common::exited_within(&mut f.procs.0[1], Duration::from_secs(10)).expect("the shim stops");
+    let sitl = std::fs::read_to_string(f.out.join("sitl/sitl_report.json")).unwrap();
+    let sitl: serde_json::Value = serde_json::from_str(&sitl).unwrap();
+    let dropped = sitl["faults"]["heartbeats_dropped"].as_u64().unwrap_or(0);
+    assert!(
+        dropped >= 4,
+        "{dropped} heartbeats dropped (2 faces, 3 s at 1 Hz)"
+    );
     std::fs::remove_dir_all(&f.out).ok();
 }
 

@@ -71,6 +71,25 @@ pub struct FaultConfig {
     pub local_position: Option<StreamFaults>,
     pub imu: Option<StreamFaults>,
     pub motors: Option<StreamFaults>,
+    /// PX4's 1 Hz HEARTBEAT on every face: drop-out windows only.
+    pub heartbeat: Option<HeartbeatFaults>,
+}
+
+/// `[heartbeat]`: windows of simulated time in which the PX4 face sends no HEARTBEAT
+/// (its other streams go on), as when a flood makes the kernel drop the 1 Hz heartbeats
+/// but not all of the 50-250 Hz telemetry.
+#[derive(Debug, Clone, Default, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct HeartbeatFaults {
+    #[serde(default)]
+    pub dropout: Vec<Dropout>,
+}
+
+impl HeartbeatFaults {
+    /// Whether no HEARTBEAT goes out at simulated time `sim_us`.
+    pub fn silent(&self, sim_us: u64) -> bool {
+        self.dropout.iter().any(|d| d.contains(sim_us))
+    }
 }
 
 /// The faults of one stream. Every field is optional; the default passes every packet
@@ -159,23 +178,28 @@ impl StreamFaults {
                 );
             }
         }
-        for (k, d) in self.dropout.iter().enumerate() {
-            let at = path.key("dropout").index(k);
-            if !(d.start_s >= 0.0 && d.start_s.is_finite()) {
-                err(
-                    at.key("start_s"),
-                    format!(
-                        "must be a finite, non-negative time in s, got {}",
-                        d.start_s
-                    ),
-                );
-            }
-            if !(d.duration_s > 0.0 && d.duration_s.is_finite()) {
-                err(
-                    at.key("duration_s"),
-                    format!("must be a finite, positive time in s, got {}", d.duration_s),
-                );
-            }
+        check_dropouts(&self.dropout, path, diags);
+    }
+}
+
+/// Each window's start (finite, >= 0) and duration (finite, > 0), under `path.dropout[k]`.
+fn check_dropouts(dropout: &[Dropout], path: &FieldPath, diags: &mut Vec<Diagnostic>) {
+    for (k, d) in dropout.iter().enumerate() {
+        let at = path.key("dropout").index(k);
+        if !(d.start_s >= 0.0 && d.start_s.is_finite()) {
+            diags.push(Diagnostic::error(
+                at.key("start_s"),
+                format!(
+                    "must be a finite, non-negative time in s, got {}",
+                    d.start_s
+                ),
+            ));
+        }
+        if !(d.duration_s > 0.0 && d.duration_s.is_finite()) {
+            diags.push(Diagnostic::error(
+                at.key("duration_s"),
+                format!("must be a finite, positive time in s, got {}", d.duration_s),
+            ));
         }
     }
 }
@@ -238,6 +262,9 @@ impl FaultConfig {
                 f.check(&FieldPath::root().key(s.name()), &mut diags);
             }
         }
+        if let Some(h) = &self.heartbeat {
+            check_dropouts(&h.dropout, &FieldPath::root().key("heartbeat"), &mut diags);
+        }
         diags
     }
 
@@ -291,6 +318,8 @@ pub struct FaultReport {
     pub local_position: StreamCounts,
     pub imu: StreamCounts,
     pub motors: StreamCounts,
+    /// PX4 HEARTBEATs not sent (one per face) in a `[heartbeat]` drop-out window.
+    pub heartbeats_dropped: u64,
     /// Lockstep steps at which no HIGHRES_IMU went out (dropped, delayed or held back):
     /// flown with the last commands at once, without waiting for an answer.
     pub steps_without_imu: u64,
@@ -628,6 +657,29 @@ mod tests {
         assert!(e.contains("bad.toml:1: error: seed:"), "{e}");
         let e = error("[mocap\nloss = 1\n");
         assert!(e.contains("bad.toml:1: error:"), "{e}");
+    }
+
+    #[test]
+    fn heartbeat_windows_silence_the_heartbeat_and_are_checked() {
+        let text = "[[heartbeat.dropout]]\nstart_s = 3.0\nduration_s = 3.0\n";
+        let h = FaultConfig::from_toml(text, "hb.toml")
+            .unwrap()
+            .heartbeat
+            .unwrap();
+        assert!(!h.silent(2_999_999) && h.silent(3_000_000) && h.silent(5_999_999));
+        assert!(!h.silent(6_000_000));
+        let e = error("[[heartbeat.dropout]]\nstart_s = 1.0\nduration_s = -2\n");
+        assert!(
+            e.contains(
+                "bad.toml:3: error: heartbeat.dropout[0].duration_s: must be a finite, positive"
+            ),
+            "{e}"
+        );
+        let e = error("[heartbeat]\nloss = 0.5\n");
+        assert!(
+            e.contains("bad.toml:2: error: heartbeat.loss: unknown field `loss`"),
+            "{e}"
+        );
     }
 
     #[test]

@@ -5,7 +5,7 @@ use std::fs;
 use std::future::Future;
 use std::io::BufWriter;
 use std::sync::Arc;
-use std::sync::atomic::{AtomicU8, Ordering};
+use std::sync::atomic::{AtomicU8, AtomicU64, Ordering};
 use std::time::Duration;
 
 use link::encode;
@@ -22,7 +22,7 @@ use tracing::{debug, info, warn};
 
 use crate::dds_face::DdsFace;
 use crate::error::Error;
-use crate::faults::{FaultReport, Stream};
+use crate::faults::{FaultReport, HeartbeatFaults, Stream};
 use crate::link_faults::{LinkFaults, Received};
 use crate::motors::{MotorCommands, MotorUpdate};
 use crate::outbound::{self, stamp_us};
@@ -111,11 +111,14 @@ pub(crate) async fn run(
     let flight = Flight::new(&file, &team, opts.rk4_step)?;
     if let Some(f) = &opts.faults {
         f.validate().map_err(Error::Faults)?;
-        let faulty: Vec<&str> = Stream::ALL
+        let mut faulty: Vec<&str> = Stream::ALL
             .iter()
             .filter(|&&s| !f.is_clean(s))
             .map(|s| s.name())
             .collect();
+        if f.heartbeat.as_ref().is_some_and(|h| !h.dropout.is_empty()) {
+            faulty.push("heartbeat");
+        }
         info!(seed = f.seed, streams = ?faulty, "link faults from the first step on");
     }
 
@@ -160,10 +163,16 @@ pub(crate) async fn run(
         });
     }
     let hb_state = Arc::new(AtomicU8::new(0));
+    let heartbeat = HeartbeatGap {
+        faults: opts.faults.as_ref().and_then(|f| f.heartbeat.clone()),
+        sim_us: Arc::new(AtomicU64::new(0)),
+        dropped: Arc::new(AtomicU64::new(0)),
+    };
     tasks.push(tokio::spawn(heartbeats(
         faces.iter().map(|f| f.link.clone()).collect(),
         hb_state.clone(),
         team.robots.len(),
+        heartbeat.clone(),
     )));
     let dds = match &opts.dds {
         Some(o) => {
@@ -220,6 +229,7 @@ pub(crate) async fn run(
         rx,
         _tx: tx,
         hb_state,
+        heartbeat,
         vehicle: Vehicle::default(),
         params: Params::default(),
         face: Px4Face::new(link::autopilot::PX4_SITL_HOME, now),
@@ -272,11 +282,26 @@ async fn receive(face: usize, link: Arc<Link>, tx: mpsc::UnboundedSender<Receive
     }
 }
 
-/// HEARTBEAT at 1 Hz (wall clock) on every face: a multirotor of `rotors` rotors.
-async fn heartbeats(links: Vec<Arc<Link>>, state: Arc<AtomicU8>, rotors: usize) {
+/// The `[heartbeat]` faults and what the heartbeat task needs to apply them: the plant's
+/// simulated time (set after every step) and the count of heartbeats not sent.
+#[derive(Clone)]
+struct HeartbeatGap {
+    faults: Option<HeartbeatFaults>,
+    sim_us: Arc<AtomicU64>,
+    dropped: Arc<AtomicU64>,
+}
+
+/// HEARTBEAT at 1 Hz (wall clock) on every face: a multirotor of `rotors` rotors; none
+/// inside a `[heartbeat]` drop-out window (simulated time).
+async fn heartbeats(links: Vec<Arc<Link>>, state: Arc<AtomicU8>, rotors: usize, gap: HeartbeatGap) {
     let mut tick = tokio::time::interval(HEARTBEAT_PERIOD);
     loop {
         tick.tick().await;
+        let sim_us = gap.sim_us.load(Ordering::Relaxed);
+        if gap.faults.as_ref().is_some_and(|f| f.silent(sim_us)) {
+            gap.dropped.fetch_add(links.len() as u64, Ordering::Relaxed);
+            continue;
+        }
         let msg = outbound::heartbeat(state.load(Ordering::Relaxed), rotors);
         for l in &links {
             if let Err(e) = l.send(&msg).await {
@@ -295,6 +320,8 @@ struct Shim<'a> {
     /// Keeps the queue open even if every receiving task ends.
     _tx: mpsc::UnboundedSender<Received>,
     hb_state: Arc<AtomicU8>,
+    /// The heartbeat task's `[heartbeat]` faults, clock and count.
+    heartbeat: HeartbeatGap,
     vehicle: Vehicle,
     /// COM_OF_LOSS_T, SYS_FAILURE_EN, ...
     params: Params,
@@ -428,6 +455,9 @@ impl Shim<'_> {
             self.samples
                 .push(Sample::new(t, &m, &reference, &thrusts, Internals::None));
             self.flight.advance(&thrusts);
+            self.heartbeat
+                .sim_us
+                .store(stamp_us(self.flight.time()), Ordering::Relaxed);
             self.report.steps += 1;
         }
         let end = match self.flight.crash() {
@@ -1052,6 +1082,7 @@ impl Shim<'_> {
             0.0
         };
         self.links.report(&mut r.faults);
+        r.faults.heartbeats_dropped = self.heartbeat.dropped.load(Ordering::Relaxed);
         r.skipped_frames = self.faces.iter().map(|f| f.link.skipped()).sum();
         r.mavlink1_frames = self.faces.iter().map(|f| f.link.mavlink1_frames()).sum();
         info!(

@@ -314,6 +314,19 @@ fn is_infeasible(s: SolverStatus) -> bool {
     )
 }
 
+/// Why a solver point gives no certificate.
+#[derive(Debug, thiserror::Error)]
+enum CertifyError {
+    #[error("solver point has non-finite entries")]
+    NonFinite,
+    #[error("Q is not positive definite")]
+    QNotPositiveDefinite,
+    #[error("S is singular, G = S^-1 does not exist")]
+    SSingular,
+    #[error("verify rejects the point: {0}")]
+    Rejected(crate::verify::Check),
+}
+
 /// Recover `F = R Q^-1`, `G = c S^-1` from a solver point, with `c` from the scale rule
 /// (`||G||_2 = g_norm`; docs/rfc.md): the pair (c G, c P) is the same exact certificate.
 fn recover(
@@ -321,17 +334,15 @@ fn recover(
     x: &[f64],
     info: SolverInfo,
     set: &DesignSettings,
-) -> Result<GainFile, String> {
+) -> Result<GainFile, CertifyError> {
     if x.iter().any(|v| !v.is_finite()) {
-        return Err("solver point has non-finite entries".into());
+        return Err(CertifyError::NonFinite);
     }
     let v = Vars::from_slice(x);
-    let chol = v.q.cholesky().ok_or("Q is not positive definite")?;
+    let chol = v.q.cholesky().ok_or(CertifyError::QNotPositiveDefinite)?;
     // F = R Q^-1  <=>  Q F^T = R^T
     let f = chol.solve(&v.r.transpose()).transpose();
-    let g =
-        v.s.try_inverse()
-            .ok_or("S is singular, G = S^-1 does not exist")?;
+    let g = v.s.try_inverse().ok_or(CertifyError::SSingular)?;
     // kappa is the bound on ||F Q||_2 the file claims: the solver's sqrt(t), or the
     // actual norm if the (tolerance-limited) solver point violates t >= ||R||^2 slightly.
     let rnorm = (f * v.q).singular_values().max();
@@ -448,7 +459,7 @@ impl Runner<'_> {
         &mut self,
         res: &SolveResult,
         method: Method,
-    ) -> Result<(GainFile, VerifyReport), String> {
+    ) -> Result<(GainFile, VerifyReport), CertifyError> {
         let info = SolverInfo {
             status: status_str(res.status),
             iterations: res.iterations,
@@ -460,7 +471,7 @@ impl Runner<'_> {
         let rep = verify::verify_with(self.problem, &gains, &self.set.verify);
         match rep.first_violation() {
             None => Ok((gains, rep)),
-            Some(c) => Err(format!("verify rejects the point: {c}")),
+            Some(c) => Err(CertifyError::Rejected(c.clone())),
         }
     }
 
@@ -825,7 +836,7 @@ pub fn design(problem: &DesignProblem, set: &DesignSettings) -> Result<DesignOut
             }
             Err(e) => {
                 run.note(format!("rejected: {e}"));
-                reason = e;
+                reason = e.to_string();
             }
         }
     } else {
@@ -850,7 +861,7 @@ pub fn design(problem: &DesignProblem, set: &DesignSettings) -> Result<DesignOut
                 }
                 Err(e) => {
                     run.note(format!("rejected: {e}"));
-                    reason = e;
+                    reason = e.to_string();
                 }
             }
         } else if is_infeasible(res.status) {

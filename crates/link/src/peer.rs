@@ -9,10 +9,13 @@
 //! and the threat model.
 //!
 //! Pure state: [`Peers::observe`] takes the frame's sender, signature status and the
-//! receive instant; the transport calls it for every parsed frame.
+//! receive instant; the transport calls it for every parsed frame. The rule's types are
+//! always here; the state itself only with the `io` feature (the transport's).
 
+#[cfg(feature = "io")]
 use std::collections::HashSet;
 use std::net::SocketAddr;
+#[cfg(feature = "io")]
 use std::time::{Duration, Instant};
 
 use crate::signing::SignatureStatus;
@@ -33,6 +36,7 @@ pub struct PeerSender {
     pub unsigned: bool,
 }
 
+#[cfg(feature = "io")]
 impl PeerSender {
     fn matches(&self, from: Endpoint) -> bool {
         self.system == from.system && self.component.is_none_or(|c| c == from.component)
@@ -61,6 +65,7 @@ pub struct PeerChange {
 }
 
 /// The peer state of one link.
+#[cfg(feature = "io")]
 #[derive(Debug)]
 pub(crate) struct Peers {
     rule: PeerRule,
@@ -82,6 +87,7 @@ pub(crate) struct Peers {
 }
 
 /// What [`Peers::observe`] made of a frame.
+#[cfg(feature = "io")]
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub(crate) enum Observed {
     /// The frame may not move the peer.
@@ -94,6 +100,7 @@ pub(crate) enum Observed {
     Moved(PeerChange),
 }
 
+#[cfg(feature = "io")]
 impl Peers {
     pub fn new(fixed: Option<SocketAddr>, has_key: bool) -> Self {
         Self {
@@ -234,7 +241,7 @@ impl Peers {
     }
 }
 
-#[cfg(test)]
+#[cfg(all(test, feature = "io"))]
 mod tests {
     use super::*;
     use SignatureStatus::*;

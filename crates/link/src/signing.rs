@@ -161,6 +161,7 @@ impl Signing {
         self.0.sign_outgoing
     }
 
+    #[cfg(feature = "io")]
     pub fn accepts_unsigned(&self) -> bool {
         self.0.accept_unsigned
     }

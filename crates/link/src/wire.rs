@@ -41,6 +41,7 @@ pub(crate) fn serialize(
 }
 
 /// The raw bytes of a frame as read.
+#[cfg(feature = "io")]
 pub(crate) fn raw_bytes(raw: &MAVLinkMessageRaw) -> &[u8] {
     match raw {
         MAVLinkMessageRaw::V1(r) => r.raw_bytes(),

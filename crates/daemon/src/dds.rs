@@ -32,6 +32,7 @@ use tokio::sync::mpsc;
 
 use team::thrust::ThrustCurve;
 
+use crate::core::Input as CoreInput;
 use crate::options::DdsOptions;
 use crate::robot::Snapshot;
 use crate::rx::{Event, RateLimited};
@@ -152,7 +153,7 @@ impl Px4Events {
             _ => return None,
         }
         self.heartbeat(px4, now)
-            .map(|hb| Event::Px4Heartbeat { link, hb })
+            .map(|hb| Event::Input(CoreInput::Px4Heartbeat { link, hb }))
     }
 }
 
@@ -183,14 +184,14 @@ fn ack_event(a: &Ack, px4: Endpoint, me: Endpoint) -> Option<Event> {
         && (a.target_component == 0 || a.target_component == u16::from(me.component));
     let command = u16::try_from(a.command).ok()?;
     for_me.then(|| {
-        Event::Ack(Addressed {
+        Event::Input(CoreInput::Ack(Addressed {
             from: px4,
             target: me,
             body: CommandAck {
                 command,
                 result: CommandResult::from_raw(a.result),
             },
-        })
+        }))
     })
 }
 
@@ -428,7 +429,7 @@ mod tests {
             offboard_enabled: true,
             allocation_enabled: false,
         };
-        let Some(Event::Px4Heartbeat { hb, .. }) =
+        let Some(Event::Input(CoreInput::Px4Heartbeat { hb, .. })) =
             e.on_input(Input::ControlMode(mode), px4, me, 0, t)
         else {
             panic!("a heartbeat")
@@ -444,7 +445,7 @@ mod tests {
         };
         assert!(matches!(
             e.on_input(Input::Ack(ack(191)), px4, me, 0, t),
-            Some(Event::Ack(a)) if a.body.command == 400 && a.body.result == CommandResult::Accepted
+            Some(Event::Input(CoreInput::Ack(a))) if a.body.command == 400 && a.body.result == CommandResult::Accepted
         ));
         assert!(
             e.on_input(Input::Ack(ack(190)), px4, me, 0, t).is_none(),
@@ -481,7 +482,7 @@ mod tests {
             let at = t0 + Duration::from_millis(ms);
             e.on_input(Input::Status(s), px4, me, 0, at);
             match e.on_input(Input::ControlMode(m), px4, me, 0, at) {
-                Some(Event::Px4Heartbeat { hb, .. }) => hb,
+                Some(Event::Input(CoreInput::Px4Heartbeat { hb, .. })) => hb,
                 other => panic!("{other:?}"),
             }
         };

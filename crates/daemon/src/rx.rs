@@ -8,13 +8,13 @@ use std::time::{Duration, Instant};
 
 use link::mav::{MavHeader, MavMessage, MavType};
 use link::{
-    Addressed, Command, CommandAck, DecodeError, Endpoint, Heartbeat, Inbound, Link, LinkError,
-    MAV_AUTOPILOT_PX4, MAV_COMP_ID_AUTOPILOT1, MAV_TYPE_GCS, PeerChange, PeerRule, PeerSender,
-    PeerVerdict, ReferenceCmd, SignatureStatus,
+    Endpoint, Inbound, Link, LinkError, MAV_AUTOPILOT_PX4, MAV_COMP_ID_AUTOPILOT1, MAV_TYPE_GCS,
+    PeerRule, PeerSender, PeerVerdict, SignatureStatus,
 };
 use tokio::sync::mpsc;
 
 use crate::clock::{PoseClock, Tick};
+use crate::core::Input;
 use crate::inbound::{self, Sample, Stored};
 use crate::motor_check::EscReadings;
 use crate::options::Clock;
@@ -24,40 +24,13 @@ use crate::state::Latest;
 
 pub(crate) use decide::rate_limit::RateLimited;
 
-/// What the snapshot task decides on, in arrival order.
+/// What the snapshot task decides on, in arrival order: a tick (the shell adds the
+/// latest-state copy), or an input the core takes as it came. The receive side's rate
+/// limits: a peer move and a decode error reach the core at most once per second per link.
 #[derive(Debug, Clone)]
 pub(crate) enum Event {
     Tick(Tick),
-    Px4Heartbeat {
-        link: usize,
-        hb: Heartbeat,
-    },
-    Reference(Addressed<ReferenceCmd>),
-    Command {
-        link: usize,
-        cmd: Addressed<Command>,
-    },
-    Ack(Addressed<CommandAck>),
-    /// A HEARTBEAT of a ground station from an allowed system (signed, with a key).
-    GcsHeartbeat {
-        system: u8,
-    },
-    /// The link's reply peer moved to another address (`link::PeerRule`): where the
-    /// motor stream (PX4 link) or the ACKs (ground-station link) go changed. Sent at most
-    /// once per second per link; `moves` counts them all.
-    PeerMoved {
-        link: usize,
-        change: PeerChange,
-        moves: u64,
-    },
-    /// A message failed `link::decode` (non-finite or out-of-range field): dropped. Sent
-    /// at most once per second per link, with the count since the last one.
-    BadInput {
-        link: usize,
-        from: Endpoint,
-        error: DecodeError,
-        suppressed: u64,
-    },
+    Input(Input<'static>),
 }
 
 /// State shared by the receive tasks.
@@ -288,11 +261,11 @@ impl Rx {
                 if let (Some(change), Some(_)) =
                     (self.link.last_peer_change(), peer_warn.due(received))
                 {
-                    let ev = Event::PeerMoved {
+                    let ev = Event::Input(Input::PeerMoved {
                         link: self.index,
-                        change,
+                        to: change.to,
                         moves,
-                    };
+                    });
                     if self.events.send(ev).await.is_err() {
                         return;
                     }
@@ -340,12 +313,12 @@ impl Rx {
                             header.system_id,
                             header.component_id
                         );
-                        let ev = Event::BadInput {
+                        let ev = Event::Input(Input::Malformed {
                             link: self.index,
                             from: Endpoint::new(header.system_id, header.component_id),
                             error: e,
                             suppressed: n,
-                        };
+                        });
                         if self.events.send(ev).await.is_err() {
                             return;
                         }
@@ -552,7 +525,7 @@ impl Rx {
         }
         let event = match inbound {
             Inbound::Heartbeat(hb) if hb.mav_type == MAV_TYPE_GCS => {
-                Some(Event::GcsHeartbeat { system: hb.system })
+                Some(Input::GcsHeartbeat { system: hb.system })
             }
             // Its armed flag is judged by the core (`failsafe::DisarmConfirm`), as DDS's.
             Inbound::Heartbeat(hb)
@@ -561,7 +534,7 @@ impl Rx {
                     && hb.component == MAV_COMP_ID_AUTOPILOT1
                     && hb.system == self.me.system =>
             {
-                Some(Event::Px4Heartbeat {
+                Some(Input::Px4Heartbeat {
                     link: self.index,
                     hb,
                 })
@@ -570,20 +543,20 @@ impl Rx {
                 self.shared.esc().put(e.first, e.rpm, received);
                 None
             }
-            Inbound::Reference(r) if r.is_for(self.me) => Some(Event::Reference(r)),
-            Inbound::Command(c) if c.is_for(self.me) => Some(Event::Command {
+            Inbound::Reference(r) if r.is_for(self.me) => Some(Input::Reference(r)),
+            Inbound::Command(c) if c.is_for(self.me) => Some(Input::Command {
                 link: self.index,
                 cmd: c,
             }),
             Inbound::CommandAck(a)
                 if self.px4_events == Px4Events::Mavlink && a.is_for(self.me) =>
             {
-                Some(Event::Ack(a))
+                Some(Input::Ack(a))
             }
             _ => None,
         };
         match event {
-            Some(ev) => self.events.send(ev).await.is_ok(),
+            Some(input) => self.events.send(Event::Input(input)).await.is_ok(),
             None => true,
         }
     }

@@ -113,35 +113,10 @@ impl Shell {
     }
 
     async fn event(&mut self, ev: Event) {
-        let input = match ev {
-            Event::Tick(t) => return self.tick(t).await,
-            Event::Px4Heartbeat { link, hb } => Input::Px4Heartbeat { link, hb },
-            Event::Reference(r) => Input::Reference(r),
-            Event::Command { link, cmd } => Input::Command { link, cmd },
-            Event::Ack(a) => Input::Ack(a),
-            Event::GcsHeartbeat { system } => Input::GcsHeartbeat { system },
-            Event::PeerMoved {
-                link,
-                change,
-                moves,
-            } => Input::PeerMoved {
-                link,
-                to: change.to,
-                moves,
-            },
-            Event::BadInput {
-                link,
-                from,
-                error,
-                suppressed,
-            } => Input::Malformed {
-                link,
-                from,
-                error,
-                suppressed,
-            },
-        };
-        self.handle(input).await;
+        match ev {
+            Event::Tick(t) => self.tick(t).await,
+            Event::Input(input) => self.handle(input).await,
+        }
     }
 
     async fn housekeeping(&mut self) {

@@ -21,7 +21,7 @@ use std::process::{Command, Stdio};
 use std::time::Duration;
 
 use common::{Killed, command_until, exited_within, free_port, signal, spawn};
-use link::{Inbound, Link};
+use link::Link;
 
 /// The example beside this test's binary (cargo builds the examples for `cargo test`).
 fn stranger_exe() -> PathBuf {
@@ -110,18 +110,7 @@ impl Flight {
 
     /// The shim's sim time once it is at least `t`.
     async fn until(&self, t: f64) -> f64 {
-        loop {
-            let (h, m) = tokio::time::timeout(Duration::from_secs(10), self.shim.recv())
-                .await
-                .expect("the shim's stream runs")
-                .unwrap();
-            if let Ok(Inbound::Imu(imu)) = link::decode::decode(&h, &m) {
-                let now = imu.time_us as f64 * 1e-6;
-                if now >= t {
-                    return now;
-                }
-            }
-        }
+        common::shim_time_at_least(&self.shim, t).await
     }
 
     /// Two SIGTERMs (land, then cut at once); the daemon's report.

@@ -141,18 +141,7 @@ impl Flight {
 
     /// Wait until the shim's sim time is `t`.
     async fn until(&self, t: f64) -> f64 {
-        loop {
-            let (h, m) = tokio::time::timeout(Duration::from_secs(10), self.shim.recv())
-                .await
-                .expect("the shim's stream runs")
-                .unwrap();
-            if let Ok(Inbound::Imu(imu)) = link::decode::decode(&h, &m) {
-                let now = imu.time_us as f64 * 1e-6;
-                if now >= t {
-                    return now;
-                }
-            }
-        }
+        common::shim_time_at_least(&self.shim, t).await
     }
 
     /// Wait for the daemon to exit; its report (stdout).

@@ -100,6 +100,23 @@ pub fn exited_within(child: &mut Child, within: Duration) -> Option<ExitStatus> 
     }
 }
 
+/// Reads the shim's stream on `shim` until a HIGHRES_IMU stamped at `t` [s] or later,
+/// and returns that stamp [s]; panics if the stream pauses for 10 s.
+pub async fn shim_time_at_least(shim: &Link, t: f64) -> f64 {
+    loop {
+        let (h, m) = tokio::time::timeout(Duration::from_secs(10), shim.recv())
+            .await
+            .expect("the shim's stream runs")
+            .unwrap();
+        if let Ok(Inbound::Imu(imu)) = link::decode::decode(&h, &m) {
+            let now = imu.time_us as f64 * 1e-6;
+            if now >= t {
+                return now;
+            }
+        }
+    }
+}
+
 /// As a ground station on `gcs`: a heartbeat and COMMAND_LONG `cmd` to the daemon, again
 /// after `ack_wait` without an ACK (as the MAVLink command protocol does) or 300 ms after
 /// an ACK that `done` does not take (the daemon needs PX4's heartbeat first), until `done`

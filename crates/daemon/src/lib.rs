@@ -56,7 +56,7 @@ pub use startup::{Setup, prepare};
 use crate::core::{Core, CoreConfig};
 use crate::failsafe::Failsafe;
 use crate::fanout::{FanOut, Hosting};
-use crate::report::{Metrics, MetricsReport, Outside};
+use crate::report::{Metrics, Outside};
 use crate::rx::{Rx, Shared};
 use crate::shell::Shell;
 use crate::state::{Estimator, Freshness};
@@ -337,7 +337,8 @@ pub async fn fly(
     let skipped_frames = links.iter().map(|l| l.skipped()).sum();
     let report = {
         let m = metrics.lock().unwrap_or_else(|p| p.into_inner());
-        m.report(
+        report::flight_report(
+            &m,
             opts.clock,
             hosted_ids,
             started.elapsed().as_secs_f64(),

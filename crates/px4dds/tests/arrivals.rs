@@ -2,34 +2,16 @@
 //! `wake_on_arrival` is woken when a sample reaches a drained reader, and not while none
 //! comes, so a receive loop can sleep until there is something to take.
 
+mod common;
+
 use std::sync::mpsc::{self, RecvTimeoutError};
 use std::time::{Duration, Instant};
 
-use px4dds::Release;
 use px4dds::offboard::Input;
 use px4dds::topics::Px4Topic;
-use px4dds::transport::{DdsConfig, Px4Dds, only_networks, waker_calling};
-use px4dds::wire::{self, Status};
+use px4dds::transport::{DdsConfig, Px4Dds, waker_calling};
 
-const R: Release = Release::V1_16;
-
-fn participant(config: DdsConfig) -> Px4Dds {
-    let mut config = config;
-    config.only_networks = only_networks(&[]);
-    Px4Dds::new(&config).unwrap()
-}
-
-fn status(nav_state: u8) -> Vec<u8> {
-    wire::vehicle_status(
-        R,
-        &Status {
-            timestamp_us: 0,
-            nav_state,
-            arming_state: 2,
-            failsafe: false,
-        },
-    )
-}
+use common::{R, participant, status};
 
 fn statuses(c: &mut Px4Dds) -> Vec<u8> {
     c.poll()

@@ -5,33 +5,15 @@
 //! and the agent's next good sample is read; a good sample from a stranger is refused,
 //! naming the stranger.
 
+mod common;
+
 use std::time::{Duration, Instant};
 
-use px4dds::Release;
 use px4dds::offboard::Input;
 use px4dds::topics::Px4Topic;
-use px4dds::transport::{DdsConfig, Polled, Px4Dds, only_networks};
-use px4dds::wire::{self, Status};
+use px4dds::transport::{DdsConfig, Polled, Px4Dds};
 
-const R: Release = Release::V1_16;
-
-fn participant(config: DdsConfig) -> Px4Dds {
-    let mut config = config;
-    config.only_networks = only_networks(&[]);
-    Px4Dds::new(&config).unwrap()
-}
-
-fn status(nav_state: u8) -> Vec<u8> {
-    wire::vehicle_status(
-        R,
-        &Status {
-            timestamp_us: 0,
-            nav_state,
-            arming_state: 2,
-            failsafe: false,
-        },
-    )
-}
+use common::{R, participant, status};
 
 /// Polls `c` until `done` says so of everything polled so far, for at most 10 s.
 fn poll_until(c: &mut Px4Dds, mut step: impl FnMut(), done: impl Fn(&Polled) -> bool) -> Polled {

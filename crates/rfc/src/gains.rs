@@ -198,6 +198,19 @@ fn rows<const R: usize, const C: usize>(m: &SMatrix<f64, R, C>) -> Vec<Vec<f64>>
 /// for ever).
 pub const MAX_MAGNITUDE: f64 = 1e12;
 
+/// [`in_range`] and above zero.
+fn positive(path: &Path, field: &str, value: f64) -> Result<f64, GainFileError> {
+    in_range(path, field, value)?;
+    if value <= 0.0 {
+        return Err(GainFileError::NotPositive {
+            path: path.to_path_buf(),
+            field: field.into(),
+            value,
+        });
+    }
+    Ok(value)
+}
+
 /// `value` of `field`, unless it is not finite or beyond [`MAX_MAGNITUDE`].
 fn in_range(path: &Path, field: &str, value: f64) -> Result<f64, GainFileError> {
     if !value.is_finite() {
@@ -277,34 +290,12 @@ impl GainFile {
         for (k, &t) in raw.tau.iter().enumerate() {
             in_range(path, &format!("tau[{k}]"), t)?;
         }
-        for (field, value) in [
-            ("scale.g_norm", raw.scale.g_norm),
-            ("scale.phi_range", raw.scale.phi_range),
-            ("scale.g_scale", raw.scale.g_scale),
-        ] {
-            in_range(path, field, value)?;
-            if value <= 0.0 {
-                return Err(GainFileError::NotPositive {
-                    path: path.to_path_buf(),
-                    field: field.into(),
-                    value,
-                });
-            }
-        }
+        positive(path, "scale.g_norm", raw.scale.g_norm)?;
+        positive(path, "scale.phi_range", raw.scale.phi_range)?;
+        positive(path, "scale.g_scale", raw.scale.g_scale)?;
         if let Some(sw) = &raw.switching {
-            for (field, value) in [
-                ("switching.k_low", sw.k_low),
-                ("switching.k_high", sw.k_high),
-            ] {
-                in_range(path, field, value)?;
-                if value <= 0.0 {
-                    return Err(GainFileError::NotPositive {
-                        path: path.to_path_buf(),
-                        field: field.into(),
-                        value,
-                    });
-                }
-            }
+            positive(path, "switching.k_low", sw.k_low)?;
+            positive(path, "switching.k_high", sw.k_high)?;
             if sw.k_low > sw.k_high {
                 return Err(GainFileError::SwitchingOrder {
                     path: path.to_path_buf(),

@@ -502,6 +502,92 @@ mod tests {
         assert!(feed(&mut e, true, 3700).armed && e.gate_open());
     }
 
+    /// The DDS face of the generative adversary (docs/security.md, "uXRCE-DDS"): a
+    /// participant that passed the pin (a crafted GUID) interleaves seeded bursts of
+    /// vehicle_status and vehicle_control_mode samples with any field values, at up to
+    /// 20 per 2 ms, with PX4's own "up" state every 100 ms. Never a "down" believed, never
+    /// the gate closed. `DDS_ADVERSARY_CASES` sets the cases (default 64).
+    #[test]
+    fn dds_adversary_forged_state_samples_never_outvote_px4() {
+        let (px4, me) = (Endpoint::new(1, 1), Endpoint::new(1, 191));
+        let cases = std::env::var("DDS_ADVERSARY_CASES")
+            .ok()
+            .and_then(|v| v.parse().ok())
+            .unwrap_or(64u64);
+        // splitmix64, so that a failing seed replays exactly.
+        let mut state = 0u64;
+        let mut next = move || {
+            state = state.wrapping_add(0x9e37_79b9_7f4a_7c15);
+            let mut z = state;
+            z = (z ^ (z >> 30)).wrapping_mul(0xbf58_476d_1ce4_e5b9);
+            z = (z ^ (z >> 27)).wrapping_mul(0x94d0_49bb_1331_11eb);
+            z ^ (z >> 31)
+        };
+        for seed in 0..cases {
+            let t0 = Instant::now();
+            let mut e = Px4Events::default();
+            let density = next() % 100;
+            let up = |ms: u64| {
+                (
+                    Status {
+                        timestamp_us: ms * 1000,
+                        nav_state: wire::NAV_STATE_OFFBOARD,
+                        arming_state: wire::ARMING_STATE_ARMED,
+                        failsafe: false,
+                    },
+                    ControlMode {
+                        timestamp_us: ms * 1000,
+                        armed: true,
+                        offboard_enabled: true,
+                        allocation_enabled: false,
+                    },
+                )
+            };
+            for ms in (0..3000u64).step_by(2) {
+                let at = t0 + Duration::from_millis(ms);
+                let mut events = Vec::new();
+                if ms % 100 == 0 {
+                    let (s, m) = up(ms);
+                    events.push(e.on_input(Input::Status(s), px4, me, 0, at));
+                    events.push(e.on_input(Input::ControlMode(m), px4, me, 0, at));
+                }
+                let burst = if next() % 100 < density {
+                    next() % 21
+                } else {
+                    0
+                };
+                for _ in 0..burst {
+                    let r = next();
+                    let input = if r & 1 == 0 {
+                        Input::Status(Status {
+                            timestamp_us: next() >> (r % 64),
+                            nav_state: (r >> 8) as u8,
+                            arming_state: (r >> 16) as u8 % 8,
+                            failsafe: r & 2 != 0,
+                        })
+                    } else {
+                        Input::ControlMode(ControlMode {
+                            timestamp_us: next() >> (r % 64),
+                            armed: r & 2 != 0,
+                            offboard_enabled: r & 4 != 0,
+                            allocation_enabled: r & 8 != 0,
+                        })
+                    };
+                    events.push(e.on_input(input, px4, me, 0, at));
+                }
+                for ev in events.into_iter().flatten() {
+                    let Event::Input(CoreInput::Px4Heartbeat { hb, .. }) = ev else {
+                        panic!("seed {seed}: {ev:?}")
+                    };
+                    assert!(
+                        hb.armed && hb.is_offboard() && e.gate_open(),
+                        "seed {seed}: PX4 outvoted at {ms} ms: {hb:?}"
+                    );
+                }
+            }
+        }
+    }
+
     #[test]
     fn commands_map_to_vehicle_commands() {
         let c = vehicle_command(

@@ -33,7 +33,7 @@ pub mod startup;
 mod writer;
 
 // The decisions (crates/decide), under the names the daemon's modules and its users know.
-use decide::{core, motor_check};
+use decide::{accept, core, motor_check};
 pub use decide::{estimator, failsafe, hist, inbound, state};
 
 use std::sync::{Arc, Mutex};
@@ -136,6 +136,16 @@ pub async fn fly(
     let signing = signing_config(&opts)?;
     let require_signed = required_signatures(&opts, &team.config.security, signing.is_some())?;
     let me = Endpoint::new(opts.system_id, opts.component_id);
+    let rule = accept::Rule {
+        me,
+        mocap_system: opts.mocap_system,
+        allowed_systems: opts.allowed_systems.clone(),
+        signed: require_signed,
+        px4_source: match opts.px4 {
+            Px4Backend::Mavlink => accept::Px4Source::Mavlink,
+            Px4Backend::Dds(_) => accept::Px4Source::Dds,
+        },
+    };
     let mut set = LinkSet::new(signing.clone(), tlog.clone());
     let mut links = Vec::with_capacity(opts.mavlink.len());
     for addr in &opts.mavlink {
@@ -146,8 +156,8 @@ pub async fn fly(
                 address: addr.clone(),
                 error,
             })?
-            .with_peer_rule(rx::peer_rule(me, &opts.allowed_systems, require_signed))
-            .with_judged_peer(rx::peer_hold(links.len()));
+            .with_peer_rule(rule.peer_rule())
+            .with_judged_peer(accept::peer_hold(links.len()));
         tracing::info!("link {}: {addr}", links.len());
         links.push(Arc::new(l));
     }
@@ -189,17 +199,9 @@ pub async fn fly(
             link: link.clone(),
             shared: shared.clone(),
             events: events_tx.clone(),
-            me,
-            mocap_system: opts.mocap_system,
+            rule: rule.clone(),
             clock: opts.clock,
             pose_clock: pose_clock.clone(),
-            require_signed: require_signed.gcs,
-            allowed_systems: opts.allowed_systems.clone(),
-            sources_signed: require_signed,
-            px4_events: match dds {
-                None => rx::Px4Events::Mavlink,
-                Some(_) => rx::Px4Events::Dds,
-            },
         };
         rx_tasks.push(tokio::spawn(rx.run()));
     }

@@ -876,6 +876,8 @@ impl Core {
 mod adversary;
 mod arming;
 mod commands;
+#[cfg(test)]
+mod frame_adversary;
 mod profiles;
 #[cfg(test)]
 mod tests;

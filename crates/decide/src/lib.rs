@@ -3,6 +3,7 @@
 //! no DDS (`.ci/layering` checks the dependency graph); the daemon (`crates/daemon`) is the
 //! shell around it that receives, ticks, sends and records.
 //!
+//! - [`accept`]: the acceptance rule every received MAVLink frame is judged by;
 //! - [`core`]: the decision core, [`core::Core::handle`] `(input, now) -> outputs`;
 //! - [`handshake`]: the offboard/arm handshake and the disarm retries;
 //! - [`failsafe`]: the failsafe rules and their verdicts;
@@ -14,6 +15,7 @@
 //!   handshake's timing), [`snapshot`] (what the robot tasks get), [`metrics`] (the run's
 //!   counters, with [`hist`]'s histograms), [`rate_limit`], [`recorder_fault`].
 
+pub mod accept;
 pub mod core;
 pub mod estimator;
 pub mod failsafe;

@@ -62,3 +62,46 @@ pub const DEFAULT_SYSTEM_ID: u8 = 1;
 
 /// The mocap bridge's MAVLink system id by default.
 pub const DEFAULT_MOCAP_SYSTEM: u8 = 200;
+
+/// Which sources must sign their frames when the daemon has a key (`--require-signed`;
+/// what the daemon then applies is every source not in [`AllowUnsigned`]).
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
+pub struct RequireSigned {
+    /// PX4's frames (our system, component 1).
+    pub px4: bool,
+    /// The mocap bridge's poses.
+    pub mocap: bool,
+    /// The ground stations' commands, references and heartbeats (always, with a key,
+    /// unless `--allow-unsigned gcs`).
+    pub gcs: bool,
+}
+
+impl RequireSigned {
+    pub fn any(self) -> bool {
+        self.px4 || self.mocap || self.gcs
+    }
+
+    /// The sources it names ("px4", "mocap", "gcs").
+    pub fn names(self) -> Vec<&'static str> {
+        [(self.px4, "px4"), (self.mocap, "mocap"), (self.gcs, "gcs")]
+            .into_iter()
+            .filter_map(|(on, name)| on.then_some(name))
+            .collect()
+    }
+
+    /// What either requires: `--require-signed` joined with the team config's
+    /// `[security] require_signed`.
+    pub fn join(self, config: &team::SecurityConfig) -> Self {
+        let has = |s| config.require_signed.contains(&s);
+        Self {
+            px4: self.px4 || has(team::SignedSource::Px4),
+            mocap: self.mocap || has(team::SignedSource::Mocap),
+            gcs: self.gcs,
+        }
+    }
+}
+
+/// The sources that may send unsigned frames although the daemon has a key
+/// (`fly --allow-unsigned px4,mocap,gcs`): the operator's named opt-outs of the secure
+/// default, each logged as a warning at start and listed in the report.
+pub type AllowUnsigned = RequireSigned;

@@ -17,7 +17,7 @@ use mavlink::{
 };
 
 use crate::error::LinkError;
-use crate::peer::{Observed, PeerChange, PeerRule};
+use crate::peer::{Observed, PeerChange, PeerRule, PeerVerdict};
 use crate::signing::{SignatureStatus, Signing, SigningConfig};
 use crate::tlog::TlogWriter;
 use crate::types::Endpoint;
@@ -91,15 +91,6 @@ pub struct Link {
     mavlink1_senders: Mutex<HashSet<Endpoint>>,
     /// The receiver judges each frame and moves the peer itself ([`Link::judge_peer`]).
     judged_peer: bool,
-}
-
-/// What a receiver that judges its frames ([`Link::with_judged_peer`]) makes of one.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub enum PeerVerdict {
-    /// A good frame of the link's own party: its sender may become the reply peer.
-    Move,
-    /// A good frame of a listener: its sender hears alerts, it does not take the replies.
-    Listener,
 }
 
 impl Link {

@@ -43,12 +43,12 @@ mod udp;
 pub mod wire;
 
 #[cfg(feature = "io")]
-pub use connection::{Link, PeerVerdict};
+pub use connection::Link;
 pub use decode::{DecodeError, decode};
 pub use encode::EncodeError;
 pub use error::{KeyError, LinkError};
 pub use motor::{MotorOutput, decode_motor, motor_message};
-pub use peer::{PeerChange, PeerRule, PeerSender};
+pub use peer::{Observed, PeerChange, PeerRule, PeerSender, PeerVerdict, Peers};
 pub use record_file::RecordFile;
 #[cfg(feature = "io")]
 pub use setup::LinkSet;

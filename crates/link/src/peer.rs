@@ -8,14 +8,13 @@
 //! (or serial, TCP) link has a fixed peer that never moves. docs/security.md has the rule
 //! and the threat model.
 //!
-//! Pure state: [`Peers::observe`] takes the frame's sender, signature status and the
-//! receive instant; the transport calls it for every parsed frame. The rule's types are
-//! always here; the state itself only with the `io` feature (the transport's).
+//! Pure state: [`Peers::observe_as`] takes the frame's sender, signature status, the
+//! receiver's verdict and the receive instant; the transport calls it for every frame its
+//! receiver judged good. No socket and no clock here: the decision crate's adversary drives
+//! the same state on a fake clock.
 
-#[cfg(feature = "io")]
 use std::collections::HashSet;
 use std::net::SocketAddr;
-#[cfg(feature = "io")]
 use std::time::{Duration, Instant};
 
 use crate::signing::SignatureStatus;
@@ -36,7 +35,6 @@ pub struct PeerSender {
     pub unsigned: bool,
 }
 
-#[cfg(feature = "io")]
 impl PeerSender {
     fn matches(&self, from: Endpoint) -> bool {
         self.system == from.system && self.component.is_none_or(|c| c == from.component)
@@ -54,6 +52,16 @@ pub enum PeerRule {
     Senders(Vec<PeerSender>),
 }
 
+/// A receiver's verdict on a frame it judged good (identity, signature, decoded content),
+/// for [`Peers::observe_as`].
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum PeerVerdict {
+    /// A good frame of the link's own party: its sender may become the reply peer.
+    Move,
+    /// A good frame of a listener: its sender hears alerts, it does not take the replies.
+    Listener,
+}
+
 /// A move of the peer from one socket address to another.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub struct PeerChange {
@@ -65,9 +73,8 @@ pub struct PeerChange {
 }
 
 /// The peer state of one link.
-#[cfg(feature = "io")]
 #[derive(Debug)]
-pub(crate) struct Peers {
+pub struct Peers {
     rule: PeerRule,
     has_key: bool,
     /// A `udpout:` peer: never moves.
@@ -86,10 +93,9 @@ pub(crate) struct Peers {
     current_heard: Option<Instant>,
 }
 
-/// What [`Peers::observe`] made of a frame.
-#[cfg(feature = "io")]
+/// What [`Peers::observe_as`] made of a frame.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub(crate) enum Observed {
+pub enum Observed {
     /// The frame may not move the peer.
     Refused,
     /// It may; the peer stays (same address, or a fixed peer).
@@ -100,7 +106,6 @@ pub(crate) enum Observed {
     Moved(PeerChange),
 }
 
-#[cfg(feature = "io")]
 impl Peers {
     pub fn new(fixed: Option<SocketAddr>, has_key: bool) -> Self {
         Self {
@@ -241,7 +246,7 @@ impl Peers {
     }
 }
 
-#[cfg(all(test, feature = "io"))]
+#[cfg(test)]
 mod tests {
     use super::*;
     use SignatureStatus::*;

@@ -43,7 +43,7 @@ use nalgebra::{UnitQuaternion, Vector3};
 
 use super::tests::{Bench, PX4_LINK, TICK_MS, px4};
 use super::*;
-use crate::inbound::{MAX_STAMP_LEAD_US, Sample, Stored};
+use crate::inbound::{GATE_WINDOW_US, MAX_STAMP_LEAD_US, Sample, Stored};
 
 /// Seeded cases run by default (CI).
 const CASES: u64 = 64;
@@ -53,11 +53,49 @@ const ATTACK_MS: u64 = 3_000;
 const PX4_EPOCH_US: u64 = 40_000_000;
 const MOCAP_EPOCH_US: u64 = 7_000_000;
 
+/// Where the senders' stamps start, by the daemon's clock: on the monotonic clock PX4 and
+/// the mocap bridge each have their own; in lockstep the shim stamps every stream on its
+/// simulated clock, which is also the tick's.
+#[derive(Debug, Clone, Copy)]
+struct Epochs {
+    px4: u64,
+    mocap: u64,
+}
+
+impl Epochs {
+    fn of(clock: Clock) -> Self {
+        match clock {
+            Clock::Link => Self {
+                px4: PX4_EPOCH_US,
+                mocap: PX4_EPOCH_US,
+            },
+            _ => Self {
+                px4: PX4_EPOCH_US,
+                mocap: MOCAP_EPOCH_US,
+            },
+        }
+    }
+}
+
+/// The first stamp of `sample`'s stream that the stamp gate refuses as ahead, now (fake
+/// time `now_ms`): on the monotonic clock the lead past the sender's clock; in lockstep the
+/// gate window past the stored IMU stamp for the IMU, the lead past it for the others.
+fn ahead(clock: Clock, latest: &Latest, imu: bool, sender_epoch: u64, now_ms: u64) -> u64 {
+    let lead = MAX_STAMP_LEAD_US as u64 + 1;
+    match clock {
+        Clock::Link => {
+            let stored = latest.imu.expect("genuine").sample.time_us;
+            stored + if imu { GATE_WINDOW_US + 1 } else { lead }
+        }
+        _ => sender_epoch + now_ms * 1000 + lead,
+    }
+}
+
 /// splitmix64: a small seeded generator, so that a failing seed replays exactly.
-struct Rng(u64);
+pub(super) struct Rng(pub(super) u64);
 
 impl Rng {
-    fn next(&mut self) -> u64 {
+    pub(super) fn next(&mut self) -> u64 {
         self.0 = self.0.wrapping_add(0x9e37_79b9_7f4a_7c15);
         let mut z = self.0;
         z = (z ^ (z >> 30)).wrapping_mul(0xbf58_476d_1ce4_e5b9);
@@ -65,11 +103,11 @@ impl Rng {
         z ^ (z >> 31)
     }
 
-    fn below(&mut self, n: u64) -> u64 {
+    pub(super) fn below(&mut self, n: u64) -> u64 {
         self.next() % n
     }
 
-    fn unit(&mut self) -> f64 {
+    pub(super) fn unit(&mut self) -> f64 {
         (self.next() >> 11) as f64 / (1u64 << 53) as f64
     }
 
@@ -98,27 +136,26 @@ impl Rng {
     }
 
     /// A stamp outside the window the genuine sender is in: strictly behind `stored`
-    /// (anywhere down to 0), or more than the lead bound ahead of `clock` (up to
-    /// `u64::MAX`).
-    fn stamp(&mut self, stored: u64, clock: u64) -> u64 {
-        let lead = MAX_STAMP_LEAD_US as u64 + 1;
+    /// (anywhere down to 0), or at or beyond `ahead`, the first stamp the stamp gate
+    /// refuses (up to `u64::MAX`).
+    fn stamp(&mut self, stored: u64, ahead: u64) -> u64 {
         match self.below(6) {
             0 => stored - 1 - self.below(1_000),
             1 => stored - 1_000_001 - self.below(stored - 1_000_001),
             2 => self.below(stored),
-            3 => clock + lead + self.below(1_000),
-            4 => clock + lead + self.below(10_000_000),
-            _ => clock + lead + self.below(u64::MAX - clock - lead),
+            3 => ahead + self.below(1_000),
+            4 => ahead + self.below(10_000_000),
+            _ => ahead + self.below(u64::MAX - ahead),
         }
     }
 }
 
 /// The genuine sensors: a hover at `z`, stamped on the senders' clocks.
-fn genuine(now_ms: u64, z: f64) -> [Sample; 4] {
-    let px4_us = PX4_EPOCH_US + now_ms * 1000;
+fn genuine(now_ms: u64, z: f64, epochs: Epochs) -> [Sample; 4] {
+    let px4_us = epochs.px4 + now_ms * 1000;
     [
         Sample::Mocap(PoseSample {
-            time_us: MOCAP_EPOCH_US + now_ms * 1000,
+            time_us: epochs.mocap + now_ms * 1000,
             position: Vector3::new(0.0, 0.0, z),
             velocity: Some(Vector3::zeros()),
             attitude: UnitQuaternion::identity(),
@@ -149,10 +186,12 @@ fn forge(
     latest: &mut Latest,
     rng: &mut Rng,
     armed_share: f64,
+    clock: Clock,
     now: Instant,
 ) -> String {
-    let px4_clock = PX4_EPOCH_US + b.now_ms * 1000;
-    let mocap_clock = MOCAP_EPOCH_US + b.now_ms * 1000;
+    let (epochs, now_ms) = (Epochs::of(clock), b.now_ms);
+    let px4_ahead = |imu: bool, latest: &Latest| ahead(clock, latest, imu, epochs.px4, now_ms);
+    let mocap_ahead = ahead(clock, latest, false, epochs.mocap, now_ms);
     if rng.below(2) == 0 {
         return forge_out_of_bounds(latest, rng, now);
     }
@@ -198,7 +237,7 @@ fn forge(
             let velocity = (rng.below(2) == 0).then(|| rng.vector());
             let body_rates = (rng.below(2) == 0).then(|| rng.vector());
             Sample::Mocap(PoseSample {
-                time_us: rng.stamp(stored, mocap_clock),
+                time_us: rng.stamp(stored, mocap_ahead),
                 position: rng.vector(),
                 velocity,
                 attitude: rng.attitude(),
@@ -206,17 +245,26 @@ fn forge(
             })
         }
         4 => Sample::Imu(ImuSample {
-            time_us: rng.stamp(latest.imu.expect("genuine").sample.time_us, px4_clock),
+            time_us: rng.stamp(
+                latest.imu.expect("genuine").sample.time_us,
+                px4_ahead(true, latest),
+            ),
             specific_force_body: rng.vector(),
             gyro_body: rng.vector(),
         }),
         5 => Sample::Attitude(AttitudeSample {
-            time_us: rng.stamp(latest.attitude.expect("genuine").sample.time_us, px4_clock),
+            time_us: rng.stamp(
+                latest.attitude.expect("genuine").sample.time_us,
+                px4_ahead(false, latest),
+            ),
             attitude: rng.attitude(),
             body_rates: rng.vector(),
         }),
         _ => Sample::LocalPosition(PositionSample {
-            time_us: rng.stamp(latest.local.expect("genuine").sample.time_us, px4_clock),
+            time_us: rng.stamp(
+                latest.local.expect("genuine").sample.time_us,
+                px4_ahead(false, latest),
+            ),
             position: rng.vector(),
             velocity: rng.vector(),
         }),
@@ -311,14 +359,16 @@ fn forge_out_of_bounds(latest: &mut Latest, rng: &mut Rng, now: Instant) -> Stri
 }
 
 /// Flies one seeded case; panics on a breach (with the last forged inputs).
-fn attack(seed: u64) {
+fn attack(seed: u64, clock: Clock) {
     let mut rng = Rng(seed);
-    let mut b = Bench::new();
+    let epochs = Epochs::of(clock);
+    let mut b = Bench::with_clock(clock);
+    b.tick_epoch_us = epochs.px4;
     b.fly();
     b.follow = true;
     b.run(500);
-    let mut latest = Latest::new(Clock::Monotonic);
-    for s in genuine(b.now_ms, b.z) {
+    let mut latest = Latest::new(clock);
+    for s in genuine(b.now_ms, b.z, epochs) {
         assert_eq!(s.store(&mut latest, b.now()), Stored::Yes);
     }
     let hover = b.core.reference.expect("hovering");
@@ -347,9 +397,16 @@ fn attack(seed: u64) {
         // Forged inputs before, among and after the genuine samples of the tick.
         let split = rng.below(burst + 1);
         for _ in 0..split {
-            forged.push(forge(&mut b, &mut latest, &mut rng, armed_share, now));
+            forged.push(forge(
+                &mut b,
+                &mut latest,
+                &mut rng,
+                armed_share,
+                clock,
+                now,
+            ));
         }
-        for (i, s) in genuine(b.now_ms, b.z).into_iter().enumerate() {
+        for (i, s) in genuine(b.now_ms, b.z, epochs).into_iter().enumerate() {
             // PX4's local position at 50 Hz, the rest at 200 Hz.
             if i == 3 && !b.now_ms.is_multiple_of(20) {
                 continue;
@@ -364,23 +421,20 @@ fn attack(seed: u64) {
             );
         }
         for _ in split..burst {
-            forged.push(forge(&mut b, &mut latest, &mut rng, armed_share, now));
+            forged.push(forge(
+                &mut b,
+                &mut latest,
+                &mut rng,
+                armed_share,
+                clock,
+                now,
+            ));
         }
         b.tick_on(&latest);
         if b.now_ms.is_multiple_of(20) {
             b.input(Input::Housekeeping);
         }
-        let breach = b.log[start..].iter().find(|o| match o {
-            Output::Px4Command { .. } | Output::Alert { .. } => true,
-            Output::Snapshot(s) => {
-                !s.flying
-                    || s.reference != Some(hover)
-                    || s.failed != 0
-                    || s.px4 != motor_peer
-                    || s.last
-            }
-            _ => false,
-        });
+        let breach = breach(&b.log[start..], hover, motor_peer);
         assert!(
             breach.is_none() && b.events().is_empty() && b.core.flying(),
             "seed {seed}: {breach:?}, failsafe {:?} at {} ms after {:?}",
@@ -398,7 +452,27 @@ fn attack(seed: u64) {
     );
 }
 
-fn env(name: &str, default: u64) -> u64 {
+/// The first output that breaks the hover: a command to PX4, an alert, or a snapshot not
+/// flying the hover's reference with every robot and the same PX4.
+pub(super) fn breach(
+    log: &[Output],
+    hover: Reference,
+    motor_peer: Option<(usize, Endpoint)>,
+) -> Option<&Output> {
+    log.iter().find(|o| match o {
+        Output::Px4Command { .. } | Output::Alert { .. } => true,
+        Output::Snapshot(s) => {
+            !s.flying
+                || s.reference != Some(hover)
+                || s.failed != 0
+                || s.px4 != motor_peer
+                || s.last
+        }
+        _ => false,
+    })
+}
+
+pub(super) fn env(name: &str, default: u64) -> u64 {
     std::env::var(name)
         .ok()
         .map(|v| {
@@ -412,10 +486,12 @@ fn env(name: &str, default: u64) -> u64 {
 fn adversary_forged_inputs_outside_the_gates_change_nothing() {
     let first = env("ADVERSARY_SEED", 1);
     for seed in first..first + env("ADVERSARY_CASES", CASES) {
-        if std::panic::catch_unwind(|| attack(seed)).is_err() {
-            panic!(
-                "seed {seed} broke the property: replay with ADVERSARY_SEED={seed} ADVERSARY_CASES=1"
-            );
+        for clock in [Clock::Monotonic, Clock::Link] {
+            if std::panic::catch_unwind(|| attack(seed, clock)).is_err() {
+                panic!(
+                    "seed {seed} ({clock:?}) broke the property: replay with ADVERSARY_SEED={seed} ADVERSARY_CASES=1"
+                );
+            }
         }
     }
 }

@@ -47,22 +47,29 @@ pub(super) struct Bench {
     gcs_alive: bool,
     /// Every output so far.
     pub(super) log: Vec<Output>,
+    /// A tick's `time_us` is this + the fake time (the lockstep clock's PX4 stamps).
+    pub(super) tick_epoch_us: u64,
 }
 
 impl Bench {
     pub(super) fn new() -> Self {
+        Self::with_clock(Clock::Monotonic)
+    }
+
+    /// A bench whose core and freshness judge by `clock`.
+    pub(super) fn with_clock(clock: Clock) -> Self {
         let t0 = Instant::now();
         let metrics = Arc::new(Mutex::new(Metrics::default()));
         let core = Core::new(
             CoreConfig {
-                clock: Clock::Monotonic,
+                clock,
                 metrics: metrics.clone(),
                 team_ids: vec![1, 2, 3],
                 hosted_ids: vec![1, 2],
                 quadrants: vec![(1, 0), (2, 0), (3, 1)],
                 estimator: Estimator::new(30.0, TICK_MS as f64 * 1e-3, 9.81),
                 freshness: Freshness {
-                    clock: Clock::Monotonic,
+                    clock,
                     max_age: Duration::from_millis(100),
                 },
                 failsafe: Failsafe::new(FailsafeConfig::default()),
@@ -85,6 +92,7 @@ impl Bench {
             imu_alive: false,
             gcs_alive: true,
             log: Vec::new(),
+            tick_epoch_us: 0,
         }
     }
 
@@ -101,9 +109,10 @@ impl Bench {
     fn tick(&mut self) -> Vec<Output> {
         let now = self.now();
         let mut latest = Latest::default();
+        let time_us = self.tick_epoch_us + self.now_ms * 1000;
         latest.put_mocap(
             PoseSample {
-                time_us: self.now_ms * 1000,
+                time_us,
                 position: Vector3::new(0.0, 0.0, self.z),
                 velocity: Some(Vector3::zeros()),
                 attitude: UnitQuaternion::identity(),
@@ -114,7 +123,7 @@ impl Bench {
         if self.imu_alive {
             latest.imu = Some(crate::state::Stamped {
                 sample: link::ImuSample {
-                    time_us: self.now_ms * 1000,
+                    time_us,
                     specific_force_body: Vector3::new(0.0, 0.0, 9.81),
                     gyro_body: Vector3::zeros(),
                 },
@@ -132,7 +141,7 @@ impl Bench {
             index: self.tick,
             deadline: now,
             lateness: Duration::ZERO,
-            time_us: self.now_ms * 1000,
+            time_us: self.tick_epoch_us + self.now_ms * 1000,
             fresh: true,
             by_pose: false,
         };

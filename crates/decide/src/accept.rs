@@ -374,3 +374,189 @@ pub fn peer_hold(link: usize) -> Duration {
         Duration::from_secs(2)
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use link::mav;
+
+    const ME: Endpoint = Endpoint::new(1, 191);
+
+    fn rule(signed: bool) -> Rule {
+        Rule {
+            me: ME,
+            mocap_system: 200,
+            allowed_systems: vec![255],
+            signed: RequireSigned {
+                px4: signed,
+                mocap: signed,
+                gcs: signed,
+            },
+            px4_source: Px4Source::Mavlink,
+        }
+    }
+
+    fn header(system_id: u8, component_id: u8) -> MavHeader {
+        MavHeader {
+            system_id,
+            component_id,
+            sequence: 0,
+        }
+    }
+
+    fn ack_to_me() -> MavMessage {
+        MavMessage::COMMAND_ACK(mav::COMMAND_ACK_DATA {
+            command: mav::MavCmd::MAV_CMD_COMPONENT_ARM_DISARM,
+            target_system: ME.system,
+            target_component: ME.component,
+            ..Default::default()
+        })
+    }
+
+    fn arm_command(target_component: u8) -> MavMessage {
+        MavMessage::COMMAND_LONG(mav::COMMAND_LONG_DATA {
+            command: mav::MavCmd::MAV_CMD_COMPONENT_ARM_DISARM,
+            param1: 1.0,
+            target_system: ME.system,
+            target_component,
+            ..Default::default()
+        })
+    }
+
+    fn pose() -> MavMessage {
+        MavMessage::ATT_POS_MOCAP(mav::ATT_POS_MOCAP_DATA::default())
+    }
+
+    /// The frame adversary's first find: with a key, an unsigned ACK from anyone but PX4
+    /// reached the core. ACKs are PX4's only.
+    #[test]
+    fn acks_are_taken_from_px4_only() {
+        let (r, t) = (rule(true), Instant::now());
+        let mut m = MocapBinding::default();
+        let judge = |h: MavHeader, sig, m: &mut MocapBinding| {
+            r.judge(PX4_LINK, &h, &ack_to_me(), sig, m, t)
+        };
+        for from in [
+            header(255, 190),
+            header(200, 1),
+            header(1, 191),
+            header(7, 1),
+        ] {
+            assert_eq!(
+                judge(from, SignatureStatus::Unsigned, &mut m),
+                Verdict::Unused { listener: false },
+                "{from:?}"
+            );
+        }
+        assert!(matches!(
+            judge(header(1, 1), SignatureStatus::Verified, &mut m),
+            Verdict::Decode {
+                peer: Some(PeerVerdict::Move)
+            }
+        ));
+        assert_eq!(
+            judge(header(1, 1), SignatureStatus::Unsigned, &mut m),
+            Verdict::Refused(Refusal::Unsigned)
+        );
+    }
+
+    #[test]
+    fn px4_is_believed_on_its_link_only() {
+        let (r, t) = (rule(false), Instant::now());
+        let mut m = MocapBinding::default();
+        let hb = MavMessage::HEARTBEAT(mav::HEARTBEAT_DATA::default());
+        let on = |link, m: &mut MocapBinding| {
+            r.judge(link, &header(1, 1), &hb, SignatureStatus::Unsigned, m, t)
+        };
+        assert!(matches!(on(PX4_LINK, &mut m), Verdict::Decode { .. }));
+        assert_eq!(on(1, &mut m), Verdict::Refused(Refusal::WrongLink));
+    }
+
+    #[test]
+    fn commands_need_an_allowed_system_its_signature_and_our_address() {
+        let (r, t) = (rule(true), Instant::now());
+        let mut m = MocapBinding::default();
+        let judge = |h, msg: &MavMessage, sig, m: &mut MocapBinding| r.judge(1, &h, msg, sig, m, t);
+        let ok = judge(
+            header(255, 190),
+            &arm_command(0),
+            SignatureStatus::Verified,
+            &mut m,
+        );
+        assert_eq!(
+            ok,
+            Verdict::Decode {
+                peer: Some(PeerVerdict::Move)
+            }
+        );
+        assert_eq!(
+            judge(
+                header(255, 190),
+                &arm_command(191),
+                SignatureStatus::Unsigned,
+                &mut m
+            ),
+            Verdict::Refused(Refusal::Unsigned)
+        );
+        assert_eq!(
+            judge(
+                header(254, 190),
+                &arm_command(191),
+                SignatureStatus::Verified,
+                &mut m
+            ),
+            Verdict::Refused(Refusal::System)
+        );
+        assert_eq!(
+            judge(
+                header(255, 190),
+                &arm_command(191),
+                SignatureStatus::Replayed,
+                &mut m
+            ),
+            Verdict::Refused(Refusal::Replay)
+        );
+        // Someone else's command is not ours to judge.
+        assert_eq!(
+            judge(
+                header(254, 190),
+                &arm_command(1),
+                SignatureStatus::Unsigned,
+                &mut m
+            ),
+            Verdict::Unused { listener: false }
+        );
+    }
+
+    /// The bridge's poses bind the first link they come on; another link takes them only
+    /// after 0.5 s without a pose on it, and a pose refused for its signature binds nothing.
+    #[test]
+    fn the_mocap_binding_moves_only_after_silence_and_never_on_a_refused_pose() {
+        let r = rule(true);
+        let t0 = Instant::now();
+        let at = |ms| t0 + Duration::from_millis(ms);
+        let mut m = MocapBinding::default();
+        let mut judge =
+            |link, sig, ms| r.judge(link, &header(200, 1), &pose(), sig, &mut m, at(ms));
+        assert_eq!(
+            judge(0, SignatureStatus::Unsigned, 0),
+            Verdict::Refused(Refusal::Unsigned)
+        );
+        assert!(matches!(
+            judge(1, SignatureStatus::Verified, 1),
+            Verdict::Decode { peer: None }
+        ));
+        assert_eq!(
+            judge(2, SignatureStatus::Verified, 400),
+            Verdict::Refused(Refusal::WrongLink)
+        );
+        assert!(matches!(
+            judge(2, SignatureStatus::Verified, 502),
+            Verdict::Decode { .. }
+        ));
+        assert_eq!(
+            judge(1, SignatureStatus::Verified, 600),
+            Verdict::Refused(Refusal::WrongLink)
+        );
+    }
+}

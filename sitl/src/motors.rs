@@ -118,10 +118,7 @@ impl MotorCommands {
         let (kind, time_us) = match msg {
             MavMessage::HIL_ACTUATOR_CONTROLS(d) => (MotorOutput::HilActuatorControls, d.time_usec),
             MavMessage::SET_ACTUATOR_CONTROL_TARGET(d) => {
-                let target = Endpoint::new(d.target_system, d.target_component);
-                let for_us = (target.system == 0 || target.system == me.system)
-                    && (target.component == 0 || target.component == me.component);
-                if !for_us {
+                if !me.is_target(d.target_system, d.target_component) {
                     return MotorUpdate::NotForUs;
                 }
                 (

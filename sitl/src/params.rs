@@ -100,9 +100,7 @@ impl Params {
     /// The answer to a parameter message addressed to `me` (or broadcast); `None` for any
     /// other message.
     pub fn handle(&mut self, me: Endpoint, msg: &MavMessage) -> Option<Reply> {
-        let for_me = |system: u8, component: u8| {
-            (system == 0 || system == me.system) && (component == 0 || component == me.component)
-        };
+        let for_me = |system, component| me.is_target(system, component);
         let reply = |values| Reply {
             values,
             refused: None,

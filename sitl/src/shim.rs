@@ -864,15 +864,12 @@ impl Shim<'_> {
                     "undecodable message from {}/{}: {e}",
                     r.header.system_id, r.header.component_id
                 );
-                if let MavMessage::COMMAND_LONG(d) = &r.message {
-                    let target = Endpoint::new(d.target_system, d.target_component);
-                    let for_us = (target.system == 0 || target.system == PX4.system)
-                        && (target.component == 0 || target.component == PX4.component);
-                    if for_us {
-                        let from = Endpoint::new(r.header.system_id, r.header.component_id);
-                        self.answer(r.face, from, d.command as u16, CommandResult::Denied)
-                            .await;
-                    }
+                if let MavMessage::COMMAND_LONG(d) = &r.message
+                    && PX4.is_target(d.target_system, d.target_component)
+                {
+                    let from = Endpoint::new(r.header.system_id, r.header.component_id);
+                    self.answer(r.face, from, d.command as u16, CommandResult::Denied)
+                        .await;
                 }
             }
         }

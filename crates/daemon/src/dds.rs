@@ -180,8 +180,8 @@ impl DdsCounters {
 }
 
 fn ack_event(a: &Ack, px4: Endpoint, me: Endpoint) -> Option<Event> {
-    let for_me = (a.target_system == 0 || a.target_system == me.system)
-        && (a.target_component == 0 || a.target_component == u16::from(me.component));
+    // PX4's target_component is a u16: one beyond a MAVLink id is nobody's.
+    let for_me = u8::try_from(a.target_component).is_ok_and(|c| me.is_target(a.target_system, c));
     let command = u16::try_from(a.command).ok()?;
     for_me.then(|| {
         Event::Input(CoreInput::Ack(Addressed {

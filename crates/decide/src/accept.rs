@@ -156,12 +156,6 @@ pub struct Rule {
 }
 
 impl Rule {
-    /// Whether the target fields of a message name us (exact id or broadcast 0).
-    fn addressed_to_me(&self, system: u8, component: u8) -> bool {
-        (system == 0 || system == self.me.system)
-            && (component == 0 || component == self.me.component)
-    }
-
     /// The verdict on a frame received on `link` at `received` (the mocap binding is the
     /// daemon's, shared by its links).
     pub fn judge(
@@ -208,11 +202,9 @@ impl Rule {
             return Some(why);
         }
         let gated = match msg {
-            MavMessage::COMMAND_LONG(d) => {
-                self.addressed_to_me(d.target_system, d.target_component)
-            }
+            MavMessage::COMMAND_LONG(d) => self.me.is_target(d.target_system, d.target_component),
             MavMessage::SET_POSITION_TARGET_LOCAL_NED(d) => {
-                self.addressed_to_me(d.target_system, d.target_component)
+                self.me.is_target(d.target_system, d.target_component)
             }
             // A spoofed ground-station heartbeat would hide a link loss (docs/safety.md).
             MavMessage::HEARTBEAT(d) => d.mavtype == MavType::MAV_TYPE_GCS,
@@ -299,11 +291,9 @@ impl Rule {
             MavMessage::ODOMETRY(_) | MavMessage::ATT_POS_MOCAP(_) => {
                 header.system_id == self.mocap_system
             }
-            MavMessage::COMMAND_LONG(d) => {
-                self.addressed_to_me(d.target_system, d.target_component)
-            }
+            MavMessage::COMMAND_LONG(d) => self.me.is_target(d.target_system, d.target_component),
             MavMessage::SET_POSITION_TARGET_LOCAL_NED(d) => {
-                self.addressed_to_me(d.target_system, d.target_component)
+                self.me.is_target(d.target_system, d.target_component)
             }
             MavMessage::HEARTBEAT(d) => d.mavtype == MavType::MAV_TYPE_GCS,
             // ACKs only from PX4 (above): the core waits for no one else's, and anyone

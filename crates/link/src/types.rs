@@ -40,6 +40,13 @@ impl Endpoint {
     pub const fn new(system: u8, component: u8) -> Self {
         Self { system, component }
     }
+
+    /// Whether a message's target fields `(system, component)` name this endpoint: its
+    /// exact id or broadcast 0, per field (MAVLink's addressing rule, written once here
+    /// for the daemon and the SITL shim).
+    pub fn is_target(self, system: u8, component: u8) -> bool {
+        (system == 0 || system == self.system) && (component == 0 || component == self.component)
+    }
 }
 
 /// A pose from the mocap bridge: ODOMETRY (velocity given or marked unknown with NaN) or
@@ -277,8 +284,7 @@ pub struct Addressed<T> {
 impl<T> Addressed<T> {
     /// Whether the message is meant for `me` (exact id or broadcast 0, per field).
     pub fn is_for(&self, me: Endpoint) -> bool {
-        (self.target.system == 0 || self.target.system == me.system)
-            && (self.target.component == 0 || self.target.component == me.component)
+        me.is_target(self.target.system, self.target.component)
     }
 }
 

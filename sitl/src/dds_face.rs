@@ -91,6 +91,9 @@ pub(crate) fn command_of(c: &wire::Command) -> Option<Command> {
             Some(Command::SetOffboard)
         }
         CMD_ARM_DISARM if c.param1 == 1.0 => Some(Command::Arm(true)),
+        CMD_ARM_DISARM if c.param1 == 0.0 && c.param2 == link::FORCE_DISARM_MAGIC => {
+            Some(Command::ForceDisarm)
+        }
         CMD_ARM_DISARM if c.param1 == 0.0 => Some(Command::Arm(false)),
         _ => None,
     }
@@ -430,6 +433,10 @@ mod tests {
         assert_eq!(command_of(&cmd(176, 1.0, 4.0)), None, "another mode");
         assert_eq!(command_of(&cmd(400, 1.0, 0.0)), Some(Command::Arm(true)));
         assert_eq!(command_of(&cmd(400, 0.0, 0.0)), Some(Command::Arm(false)));
+        assert_eq!(
+            command_of(&cmd(400, 0.0, 21196.0)),
+            Some(Command::ForceDisarm)
+        );
         assert_eq!(command_of(&cmd(31010, 0.0, 0.0)), None);
     }
 

@@ -729,7 +729,7 @@ impl Shim<'_> {
     /// when it rests on the floor, a motor output unhealthy while a robot is failed, the
     /// rotor speeds of the thrusts the plant is given (0 for a failed motor).
     fn snapshot<'m>(&self, t_us: u64, m: &'m sim::Measurement) -> Snapshot<'m> {
-        let landed = if self.flight_start.is_none() || m.resting {
+        let landed = if self.landed(m) {
             link::autopilot::Landed::OnGround
         } else {
             link::autopilot::Landed::InAir
@@ -750,6 +750,12 @@ impl Shim<'_> {
             },
             esc_rpm,
         }
+    }
+
+    /// On the ground: before the plant runs (the frozen t = 0 state stands for the team
+    /// before take-off) or while it rests on the floor.
+    fn landed(&self, m: &sim::Measurement) -> bool {
+        self.flight_start.is_none() || m.resting
     }
 
     /// Publish a changed armed flag / mode now (and in the 1 Hz heartbeat from now on).
@@ -840,6 +846,7 @@ impl Shim<'_> {
                         let when = Conditions {
                             stream_live: live,
                             failure_injection: self.params.failure_injection_enabled(),
+                            landed: self.landed(&self.flight.measure()),
                             team: self.team,
                         };
                         self.vehicle.command(body, when)
@@ -958,7 +965,7 @@ impl Shim<'_> {
         c.received += 1;
         match result {
             CommandResult::Accepted => c.accepted += 1,
-            CommandResult::Denied => c.denied += 1,
+            CommandResult::Denied | CommandResult::TemporarilyRejected => c.denied += 1,
             _ => c.unsupported += 1,
         }
         if self
@@ -982,6 +989,10 @@ impl Shim<'_> {
                 info!(t, "offboard");
                 self.state_changed().await;
                 self.statustext(Severity::Info, "Offboard mode").await;
+            }
+            Effect::Refused(text) => {
+                warn!(t, "{text}");
+                self.statustext(Severity::Critical, text).await;
             }
             Effect::Hold => {
                 info!(t, "hold");

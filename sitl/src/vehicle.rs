@@ -1,6 +1,11 @@
 //! The PX4 face's rules: which COMMAND_LONG is accepted when (docs/sitl.md, "What the shim
 //! accepts, as PX4 would"). Pure: the caller says whether the motor stream of an offboard
-//! link is live and whether failure injection is enabled (SYS_FAILURE_EN).
+//! link is live, whether the vehicle is landed and whether failure injection is enabled
+//! (SYS_FAILURE_EN).
+//!
+//! A refusal answers as PX4's commander does: a mode switch or an arm/disarm that PX4's
+//! rules refuse is MAV_RESULT_TEMPORARILY_REJECTED with PX4's STATUSTEXT ([`Effect::Refused`]);
+//! DENIED is left for what the shim itself cannot do (HOLD in flight) and for bad input.
 
 use link::{Command, CommandResult, MessageInterval};
 use team::Team;
@@ -12,6 +17,13 @@ pub const SUB_MODE_LOITER: u8 = 3;
 /// PX4 main modes that need manual control input (sticks): MANUAL, ALTCTL, POSCTL,
 /// ACRO, STABILIZED, RATTITUDE.
 const STICK_MODES: [u8; 6] = [1, 2, 3, 5, 7, 8];
+
+/// The STATUSTEXTs of the refusals: PX4's commander's wording for the mode switch and the
+/// disarm; the arming and stick-mode ones say what PX4's checks refuse.
+pub const NO_OFFBOARD: &str = "Switching to Offboard is currently not available";
+pub const NO_MANUAL: &str = "Switching to a manual mode is currently not available: no RC";
+pub const NO_SIGNAL_ARM: &str = "Arming denied: no offboard signal";
+pub const NOT_LANDED: &str = "Disarming denied: not landed";
 
 /// Message ids of the PX4 streams the shim produces (ATTITUDE_QUATERNION, HIGHRES_IMU,
 /// LOCAL_POSITION_NED).
@@ -43,6 +55,8 @@ pub enum Effect {
         robots: Vec<usize>,
         off: bool,
     },
+    /// PX4 refused the command: this CRITICAL STATUSTEXT (PX4's wording) goes out.
+    Refused(&'static str),
     /// A stream's interval changes.
     Interval {
         message_id: u32,
@@ -57,6 +71,9 @@ pub struct Conditions<'a> {
     pub stream_live: bool,
     /// SYS_FAILURE_EN = 1.
     pub failure_injection: bool,
+    /// The vehicle is on the ground (EXTENDED_SYS_STATE's ON_GROUND): a plain disarm is
+    /// refused otherwise.
+    pub landed: bool,
     pub team: &'a Team,
 }
 
@@ -76,14 +93,15 @@ impl Vehicle {
     }
 
     /// MAV_CMD_DO_SET_MODE to PX4's (`main`, `sub`) mode (custom mode flag set): OFFBOARD
-    /// needs a live stream; HOLD is allowed while the plant is not driven (the shim has no
-    /// position controller to hold with); modes that need sticks are denied (the shim has
-    /// no manual control input); other AUTO modes are not implemented.
+    /// needs a live stream (PX4: TEMPORARILY_REJECTED, "Switching to Offboard is currently
+    /// not available"); HOLD is allowed while the plant is not driven (the shim has no
+    /// position controller to hold with: DENIED); modes that need sticks are refused as
+    /// PX4 without RC refuses them; other AUTO modes are not implemented.
     pub fn set_mode(&mut self, main: u8, sub: u8, stream_live: bool) -> (CommandResult, Effect) {
-        use CommandResult::{Accepted, Denied, Unsupported};
+        use CommandResult::{Accepted, Denied, TemporarilyRejected, Unsupported};
         if main == link::PX4_MAIN_MODE_OFFBOARD {
             return if !stream_live {
-                (Denied, Effect::None)
+                (TemporarilyRejected, Effect::Refused(NO_OFFBOARD))
             } else if self.offboard {
                 (Accepted, Effect::None)
             } else {
@@ -102,7 +120,7 @@ impl Vehicle {
             };
         }
         if STICK_MODES.contains(&main) {
-            (Denied, Effect::None)
+            (TemporarilyRejected, Effect::Refused(NO_MANUAL))
         } else {
             (Unsupported, Effect::None)
         }
@@ -110,22 +128,26 @@ impl Vehicle {
 
     /// The answer to `cmd` and its effect under `when`.
     pub fn command(&mut self, cmd: Command, when: Conditions) -> (CommandResult, Effect) {
-        use CommandResult::{Accepted, Denied, Unsupported};
+        use CommandResult::{Accepted, Denied, TemporarilyRejected, Unsupported};
         let stream_live = when.stream_live;
         let team = when.team;
         match cmd {
             Command::SetOffboard => self.set_mode(link::PX4_MAIN_MODE_OFFBOARD, 0, stream_live),
             Command::Arm(true) => {
                 // HOLD arms at once (PX4 SITL's pre-arm checks pass); OFFBOARD needs the
-                // stream.
-                if self.offboard && !stream_live {
-                    (Denied, Effect::None)
-                } else if self.armed {
+                // stream (PX4's arming check of the mode).
+                if self.armed {
                     (Accepted, Effect::None)
+                } else if self.offboard && !stream_live {
+                    (TemporarilyRejected, Effect::Refused(NO_SIGNAL_ARM))
                 } else {
                     self.armed = true;
                     (Accepted, Effect::Armed)
                 }
+            }
+            // PX4 disarms in the air only with the force code (param2 21196).
+            Command::Arm(false) if self.armed && !when.landed => {
+                (TemporarilyRejected, Effect::Refused(NOT_LANDED))
             }
             Command::Arm(false) | Command::ForceDisarm => {
                 if self.armed {
@@ -200,6 +222,7 @@ mod tests {
         Conditions {
             stream_live,
             failure_injection: true,
+            landed: true,
             team,
         }
     }
@@ -211,13 +234,20 @@ mod tests {
         let mut v = Vehicle::default();
         use CommandResult::*;
         assert_eq!(v.mode(), (MAIN_MODE_AUTO, SUB_MODE_LOITER), "HOLD");
-        assert_eq!(v.command(Command::SetOffboard, dead).0, Denied);
+        assert_eq!(
+            v.command(Command::SetOffboard, dead),
+            (TemporarilyRejected, Effect::Refused(NO_OFFBOARD))
+        );
         assert_eq!(
             v.command(Command::SetOffboard, live),
             (Accepted, Effect::Offboard)
         );
         assert_eq!(v.mode().0, link::PX4_MAIN_MODE_OFFBOARD);
-        assert_eq!(v.command(Command::Arm(true), dead).0, Denied, "no stream");
+        assert_eq!(
+            v.command(Command::Arm(true), dead),
+            (TemporarilyRejected, Effect::Refused(NO_SIGNAL_ARM)),
+            "no stream"
+        );
         assert_eq!(
             v.command(Command::Arm(true), live),
             (Accepted, Effect::Armed)
@@ -234,7 +264,39 @@ mod tests {
     }
 
     #[test]
-    fn hold_arms_without_a_stream_and_stick_modes_are_denied() {
+    fn disarm_in_the_air_needs_the_force_code() {
+        let team = team();
+        let mut air = when(&team, true);
+        air.landed = false;
+        let mut v = Vehicle::default();
+        use CommandResult::*;
+        v.command(Command::SetOffboard, air);
+        v.command(Command::Arm(true), air);
+        assert!(v.flying());
+        assert_eq!(
+            v.command(Command::Arm(false), air),
+            (TemporarilyRejected, Effect::Refused(NOT_LANDED))
+        );
+        assert!(v.flying(), "still armed");
+        assert_eq!(
+            v.command(Command::ForceDisarm, air),
+            (Accepted, Effect::Disarmed)
+        );
+        v.command(Command::Arm(true), air);
+        assert_eq!(
+            v.command(Command::Arm(false), when(&team, true)),
+            (Accepted, Effect::Disarmed),
+            "on the ground"
+        );
+        assert_eq!(
+            v.command(Command::Arm(false), air),
+            (Accepted, Effect::None),
+            "disarmed already"
+        );
+    }
+
+    #[test]
+    fn hold_arms_without_a_stream_and_stick_modes_are_refused() {
         let team = team();
         let mut v = Vehicle::default();
         use CommandResult::*;
@@ -247,7 +309,11 @@ mod tests {
             "armed in HOLD: the plant is not driven"
         );
         for stick_mode in STICK_MODES {
-            assert_eq!(v.set_mode(stick_mode, 0, true).0, Denied, "{stick_mode}");
+            assert_eq!(
+                v.set_mode(stick_mode, 0, true).0,
+                TemporarilyRejected,
+                "{stick_mode}"
+            );
         }
         assert_eq!(v.set_mode(MAIN_MODE_AUTO, 6, true).0, Unsupported, "LAND");
         assert_eq!(v.set_mode(6, 0, true), (Accepted, Effect::Offboard));

@@ -189,7 +189,7 @@ async fn a_ground_station_sets_params_but_cannot_take_the_vehicle_over() {
     tokio::time::sleep(Duration::from_millis(200)).await;
     assert_eq!(
         command(&gcs, Command::SetOffboard).await,
-        CommandResult::Denied
+        CommandResult::TemporarilyRejected
     );
     // Arming in HOLD is PX4's right; the plant stays frozen (not driven).
     assert_eq!(

@@ -294,10 +294,14 @@ async fn lockstep_flight_with_handshake_failure_injection_and_garbage() {
     eprintln!("report: {:#?}", run.report);
 
     // Handshake: arming in HOLD is accepted at once (the plant stays frozen), OFFBOARD is
-    // denied before a stream is live and accepted after.
+    // refused before a stream is live (PX4's TEMPORARILY_REJECTED) and accepted after.
     let acks = &log.acks;
     assert_eq!(acks[0], (400, CommandResult::Accepted), "{acks:?}");
-    assert_eq!(acks[1], (176, CommandResult::Denied), "{acks:?}");
+    assert_eq!(
+        acks[1],
+        (176, CommandResult::TemporarilyRejected),
+        "{acks:?}"
+    );
     assert_eq!(acks[2], (176, CommandResult::Accepted), "{acks:?}");
     assert_eq!(acks[3], (400, CommandResult::Accepted), "{acks:?}");
     assert_eq!(acks[4], (420, CommandResult::Accepted), "{acks:?}");

@@ -204,6 +204,7 @@ pub(crate) fn vehicle_command(
     let (id, param1, param2) = match command {
         Command::SetOffboard => (CMD_DO_SET_MODE, MODE_FLAG_CUSTOM, PX4_MAIN_MODE_OFFBOARD),
         Command::Arm(arm) => (CMD_ARM_DISARM, if arm { 1.0 } else { 0.0 }, 0.0),
+        Command::ForceDisarm => (CMD_ARM_DISARM, 0.0, link::FORCE_DISARM_MAGIC),
         _ => return None,
     };
     Some(wire::Command {
@@ -519,6 +520,13 @@ mod tests {
         )
         .unwrap();
         assert_eq!((c.command, c.param1), (400, 0.0));
+        let c = vehicle_command(
+            Command::ForceDisarm,
+            Endpoint::new(1, 1),
+            Endpoint::new(1, 191),
+        )
+        .unwrap();
+        assert_eq!((c.command, c.param1, c.param2), (400, 0.0, 21196.0));
         assert!(
             vehicle_command(Command::LatchU0, Endpoint::new(1, 1), Endpoint::new(1, 191)).is_none()
         );

@@ -321,12 +321,13 @@ impl Writer {
         cmds: &[(u32, ThrustCurve, f64)],
         warn: &mut RateLimited,
     ) -> (u64, u64) {
-        if let Some(d) = &mut self.dds {
-            return d.send(s, cmds);
-        }
+        // No target: the daemon is idle and gives PX4 no offboard signal (docs/daemon.md).
         let Some((li, target)) = s.px4 else {
             return (0, 0);
         };
+        if let Some(d) = &mut self.dds {
+            return d.send(s, cmds);
+        }
         let commands = link::motor::thrust_commands(cmds);
         let (mut sent, mut errors) = (0, 0);
         match link::motor::motor_message(self.output, target, s.flying, &commands, s.tick.time_us) {

@@ -29,9 +29,6 @@ async fn ground_station_silence_starts_a_bounded_controlled_descent() {
     let mut vehicle = vehicle(ports[0], ports[2], output, 0).await;
     let mut gcs = Gcs::connect(ports[1]).await;
     gcs.heartbeat().await;
-    vehicle
-        .wait_for("pre-flight motor stream", |s| !s.motors.is_empty())
-        .await;
     gcs.arm().await;
     // Heartbeats at 10 Hz while 200 steps are flown, then silence.
     let mut last_heartbeat = Instant::now();
@@ -107,9 +104,7 @@ async fn non_finite_input_and_garbage_are_dropped_and_the_flight_goes_on() {
     let twin = start(options(twin_ports, output, None));
     let twin_vehicle = common::vehicle(twin_ports[0], twin_ports[2], output, 0).await;
     let mut twin_gcs = Gcs::connect(twin_ports[1]).await;
-    for (v, g) in [(&vehicle, &mut gcs), (&twin_vehicle, &mut twin_gcs)] {
-        v.wait_for("pre-flight motor stream", |s| !s.motors.is_empty())
-            .await;
+    for g in [&mut gcs, &mut twin_gcs] {
         g.arm().await;
     }
     vehicle.wait_steps(50).await;

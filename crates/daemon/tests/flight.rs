@@ -20,13 +20,23 @@ async fn all_robots_handshake_hover_failure_latch_shutdown() {
     let mut vehicle = vehicle(ports[0], ports[2], output, 0).await;
     let mut gcs = Gcs::connect(ports[1]).await;
 
-    // Pre-flight: the daemon streams zeros, disarmed, and asked for PX4's streams.
+    // Pre-flight: the daemon asked for PX4's streams and sends no motor stream (an idle
+    // daemon gives PX4 no offboard signal).
     vehicle
-        .wait_for("pre-flight motor stream", |s| s.motors.len() >= 3)
+        .wait_for("stream requests", |s| s.intervals.len() >= 3)
         .await;
+    tokio::time::sleep(Duration::from_millis(300)).await;
+    assert!(vehicle.seen().motors.is_empty(), "no stream while idle");
+    assert_eq!(*vehicle.steps.borrow(), 0);
+
+    // ARM from the ground station: the stream starts (zeros, disarmed), then offboard,
+    // then arm, then flying.
+    gcs.arm().await;
     {
         let s = vehicle.seen();
-        let m = s.motors.last().unwrap();
+        assert!(s.offboard && s.armed);
+        assert_eq!((s.set_mode, s.arm), (1, 1));
+        let m = s.motors.first().unwrap();
         assert_eq!(m.armed, Some(false));
         // The team's channels 0..9 at zero, the unused 10..15 "not mine" (NaN).
         assert!(
@@ -40,18 +50,6 @@ async fn all_robots_handshake_hover_failure_latch_shutdown() {
             m.controls
         );
         assert_eq!(m.time_us, 0, "frozen at t = 0");
-    }
-    vehicle
-        .wait_for("stream requests", |s| s.intervals.len() >= 3)
-        .await;
-    assert_eq!(*vehicle.steps.borrow(), 0);
-
-    // ARM from the ground station: offboard, then arm, then flying.
-    gcs.arm().await;
-    {
-        let s = vehicle.seen();
-        assert!(s.offboard && s.armed);
-        assert_eq!((s.set_mode, s.arm), (1, 1));
     }
     vehicle.wait_steps(40).await;
     let hover = hover_commands();
@@ -192,9 +190,6 @@ async fn subset_sends_only_its_own_group_and_ignores_other_robots() {
     // Robots 9 and 10 are channels 8 and 9: group 1.
     let mut vehicle = vehicle(ports[0], ports[2], output, 1).await;
     let mut gcs = Gcs::connect(ports[1]).await;
-    vehicle
-        .wait_for("pre-flight motor stream", |s| !s.motors.is_empty())
-        .await;
     gcs.arm().await;
     vehicle.wait_steps(20).await;
 
@@ -314,9 +309,12 @@ async fn arm_fails_without_px4_and_on_heartbeat_loss_motors_stop() {
     assert_eq!(ack, Some(CommandResult::Failed));
 
     let mut vehicle = vehicle(ports[0], ports[2], output, 0).await;
+    // Once the daemon has heard PX4 (it asks for the streams) and a few poses, the arm
+    // succeeds at once: one failed handshake in the report, the one above.
     vehicle
-        .wait_for("pre-flight motor stream", |s| s.motors.len() >= 3)
+        .wait_for("stream requests", |s| s.intervals.len() >= 3)
         .await;
+    tokio::time::sleep(Duration::from_millis(200)).await;
     gcs.arm().await;
     vehicle.wait_steps(10).await;
     // PX4 goes silent, its heartbeat and its streams (its liveness is every stream of
@@ -351,8 +349,8 @@ async fn arm_fails_without_px4_and_on_heartbeat_loss_motors_stop() {
 }
 
 /// A daemon on `clock` against a real-time vehicle (motors on HIL_ACTUATOR_CONTROLS, a
-/// mocap bridge on its own port) and a ground station, once the pre-flight motor stream
-/// runs.
+/// mocap bridge on its own port) and a ground station, once the daemon has asked for
+/// PX4's streams.
 async fn real_time_flight(clock: daemon::Clock) -> (Daemon, Vehicle, Gcs) {
     let ports = free_ports();
     let output = MotorOutput::HilActuatorControls;
@@ -362,7 +360,7 @@ async fn real_time_flight(clock: daemon::Clock) -> (Daemon, Vehicle, Gcs) {
     let vehicle = vehicle_with(ports[0], ports[2], output, 0, true).await;
     let gcs = Gcs::connect(ports[1]).await;
     vehicle
-        .wait_for("pre-flight motor stream", |s| s.motors.len() >= 10)
+        .wait_for("stream requests", |s| s.intervals.len() >= 3)
         .await;
     (daemon, vehicle, gcs)
 }
@@ -423,7 +421,10 @@ async fn monotonic_clock_flies_and_measures_lateness() {
 async fn pose_clock_ticks_on_each_pose_and_falls_back_to_the_deadline() {
     let (daemon, mut vehicle, mut gcs) = real_time_flight(daemon::Clock::Pose).await;
 
-    // No pose for 300 ms before arming: the deadline ticks every period + grace.
+    gcs.arm().await;
+    vehicle.wait_steps(100).await;
+    // No pose for 300 ms in flight (within the failsafe's mocap hold): the deadline
+    // ticks every period + grace.
     vehicle
         .mocap_paused
         .store(true, std::sync::atomic::Ordering::Relaxed);
@@ -439,11 +440,8 @@ async fn pose_clock_ticks_on_each_pose_and_falls_back_to_the_deadline() {
         during_gap >= 25,
         "{during_gap} motor messages in 300 ms without a pose"
     );
-    // Arming needs a current pose (it is refused on a stale one).
-    tokio::time::sleep(Duration::from_millis(50)).await;
-
-    gcs.arm().await;
-    vehicle.wait_steps(200).await; // about a second of flight
+    let steps = *vehicle.steps.borrow();
+    vehicle.wait_steps(steps + 200).await; // about a second more of flight
     assert_hovering(&vehicle);
     let r = daemon.stop().await;
     let pose = r

@@ -85,9 +85,10 @@ async fn forged_frames_do_not_divert_the_motor_stream() {
     opts.allow_unsigned = unsigned_vehicle();
     let daemon = start(opts);
     let vehicle = vehicle(ports[0], ports[2], output, 0).await;
-    vehicle
-        .wait_for("pre-flight motor stream", |s| s.motors.len() >= 3)
-        .await;
+    // Flying, so that the motor stream runs (an idle daemon sends PX4 none).
+    let mut gcs = Gcs::connect_with(ports[1], 255, Some(SigningConfig::new(test_key(), 1))).await;
+    gcs.wait_daemon().await;
+    gcs.arm().await;
     let (s, got, task) = attacker().await;
     let before = vehicle.seen().motors.len();
     let sent = flood(&s, ports[0], 1.0).await;

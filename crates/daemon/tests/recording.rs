@@ -72,9 +72,9 @@ async fn a_stalled_tlog_reader_does_not_freeze_the_links() {
     opts.tlog = Some(path);
     let daemon = start(opts);
     let vehicle = vehicle(ports[0], ports[2], output, 0).await;
-    vehicle
-        .wait_for("pre-flight motor stream", |s| s.motors.len() >= 3)
-        .await;
+    // Flying, so that the motor stream runs (an idle daemon sends PX4 none).
+    let mut gcs = Gcs::connect(ports[1]).await;
+    gcs.arm().await;
     // The writer's first flush (after 0.5 s) blocks on the full pipe.
     tokio::time::sleep(Duration::from_millis(1000)).await;
     let before = vehicle.seen().motors.len();

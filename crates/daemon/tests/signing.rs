@@ -68,12 +68,8 @@ async fn with_a_key_only_signed_fresh_commands_are_obeyed() {
     let mut vehicle = vehicle(ports[0], ports[2], output, 0).await;
     let mut gcs = Gcs::connect_with(ports[1], 255, Some(SigningConfig::new(test_key(), 1))).await;
     gcs.wait_daemon().await;
-    vehicle
-        .wait_for("pre-flight motor stream", |s| s.motors.len() >= 3)
-        .await;
     assert_eq!(
-        gcs.command(Command::Arm(true), Duration::from_secs(10))
-            .await,
+        gcs.arm_result().await,
         Some(CommandResult::Accepted),
         "a signed ARM flies (the unsigned PX4 and mocap are still heard)"
     );
@@ -150,14 +146,7 @@ async fn without_a_key_only_allowed_systems_are_obeyed() {
     let mut vehicle = vehicle(ports[0], ports[2], output, 0).await;
     let mut gcs = Gcs::connect(ports[1]).await;
     gcs.wait_daemon().await;
-    vehicle
-        .wait_for("pre-flight motor stream", |s| s.motors.len() >= 3)
-        .await;
-    assert_eq!(
-        gcs.command(Command::Arm(true), Duration::from_secs(10))
-            .await,
-        Some(CommandResult::Accepted)
-    );
+    assert_eq!(gcs.arm_result().await, Some(CommandResult::Accepted));
     vehicle.wait_steps(20).await;
 
     let mut rogue = Gcs::connect_with(ports[1], 42, None).await;

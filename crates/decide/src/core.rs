@@ -250,7 +250,10 @@ pub struct Core {
     handshake: Option<Handshake>,
     disarm: Option<Disarm>,
     px4_armed_by_us: bool,
+    /// Since when PX4 gets the motor stream (its offboard signal); `None` while idle.
     stream_since: Option<Instant>,
+    /// The last snapshot was flying: the next one still goes to PX4 (its zeros).
+    zeros_owed: bool,
     last_tick: Option<Tick>,
     last_heartbeat: Option<Instant>,
     last_stats: Instant,
@@ -300,6 +303,7 @@ impl Core {
             disarm: None,
             px4_armed_by_us: false,
             stream_since: None,
+            zeros_owed: false,
             last_tick: None,
             last_heartbeat: None,
             last_stats: now,
@@ -374,7 +378,7 @@ impl Core {
     pub fn finish(&mut self) -> Vec<Output> {
         if self.px4_armed_by_us {
             if let Some(p) = self.px4 {
-                self.send_to_px4(p, Command::Arm(false));
+                self.send_to_px4(p, Command::ForceDisarm);
             }
             self.px4_armed_by_us = false;
         }
@@ -429,6 +433,7 @@ impl Core {
 
     /// The last snapshot (motors 0, disarmed), the handshake (if any) failed.
     fn stop_for_shutdown(&mut self, now: Instant) {
+        let signal = self.offboard_signal();
         if let Some(hs) = self.handshake.take() {
             self.fail_handshake(hs, "the daemon is stopping");
         }
@@ -455,7 +460,7 @@ impl Core {
             error: None,
             reference: self.reference,
             failed: self.failed,
-            px4: self.px4.map(|p| (p.link, p.endpoint)),
+            px4: self.px4.filter(|_| signal).map(|p| (p.link, p.endpoint)),
             built: now,
             last: true,
         })));
@@ -631,9 +636,13 @@ impl Core {
         self.report_failsafe();
         let flying = self.flying;
         self.stepped_since_arm |= flying;
-        let px4 = self.px4.map(|p| (p.link, p.endpoint));
+        let signal = self.offboard_signal();
+        self.zeros_owed = flying;
+        let px4 = self.px4.filter(|_| signal).map(|p| (p.link, p.endpoint));
         if px4.is_some() {
             self.stream_since.get_or_insert(now);
+        } else {
+            self.stream_since = None;
         }
         self.out.push(Output::Snapshot(Arc::new(Snapshot {
             tick: t,
@@ -650,6 +659,15 @@ impl Core {
         if flying {
             m.flying_ticks += 1;
         }
+    }
+
+    /// Whether this tick's motor stream goes to PX4. The stream is PX4's offboard signal
+    /// (PX4 refuses OFFBOARD, and arming in it, without one), so an idle daemon sends
+    /// none: only from an arm request on (the handshake's warm-up), while flying, for the
+    /// first snapshot after a flight (its zeros) and until PX4 has taken the disarm. Nobody
+    /// else can then put PX4 in offboard behind the daemon's back (docs/daemon.md).
+    fn offboard_signal(&self) -> bool {
+        self.handshake.is_some() || self.flying || self.zeros_owed || self.disarm.is_some()
     }
 
     // ---- PX4 ------------------------------------------------------------------------

@@ -20,7 +20,8 @@ pub struct Snapshot {
     pub reference: Option<Reference>,
     /// Failed flag per hosted robot (bit = hosted index): forced to 0 N at the actuator.
     pub failed: u64,
-    /// Where the motor message goes: PX4's link and address.
+    /// Where the motor message goes: PX4's link and address; `None` while the daemon is
+    /// idle (no motor stream: PX4 gets no offboard signal from an idle daemon).
     pub px4: Option<(usize, Endpoint)>,
     /// When the snapshot was built (compute time is measured from here).
     pub built: Instant,

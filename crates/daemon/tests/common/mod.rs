@@ -327,7 +327,7 @@ pub async fn vehicle_with(
                                 CommandResult::Denied
                             }
                         }
-                        Command::Arm(false) => {
+                        Command::Arm(false) | Command::ForceDisarm => {
                             s.disarm += 1;
                             s.armed = false;
                             CommandResult::Accepted
@@ -490,10 +490,32 @@ impl Gcs {
 
     /// ARM the daemon; it must answer ACCEPTED (the offboard handshake done) within 10 s.
     pub async fn arm(&mut self) {
-        let ack = self
-            .command(Command::Arm(true), Duration::from_secs(10))
-            .await;
-        assert_eq!(ack, Some(CommandResult::Accepted), "ARM");
+        assert_eq!(
+            self.arm_result().await,
+            Some(CommandResult::Accepted),
+            "ARM"
+        );
+    }
+
+    /// ARM, again every 100 ms while the daemon does not answer (it is still starting)
+    /// or answers FAILED (it has not heard PX4 or the mocap yet: an idle daemon sends PX4
+    /// nothing that would show it ready), for up to 10 s; the final answer (IN_PROGRESS is
+    /// waited through).
+    pub async fn arm_result(&mut self) -> Option<CommandResult> {
+        let arm = Command::Arm(true);
+        let deadline = Instant::now() + Duration::from_secs(10);
+        loop {
+            let mut ack = self.command(arm, Duration::from_secs(2)).await;
+            while ack == Some(CommandResult::InProgress) {
+                ack = self.next_ack(arm, Duration::from_secs(10)).await;
+            }
+            match ack {
+                None | Some(CommandResult::Failed) if Instant::now() < deadline => {
+                    tokio::time::sleep(Duration::from_millis(100)).await;
+                }
+                other => return other,
+            }
+        }
     }
 
     /// Send a command to the daemon (1/191) and wait up to `wait` for its ACK.
@@ -501,6 +523,11 @@ impl Gcs {
         while self.rx.try_recv().is_ok() {}
         let msg = encode::command_long(Endpoint::new(1, 191), cmd).unwrap();
         self.link.send(&msg).await.unwrap();
+        self.next_ack(cmd, wait).await
+    }
+
+    /// The daemon's next ACK of `cmd` within `wait`.
+    async fn next_ack(&mut self, cmd: Command, wait: Duration) -> Option<CommandResult> {
         let deadline = tokio::time::Instant::now() + wait;
         loop {
             match tokio::time::timeout_at(deadline, self.rx.recv()).await {

@@ -143,9 +143,12 @@ impl Core {
         self.start_disarm(now);
     }
 
+    /// The disarm to PX4 carries the force code: the daemon disarms only once it has put
+    /// the motors at 0 itself (touchdown, a cut, the operator's disarm), and PX4 refuses a
+    /// plain disarm while its land detector says airborne.
     pub(super) fn start_disarm(&mut self, now: Instant) {
         if let Some(p) = self.px4.filter(|p| !p.lost) {
-            self.send_to_px4(p, Command::Arm(false));
+            self.send_to_px4(p, Command::ForceDisarm);
             self.disarm = Some(Disarm::sent(now));
         }
     }
@@ -156,7 +159,7 @@ impl Core {
             DisarmStep::Wait => {}
             DisarmStep::Resend => {
                 if let Some(p) = self.px4 {
-                    self.send_to_px4(p, Command::Arm(false));
+                    self.send_to_px4(p, Command::ForceDisarm);
                 }
                 self.disarm = Some(d);
             }

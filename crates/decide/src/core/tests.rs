@@ -311,6 +311,29 @@ fn arm_waits_for_the_warmup_then_sets_offboard_and_arms() {
 }
 
 #[test]
+fn an_idle_core_gives_px4_no_offboard_signal() {
+    let mut b = Bench::new();
+    b.px4_heartbeat();
+    let idle = snapshots(&b.run(200));
+    assert!(!idle.is_empty() && idle.iter().all(|s| s.px4.is_none()));
+    b.command(Command::Arm(true));
+    let arming = snapshots(&b.run(20));
+    assert!(arming.iter().all(|s| s.px4 == Some((PX4_LINK, px4()))));
+    let mut b = Bench::new();
+    b.fly();
+    b.run(50);
+    b.command(Command::ForceDisarm);
+    let after = snapshots(&b.run(10));
+    assert!(
+        after.iter().all(|s| !s.flying && s.px4.is_some()),
+        "zeros until PX4 takes the disarm"
+    );
+    b.ack(ARM, CommandResult::Accepted);
+    let idle = snapshots(&b.run(50));
+    assert!(idle.iter().all(|s| s.px4.is_none()), "{idle:?}");
+}
+
+#[test]
 fn an_unanswered_step_is_retried_then_the_arm_fails() {
     let mut b = Bench::new();
     b.start_arming();
@@ -439,7 +462,7 @@ fn every_robot_of_a_quadrant_failed_cuts_and_disarms() {
     assert_eq!(alerts(&out), ["every robot of quadrant 1 has failed"]);
     let out = b.run(5);
     assert!(!b.core.flying());
-    assert_eq!(px4_commands(&out), [Command::Arm(false)]);
+    assert_eq!(px4_commands(&out), [Command::ForceDisarm]);
     assert_eq!(
         b.events(),
         [(Rule::QuadrantFailed, crate::failsafe::Action::Cut)]
@@ -453,7 +476,7 @@ fn an_unacknowledged_disarm_is_retried_then_given_up() {
     b.fly();
     let out = b.command(Command::ForceDisarm);
     assert_eq!(acks(&out), [(ARM, CommandResult::Accepted)]);
-    assert_eq!(px4_commands(&out), [Command::Arm(false)]);
+    assert_eq!(px4_commands(&out), [Command::ForceDisarm]);
     assert_eq!(
         alerts(&out),
         [
@@ -461,8 +484,8 @@ fn an_unacknowledged_disarm_is_retried_then_given_up() {
             "disarmed: motors off"
         ]
     );
-    assert_eq!(px4_commands(&b.run(200)), [Command::Arm(false)]);
-    assert_eq!(px4_commands(&b.run(200)), [Command::Arm(false)]);
+    assert_eq!(px4_commands(&b.run(200)), [Command::ForceDisarm]);
+    assert_eq!(px4_commands(&b.run(200)), [Command::ForceDisarm]);
     let out = b.run(200);
     assert!(px4_commands(&out).is_empty());
     assert!(out.iter().any(|o| matches!(o, Output::Status { text, .. }
@@ -520,7 +543,7 @@ impl Bench {
         );
         assert!(self.now_ms - start < 6000);
         let out = self.core.finish();
-        assert_eq!(px4_commands(&out), [Command::Arm(false)]);
+        assert_eq!(px4_commands(&out), [Command::ForceDisarm]);
     }
 }
 
@@ -712,7 +735,7 @@ fn a_disarm_in_the_air_is_refused_unless_forced() {
     assert_eq!(b.metrics().disarms_refused, 1);
     let out = b.command(Command::ForceDisarm);
     assert_eq!(acks(&out), [(ARM, CommandResult::Accepted)]);
-    assert_eq!(px4_commands(&out), [Command::Arm(false)]);
+    assert_eq!(px4_commands(&out), [Command::ForceDisarm]);
     assert!(!b.core.flying());
 }
 
@@ -772,7 +795,7 @@ fn land_descends_at_the_rate_to_touchdown_then_disarms() {
     // Then disarmed (retried, as the bench's PX4 does not acknowledge).
     let sent = px4_commands(&out);
     assert!(
-        !sent.is_empty() && sent.iter().all(|c| *c == Command::Arm(false)),
+        !sent.is_empty() && sent.iter().all(|c| *c == Command::ForceDisarm),
         "{sent:?}"
     );
     assert_eq!(

@@ -203,18 +203,8 @@ async fn script(
     // Arm every daemon: each runs the offboard handshake with the PX4 face of the shim,
     // which it can only do once it has heard PX4's (1 Hz) heartbeat: retry for a while.
     wait_until(sim, 0.0).await?;
-    for (k, d) in daemons.iter_mut().enumerate() {
-        let mut result = None;
-        for _ in 0..10 {
-            result = command(d, target, Command::Arm(true), true).await?;
-            if result == Some(CommandResult::Accepted) {
-                break;
-            }
-            tokio::time::sleep(Duration::from_millis(500)).await;
-        }
-        if result != Some(CommandResult::Accepted) {
-            bail!("daemon {k} refused to arm: {result:?}");
-        }
+    arm_all(daemons, target).await?;
+    for k in 0..daemons.len() {
         log.actions
             .push((0.0, format!("arm daemon {k}"), "ACCEPTED".into()));
     }
@@ -298,6 +288,44 @@ fn show_new(log: &GcsLog, shown: &mut usize) {
 
 /// Sends a COMMAND_LONG and waits for its ACK (resending twice); `None` when no ACK came
 /// and `must_answer` is false (the daemon does not host that robot).
+/// ARM to every daemon at once, again every 500 ms to each one not yet armed, until every
+/// one has answered ACCEPTED (20 s at most). Together, because a daemon starts its motor
+/// stream only on the ARM (docs/daemon.md): in lockstep the shim, armed by the first
+/// handshake, waits for every robot's command, and a daemon armed after the others would
+/// leave its robots unanswered.
+async fn arm_all(daemons: &mut [Daemon], target: Endpoint) -> anyhow::Result<()> {
+    let arm = Command::Arm(true);
+    let msg = link::encode::command_long(target, arm)?;
+    let mut last: Vec<Option<CommandResult>> = vec![None; daemons.len()];
+    let deadline = tokio::time::Instant::now() + Duration::from_secs(20);
+    loop {
+        let waiting = |r: &Option<CommandResult>| *r != Some(CommandResult::Accepted);
+        if !last.iter().any(waiting) {
+            return Ok(());
+        }
+        if tokio::time::Instant::now() >= deadline {
+            let k = last.iter().position(waiting).unwrap_or(0);
+            bail!("daemon {k} refused to arm: {:?}", last[k]);
+        }
+        for (d, r) in daemons.iter().zip(&last) {
+            if waiting(r) {
+                d.link.send(&msg).await.context("sending a command")?;
+            }
+        }
+        let round = tokio::time::Instant::now() + Duration::from_millis(500);
+        for (d, r) in daemons.iter_mut().zip(last.iter_mut()) {
+            while waiting(r)
+                && let Ok(Some(ack)) = tokio::time::timeout_at(round, d.acks.recv()).await
+            {
+                if ack.command == arm.id() {
+                    *r = Some(ack.result);
+                }
+            }
+        }
+        tokio::time::sleep_until(round).await;
+    }
+}
+
 async fn command(
     d: &mut Daemon,
     target: Endpoint,

@@ -17,9 +17,17 @@ const PX4: Endpoint = Endpoint {
     component: 1,
 };
 
+/// Reads (and drops) what the shim sends for `d`: a ground station that stops reading lets
+/// the shim's streams fill its socket buffer, and the next ACK would be dropped.
+async fn listen(gcs: &Link, d: Duration) {
+    let until = tokio::time::Instant::now() + d;
+    while tokio::time::timeout_at(until, gcs.recv()).await.is_ok() {}
+}
+
 /// What the ground station reads back for one command to the shim: the ACK's result and
 /// the STATUSTEXTs that came with it (within 1 s of the ACK).
 async fn command_px4(gcs: &Link, cmd: Cmd) -> (CommandResult, Vec<String>) {
+    listen(gcs, Duration::from_millis(50)).await;
     let msg = link::encode::command_long(PX4, cmd).unwrap();
     gcs.send(&msg).await.unwrap();
     let mut result = None;
@@ -93,7 +101,7 @@ fn the_shim_refuses_offboard_without_a_signal_and_a_plain_disarm_in_the_air() {
             .unwrap();
         assert_eq!(px4_state(&gcs).await, (false, Some(4)), "HOLD, disarmed");
         // The daemon has heard PX4 for a while and is idle: no offboard signal.
-        tokio::time::sleep(Duration::from_millis(1500)).await;
+        listen(&gcs, Duration::from_millis(1500)).await;
         let (r, texts) = command_px4(&gcs, Cmd::SetOffboard).await;
         assert_eq!(
             r,
@@ -140,7 +148,7 @@ fn the_shim_refuses_offboard_without_a_signal_and_a_plain_disarm_in_the_air() {
             "see {}",
             out.display()
         );
-        tokio::time::sleep(Duration::from_millis(500)).await;
+        listen(&gcs, Duration::from_millis(500)).await;
         assert_eq!(px4_state(&gcs).await, (true, Some(6)), "armed in OFFBOARD");
         // In the air a plain disarm is refused as PX4 refuses it.
         let (r, texts) = command_px4(&gcs, Cmd::Arm(false)).await;
@@ -154,7 +162,7 @@ fn the_shim_refuses_offboard_without_a_signal_and_a_plain_disarm_in_the_air() {
                 .send(&link::encode::heartbeat_gcs())
                 .await
                 .unwrap();
-            tokio::time::sleep(Duration::from_millis(500)).await;
+            listen(&gcs, Duration::from_millis(500)).await;
         }
         assert_eq!(px4_state(&gcs).await, (true, Some(6)), "still flying");
     });

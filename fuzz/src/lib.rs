@@ -234,6 +234,7 @@ fn check_inbound(msg: &Inbound) {
             | Command::ForceDisarm
             | Command::Land
             | Command::SetOffboard
+            | Command::SetMode { .. }
             | Command::InjectFailure { .. }
             | Command::LatchU0
             | Command::SetMessageInterval { .. }

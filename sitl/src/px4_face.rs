@@ -78,8 +78,6 @@ pub enum FaceCommand {
     /// MAV_CMD_REQUEST_MESSAGE (param1), REQUEST_AUTOPILOT_CAPABILITIES (148),
     /// GET_HOME_POSITION (242).
     RequestMessage(u32),
-    /// MAV_CMD_DO_SET_MODE with the custom mode flag: PX4 (main, sub) mode.
-    SetMode { main: u8, sub: u8 },
 }
 
 /// A parameter of a COMMAND_LONG as a whole number in `0..=max`.
@@ -107,16 +105,6 @@ pub fn face_command(d: &mav::COMMAND_LONG_DATA) -> Result<Option<FaceCommand>, S
             Some(FaceCommand::RequestMessage(AUTOPILOT_VERSION))
         }
         MAV_CMD_GET_HOME_POSITION => Some(FaceCommand::RequestMessage(HOME_POSITION)),
-        link::MAV_CMD_DO_SET_MODE => {
-            let base = whole("param1", d.param1, 255.0)?;
-            if base & u32::from(link::MAV_MODE_FLAG_CUSTOM_MODE_ENABLED) == 0 {
-                return Ok(None);
-            }
-            Some(FaceCommand::SetMode {
-                main: whole("param2", d.param2, 255.0)? as u8,
-                sub: whole("param3", d.param3, 255.0)? as u8,
-            })
-        }
         _ => None,
     })
 }
@@ -247,18 +235,8 @@ mod tests {
             face_command(&long(520, [1.0, 0.0, 0.0])),
             Ok(Some(FaceCommand::RequestMessage(AUTOPILOT_VERSION)))
         );
-        assert_eq!(
-            face_command(&long(176, [1.0, 4.0, 3.0])),
-            Ok(Some(FaceCommand::SetMode { main: 4, sub: 3 }))
-        );
-        assert_eq!(face_command(&long(176, [0.0, 4.0, 3.0])), Ok(None));
         let err = face_command(&long(512, [f32::NAN, 0.0, 0.0])).unwrap_err();
         assert!(err.contains("param1"), "{err}");
-        assert!(
-            face_command(&long(176, [1.0, 4.5, 0.0]))
-                .unwrap_err()
-                .contains("param2")
-        );
         assert_eq!(face_command(&long(400, [1.0, 0.0, 0.0])), Ok(None));
     }
 

@@ -833,7 +833,7 @@ impl Shim<'_> {
                 }
                 let live = self.stream_live(now);
                 let (result, effect) = match c.body {
-                    link::Command::Other(_) => self.face_command(&r, live).await,
+                    link::Command::Other(_) => self.face_command(&r).await,
                     link::Command::SetMessageInterval {
                         message_id,
                         interval,
@@ -886,9 +886,9 @@ impl Shim<'_> {
     }
 
     /// A COMMAND_LONG that `link` leaves to the autopilot: MAV_CMD_REQUEST_MESSAGE and
-    /// its kin (answered by [`Shim::answer_request`] after the ACK), DO_SET_MODE to a
-    /// mode other than OFFBOARD; anything else is unsupported.
-    async fn face_command(&mut self, r: &Received, live: bool) -> (CommandResult, Effect) {
+    /// its kin (answered by [`Shim::answer_request`] after the ACK); anything else is
+    /// unsupported.
+    async fn face_command(&mut self, r: &Received) -> (CommandResult, Effect) {
         let MavMessage::COMMAND_LONG(d) = &r.message else {
             return (CommandResult::Unsupported, Effect::None);
         };
@@ -902,7 +902,6 @@ impl Shim<'_> {
                     (CommandResult::Unsupported, Effect::None)
                 }
             }
-            Ok(Some(FaceCommand::SetMode { main, sub })) => self.vehicle.set_mode(main, sub, live),
             Ok(None) => (CommandResult::Unsupported, Effect::None),
             Err(why) => {
                 warn!(

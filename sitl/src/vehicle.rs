@@ -133,6 +133,7 @@ impl Vehicle {
         let team = when.team;
         match cmd {
             Command::SetOffboard => self.set_mode(link::PX4_MAIN_MODE_OFFBOARD, 0, stream_live),
+            Command::SetMode { main, sub } => self.set_mode(main, sub, stream_live),
             Command::Arm(true) => {
                 // HOLD arms at once (PX4 SITL's pre-arm checks pass); OFFBOARD needs the
                 // stream (PX4's arming check of the mode).

@@ -43,6 +43,9 @@ struct View {
     daemon_state: u8,
     /// The daemon's last heartbeat says armed (it flies the team).
     daemon_armed: bool,
+    /// PX4's name of the mode in the daemon's last heartbeat (the team as one PX4
+    /// vehicle: Offboard, Hold, Takeoff, Land).
+    daemon_mode: Option<&'static str>,
     /// The last failsafe STATUSTEXT.
     failsafe: Option<String>,
     /// Largest tick lateness of the daemon's last telemetry interval [us].
@@ -63,6 +66,9 @@ impl View {
                 self.daemon_heartbeat = Some(Instant::now());
                 self.daemon_state = h.system_status;
                 self.daemon_armed = h.armed;
+                self.daemon_mode = h
+                    .px4_main_mode()
+                    .and_then(|main| link::px4_mode_name(main, (h.custom_mode >> 24) as u8));
             }
             Inbound::Telemetry(t) if t.name.as_str() == "late_us" => {
                 self.late_us = Some(t.value);
@@ -110,13 +116,15 @@ impl View {
                 t.elapsed().as_secs_f64()
             ),
             Some(t) => format!(
-                "heartbeat {:.1} s ago, {}",
+                "heartbeat {:.1} s ago, {}{}",
                 t.elapsed().as_secs_f64(),
                 if self.daemon_armed {
                     "armed, flying"
                 } else {
                     "standby, not flying"
-                }
+                },
+                self.daemon_mode
+                    .map_or(String::new(), |m| format!(", mode {m}"))
             ),
             None => "no heartbeat yet".into(),
         };
@@ -234,8 +242,18 @@ mod tests {
         v.robots.insert(2, (4.0, 0.1, now));
         v.robots.insert(3, (4.0, 0.1, now - Duration::from_secs(3)));
         v.dead.insert(2);
+        v.take(Inbound::Heartbeat(link::Heartbeat {
+            system: 1,
+            component: link::MAV_COMP_ID_ONBOARD_COMPUTER,
+            autopilot: link::MAV_AUTOPILOT_PX4,
+            mav_type: 2,
+            base_mode: link::MAV_MODE_FLAG_CUSTOM_MODE_ENABLED,
+            custom_mode: link::px4_custom_mode(4, 6),
+            system_status: 4,
+            armed: true,
+        }));
         let text = v.render();
-        assert!(text.contains("armed, flying"), "{text}");
+        assert!(text.contains("armed, flying, mode Land"), "{text}");
         let row = |id: &str| {
             text.lines()
                 .find(|l| l.trim_start().starts_with(id))

@@ -147,9 +147,17 @@ impl Shell {
         for o in out {
             match o {
                 Output::Send { link, msg } => self.send(link, &msg).await,
-                Output::SendAll(msg) => {
+                Output::Heartbeat {
+                    px4_link,
+                    onboard,
+                    vehicle,
+                } => {
                     for k in 0..self.links.len() {
-                        self.send_to_listeners(k, &msg).await;
+                        let hb = match px4_link {
+                            Some(p) if p != k => &vehicle,
+                            _ => &onboard,
+                        };
+                        self.send_to_listeners(k, hb).await;
                     }
                 }
                 Output::Px4Command { to, command, .. } if self.dds.is_some() => {

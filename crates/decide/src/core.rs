@@ -60,6 +60,8 @@ pub enum LogCause {
     Command(u16),
     /// SET_POSITION_TARGET_LOCAL_NED.
     Reference,
+    /// SET_POSITION_TARGET_LOCAL_NED ignored in HOLD.
+    HeldReference,
 }
 
 /// One [`RateLimited`] per [`LogCause`].
@@ -157,8 +159,15 @@ pub enum Output {
         link: usize,
         msg: Box<MavMessage>,
     },
-    /// This message on every link (the daemon's heartbeat).
-    SendAll(Box<MavMessage>),
+    /// The daemon's heartbeat: `onboard` (MAV_TYPE_ONBOARD_CONTROLLER) on PX4's link, or
+    /// on every link while PX4 is unheard, `vehicle` (the team as one PX4 vehicle, its
+    /// mode) on every other link: a ground station sees one vehicle, and PX4 does not
+    /// hear a second autopilot of its own system.
+    Heartbeat {
+        px4_link: Option<usize>,
+        onboard: Box<MavMessage>,
+        vehicle: Box<MavMessage>,
+    },
     /// COMMAND_LONG to PX4.
     Px4Command {
         link: usize,
@@ -265,6 +274,11 @@ pub struct Core {
     command_logs: CauseLimits,
     /// A take-off in progress (MAV_CMD_NAV_TAKEOFF).
     climb: Option<profiles::Climb>,
+    /// HOLD (DO_SET_MODE AUTO/LOITER): the team holds where it was; references are
+    /// ignored until OFFBOARD, as PX4 ignores setpoints outside offboard.
+    hold: bool,
+    /// The last pose as a reference (position, yaw): where HOLD holds.
+    last_pose: Option<Reference>,
     /// Height of the last pose [m] (paper frame): airborne or on the floor.
     last_z: Option<f64>,
     /// PX4's "disarmed" as the core may believe it (burst-proof, any backend).
@@ -311,6 +325,8 @@ impl Core {
             finished: false,
             command_logs: CauseLimits(BTreeMap::new()),
             climb: None,
+            hold: false,
+            last_pose: None,
             last_z: None,
             disarm_confirm: DisarmConfirm::default(),
             disarm_held_log: RateLimited::new(COMMAND_LOG_INTERVAL),
@@ -582,6 +598,10 @@ impl Core {
                     }
                 };
                 self.last_z = Some(i.measurement.position.z);
+                self.last_pose = Some(Reference {
+                    position: i.measurement.position,
+                    yaw: i.yaw,
+                });
                 let operator = self.climb_reference(t.time_us, operator);
                 let verdict = if self.flying {
                     let pose = PoseObservation {
@@ -814,8 +834,20 @@ impl Core {
                 (true, _) => link::mav::MavState::MAV_STATE_CRITICAL,
                 (false, _) => link::mav::MavState::MAV_STATE_STANDBY,
             };
-            let hb = encode::heartbeat_onboard_armed(state, self.flying);
-            self.out.push(Output::SendAll(Box::new(hb)));
+            let onboard = encode::heartbeat_onboard_armed(state, self.flying);
+            let (main, sub) = self.px4_mode();
+            let vehicle = encode::heartbeat_vehicle(
+                encode::VehicleType::Multirotor(self.c.team_ids.len()),
+                self.flying,
+                main,
+                sub,
+                state,
+            );
+            self.out.push(Output::Heartbeat {
+                px4_link: self.px4.map(|p| p.link),
+                onboard: Box::new(onboard),
+                vehicle: Box::new(vehicle),
+            });
         }
         if let Some(p) = &mut self.px4 {
             let timeout = Duration::from_secs_f64(self.c.failsafe.config().px4_timeout);

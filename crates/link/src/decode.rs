@@ -480,13 +480,16 @@ fn command_long(d: &mav::COMMAND_LONG_DATA) -> Result<Command, DecodeError> {
         },
         MAV_CMD_DO_SET_MODE => {
             let base = integer_param("param1", d.param1, 255.0)?;
-            let main = integer_param("param2", d.param2, 255.0)?;
-            if base & u32::from(MAV_MODE_FLAG_CUSTOM_MODE_ENABLED) != 0
-                && main == u32::from(PX4_MAIN_MODE_OFFBOARD)
-            {
-                Command::SetOffboard
-            } else {
+            if base & u32::from(MAV_MODE_FLAG_CUSTOM_MODE_ENABLED) == 0 {
                 Command::Other(id)
+            } else {
+                let main = integer_param("param2", d.param2, 255.0)? as u8;
+                if main == PX4_MAIN_MODE_OFFBOARD {
+                    Command::SetOffboard
+                } else {
+                    let sub = integer_param("param3", d.param3, 255.0)? as u8;
+                    Command::SetMode { main, sub }
+                }
             }
         }
         MAV_CMD_INJECT_FAILURE => {
@@ -791,8 +794,20 @@ mod tests {
         );
         assert_eq!(
             cmd(C::MAV_CMD_DO_SET_MODE, [1.0, 3.0, 0.0]),
-            Ok(Command::Other(176))
+            Ok(Command::SetMode { main: 3, sub: 0 })
         );
+        // MAVProxy's `mode LAND` to PX4: the custom flag with the AUTO flags, AUTO/LAND.
+        assert_eq!(
+            cmd(C::MAV_CMD_DO_SET_MODE, [157.0, 4.0, 6.0]),
+            Ok(Command::SetMode { main: 4, sub: 6 })
+        );
+        assert_eq!(
+            cmd(C::MAV_CMD_DO_SET_MODE, [0.0, 4.0, 6.0]),
+            Ok(Command::Other(176)),
+            "no custom mode flag"
+        );
+        let e = cmd(C::MAV_CMD_DO_SET_MODE, [1.0, 4.0, 2.5]).unwrap_err();
+        assert!(e.to_string().contains("param3"), "{e}");
         assert_eq!(
             cmd(C::MAV_CMD_INJECT_FAILURE, [101.0, 1.0, 3.0]),
             Ok(Command::InjectFailure {

@@ -196,6 +196,23 @@ pub fn heartbeat_px4_mode(
     })
 }
 
+/// The daemon's HEARTBEAT for ground stations: the team as one PX4 vehicle
+/// ([`heartbeat_px4_mode`]) in the mode (`main_mode`, `sub_mode`) the team controller
+/// flies, with the daemon's MAV_STATE (ACTIVE, CRITICAL in a failsafe, STANDBY).
+pub fn heartbeat_vehicle(
+    vehicle: VehicleType,
+    armed: bool,
+    main_mode: u8,
+    sub_mode: u8,
+    state: mav::MavState,
+) -> MavMessage {
+    let mut hb = heartbeat_px4_mode(vehicle, armed, main_mode, sub_mode);
+    if let MavMessage::HEARTBEAT(h) = &mut hb {
+        h.system_status = state;
+    }
+    hb
+}
+
 /// COMMAND_ACK for `command` sent by `to`.
 pub fn command_ack(
     to: Endpoint,
@@ -226,6 +243,11 @@ pub fn command_long(target: Endpoint, command: Command) -> Result<MavMessage, En
         Command::SetOffboard => {
             p[0] = f32::from(MAV_MODE_FLAG_CUSTOM_MODE_ENABLED);
             p[1] = f32::from(PX4_MAIN_MODE_OFFBOARD);
+        }
+        Command::SetMode { main, sub } => {
+            p[0] = f32::from(MAV_MODE_FLAG_CUSTOM_MODE_ENABLED);
+            p[1] = f32::from(main);
+            p[2] = f32::from(sub);
         }
         Command::InjectFailure { instance, off } => {
             p[0] = FAILURE_UNIT_SYSTEM_MOTOR as f32;

@@ -11,6 +11,32 @@ pub const MAV_COMP_ID_AUTOPILOT1: u8 = 1;
 pub const PX4_MAIN_MODE_OFFBOARD: u8 = 6;
 /// PX4 custom main mode AUTO (`PX4_CUSTOM_MAIN_MODE_AUTO`; HOLD is its sub mode LOITER).
 pub const PX4_MAIN_MODE_AUTO: u8 = 4;
+/// PX4's AUTO sub modes (`PX4_CUSTOM_SUB_MODE_AUTO_*`, bits 24..31 of the custom mode).
+pub const PX4_SUB_MODE_AUTO_TAKEOFF: u8 = 2;
+/// HOLD (PX4's name; MAVProxy's LOITER).
+pub const PX4_SUB_MODE_AUTO_LOITER: u8 = 3;
+pub const PX4_SUB_MODE_AUTO_RTL: u8 = 5;
+pub const PX4_SUB_MODE_AUTO_LAND: u8 = 6;
+
+/// PX4's name of the mode (main, sub) as QGC shows it: "Offboard", "Hold", "Land",
+/// "Takeoff", "Return", ...; `None` for a mode PX4 does not have.
+pub fn px4_mode_name(main: u8, sub: u8) -> Option<&'static str> {
+    Some(match (main, sub) {
+        (1, _) => "Manual",
+        (2, _) => "Altitude",
+        (3, _) => "Position",
+        (5, _) => "Acro",
+        (6, _) => "Offboard",
+        (7, _) => "Stabilized",
+        (PX4_MAIN_MODE_AUTO, 1) => "Ready",
+        (PX4_MAIN_MODE_AUTO, PX4_SUB_MODE_AUTO_TAKEOFF) => "Takeoff",
+        (PX4_MAIN_MODE_AUTO, PX4_SUB_MODE_AUTO_LOITER) => "Hold",
+        (PX4_MAIN_MODE_AUTO, 4) => "Mission",
+        (PX4_MAIN_MODE_AUTO, PX4_SUB_MODE_AUTO_RTL) => "Return",
+        (PX4_MAIN_MODE_AUTO, PX4_SUB_MODE_AUTO_LAND) => "Land",
+        _ => return None,
+    })
+}
 /// `MAV_AUTOPILOT_PX4`.
 pub const MAV_AUTOPILOT_PX4: u8 = 12;
 /// `MAV_MODE_FLAG_SAFETY_ARMED`.
@@ -158,6 +184,10 @@ pub enum Command {
     Takeoff { height_mm: Option<u32> },
     /// MAV_CMD_DO_SET_MODE with the custom mode flag and PX4 main mode OFFBOARD.
     SetOffboard,
+    /// MAV_CMD_DO_SET_MODE with the custom mode flag and another PX4 mode: main mode
+    /// (param2) and sub mode (param3, AUTO's: HOLD, LAND, TAKEOFF, ...), as MAVProxy's
+    /// `mode LAND` and QGC's mode menu send them to PX4.
+    SetMode { main: u8, sub: u8 },
     /// MAV_CMD_INJECT_FAILURE with FAILURE_UNIT_SYSTEM_MOTOR: `off` = FAILURE_TYPE_OFF,
     /// otherwise FAILURE_TYPE_OK (restore). `instance` as sent: 0 = all motors, else the
     /// 1-based motor index (PX4's convention).
@@ -169,8 +199,8 @@ pub enum Command {
         message_id: u32,
         interval: MessageInterval,
     },
-    /// Any other command (or an unsupported variant of one above, e.g. DO_SET_MODE to a
-    /// mode other than OFFBOARD, or a failure injection other than motor off/ok):
+    /// Any other command (or an unsupported variant of one above, e.g. DO_SET_MODE
+    /// without the custom mode flag, or a failure injection other than motor off/ok):
     /// the `MAV_CMD` number, so the receiver can answer MAV_RESULT_UNSUPPORTED.
     Other(u16),
 }
@@ -207,7 +237,7 @@ impl Command {
             Command::Arm(_) | Command::ForceDisarm => MAV_CMD_COMPONENT_ARM_DISARM,
             Command::Land => MAV_CMD_NAV_LAND,
             Command::Takeoff { .. } => MAV_CMD_NAV_TAKEOFF,
-            Command::SetOffboard => MAV_CMD_DO_SET_MODE,
+            Command::SetOffboard | Command::SetMode { .. } => MAV_CMD_DO_SET_MODE,
             Command::InjectFailure { .. } => MAV_CMD_INJECT_FAILURE,
             Command::LatchU0 => MAV_CMD_USER_1,
             Command::SetMessageInterval { .. } => MAV_CMD_SET_MESSAGE_INTERVAL,

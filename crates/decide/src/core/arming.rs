@@ -98,6 +98,7 @@ impl Core {
 
     pub(super) fn complete_handshake(&mut self, hs: Handshake, now: Instant) {
         self.flying = true;
+        self.hold = false;
         self.stepped_since_arm = false;
         self.armed_at = Some(now);
         self.px4_armed_by_us = true;

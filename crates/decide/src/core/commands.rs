@@ -40,6 +40,18 @@ impl Core {
             );
             self.log(Level::Info, text);
         }
+        if self.hold {
+            if let Some(more) = self.command_logs.due(LogCause::HeldReference, now) {
+                let text = format!(
+                    "reference from {}/{} ignored: HOLD (switch to OFFBOARD to fly references){}",
+                    r.from.system,
+                    r.from.component,
+                    suppressed(more)
+                );
+                self.log(Level::Warn, text);
+            }
+            return;
+        }
         if self.climb.take().is_some() {
             self.log(Level::Info, "take-off ended by a reference".into());
         }
@@ -71,8 +83,10 @@ impl Core {
                 self.announce_forced_disarm();
                 self.disarm_request(link, from, now);
             }
-            Command::Land => self.land_request(link, from),
-            Command::Takeoff { height_mm } => self.takeoff_request(link, from, height_mm),
+            Command::Land => self.land_request(link, from, id),
+            Command::Takeoff { height_mm } => self.takeoff_request(link, from, height_mm, id),
+            Command::SetOffboard => self.offboard_request(link, from),
+            Command::SetMode { main, sub } => self.mode_request(link, from, main, sub),
             Command::LatchU0 => {
                 for robot in 0..self.c.hosted_ids.len() {
                     self.out.push(Output::Robot {
@@ -87,7 +101,7 @@ impl Core {
             Command::InjectFailure { instance, off } => {
                 self.inject_failure(link, from, instance, off);
             }
-            Command::SetOffboard | Command::SetMessageInterval { .. } | Command::Other(_) => {
+            Command::SetMessageInterval { .. } | Command::Other(_) => {
                 self.ack(link, from, id, CommandResult::Unsupported);
             }
         }

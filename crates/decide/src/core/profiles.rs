@@ -48,8 +48,8 @@ impl Core {
         self.flying && self.last_z.is_none_or(|z| z > c.ground_z + c.land_height)
     }
 
-    pub(super) fn land_request(&mut self, link: usize, from: Endpoint) {
-        let id = link::MAV_CMD_NAV_LAND;
+    /// MAV_CMD_NAV_LAND, or DO_SET_MODE to AUTO/LAND (`id` is the one answered).
+    pub(super) fn land_request(&mut self, link: usize, from: Endpoint, id: u16) {
         if !self.flying {
             self.ack(link, from, id, CommandResult::Denied);
             self.status(Severity::Warning, "land refused: not flying".into());
@@ -60,6 +60,7 @@ impl Core {
             return; // already coming down
         }
         self.climb = None;
+        self.hold = false;
         let c = self.c.failsafe.config();
         let text = format!(
             "landing: descent at {:.2} m/s to z {:.2} m, then disarm",
@@ -70,8 +71,14 @@ impl Core {
         self.c.failsafe.trigger(Rule::Land);
     }
 
-    pub(super) fn takeoff_request(&mut self, link: usize, from: Endpoint, height_mm: Option<u32>) {
-        let id = link::MAV_CMD_NAV_TAKEOFF;
+    /// MAV_CMD_NAV_TAKEOFF, or DO_SET_MODE to AUTO/TAKEOFF (`id` is the one answered).
+    pub(super) fn takeoff_request(
+        &mut self,
+        link: usize,
+        from: Endpoint,
+        height_mm: Option<u32>,
+        id: u16,
+    ) {
         let refuse = if !self.flying {
             Some("take-off refused: arm first")
         } else if self.c.failsafe.state() == State::Descending {
@@ -97,9 +104,106 @@ impl Core {
             to_z,
             started_us: None,
         });
+        self.hold = false;
         self.ack(link, from, id, CommandResult::Accepted);
         self.log(Level::Info, text.clone());
         self.status(Severity::Notice, text);
+    }
+
+    /// MAV_CMD_DO_SET_MODE to OFFBOARD from a ground station: while flying, the team flies
+    /// the ground station's references again (after HOLD); on the ground PX4 would refuse
+    /// it for want of an offboard signal, and so does the daemon: arm first.
+    pub(super) fn offboard_request(&mut self, link: usize, from: Endpoint) {
+        let id = link::MAV_CMD_DO_SET_MODE;
+        if !self.flying {
+            self.ack(link, from, id, CommandResult::TemporarilyRejected);
+            self.status(Severity::Warning, "offboard refused: arm first".into());
+            return;
+        }
+        self.ack(link, from, id, CommandResult::Accepted);
+        if self.hold {
+            self.hold = false;
+            self.status(
+                Severity::Info,
+                "mode Offboard: flying the references".into(),
+            );
+        }
+    }
+
+    /// MAV_CMD_DO_SET_MODE to a PX4 mode other than OFFBOARD: LAND and TAKEOFF as
+    /// NAV_LAND and NAV_TAKEOFF, HOLD holds; anything else is not a mode of the team
+    /// controller (UNSUPPORTED, naming it).
+    pub(super) fn mode_request(&mut self, link: usize, from: Endpoint, main: u8, sub: u8) {
+        let id = link::MAV_CMD_DO_SET_MODE;
+        match (main, sub) {
+            (link::PX4_MAIN_MODE_AUTO, link::PX4_SUB_MODE_AUTO_LAND) => {
+                self.land_request(link, from, id)
+            }
+            (link::PX4_MAIN_MODE_AUTO, link::PX4_SUB_MODE_AUTO_TAKEOFF) => {
+                self.takeoff_request(link, from, None, id)
+            }
+            (link::PX4_MAIN_MODE_AUTO, link::PX4_SUB_MODE_AUTO_LOITER) => {
+                self.hold_request(link, from)
+            }
+            _ => {
+                self.ack(link, from, id, CommandResult::Unsupported);
+                let name = link::px4_mode_name(main, sub).unwrap_or("unknown");
+                let text = format!(
+                    "mode {name} ({main}/{sub}) refused: the team controller flies Offboard, \
+                     Hold, Takeoff and Land"
+                );
+                self.status(Severity::Warning, text);
+            }
+        }
+    }
+
+    /// HOLD: the team holds where it is (the last pose, its yaw), the climb (if any) ends
+    /// there, references are ignored until OFFBOARD. On the ground it changes nothing
+    /// (the idle team is in HOLD); during a descent it is refused (the landing or the
+    /// failsafe goes on).
+    fn hold_request(&mut self, link: usize, from: Endpoint) {
+        let id = link::MAV_CMD_DO_SET_MODE;
+        if !self.flying {
+            self.ack(link, from, id, CommandResult::Accepted);
+            return;
+        }
+        let Some(here) = self
+            .last_pose
+            .filter(|_| self.c.failsafe.state() != State::Descending)
+        else {
+            self.ack(link, from, id, CommandResult::TemporarilyRejected);
+            self.status(Severity::Warning, "hold refused: descending".into());
+            return;
+        };
+        self.ack(link, from, id, CommandResult::Accepted);
+        self.climb = None;
+        self.hold = true;
+        self.reference = Some(here);
+        let p = here.position;
+        let text = format!(
+            "mode Hold: holding at ({:.2}, {:.2}, {:.2}) m",
+            p.x, p.y, p.z
+        );
+        self.log(Level::Info, text.clone());
+        self.status(Severity::Notice, text);
+    }
+
+    /// PX4's (main, sub) mode of what the team controller does, for the heartbeat:
+    /// Land while descending (the operator's landing or a failsafe), Takeoff while
+    /// climbing, Hold in HOLD and on the ground, Offboard while flying the references.
+    pub(super) fn px4_mode(&self) -> (u8, u8) {
+        use link::{PX4_MAIN_MODE_AUTO as AUTO, PX4_SUB_MODE_AUTO_LOITER as HOLD};
+        if !self.flying {
+            (AUTO, HOLD)
+        } else if self.c.failsafe.state() == State::Descending {
+            (AUTO, link::PX4_SUB_MODE_AUTO_LAND)
+        } else if self.climb.is_some() {
+            (AUTO, link::PX4_SUB_MODE_AUTO_TAKEOFF)
+        } else if self.hold {
+            (AUTO, HOLD)
+        } else {
+            (link::PX4_MAIN_MODE_OFFBOARD, 0)
+        }
     }
 
     /// The operator's reference of this tick: the climb's while one runs.

@@ -777,8 +777,12 @@ fn land_descends_at_the_rate_to_touchdown_then_disarms() {
         "a landing is not an alarm: {out:?}"
     );
     let critical_heartbeat = out.iter().any(|o| match o {
-        Output::SendAll(m) => matches!(**m, link::mav::MavMessage::HEARTBEAT(ref h)
-            if h.system_status == link::mav::MavState::MAV_STATE_CRITICAL),
+        Output::Heartbeat {
+            onboard, vehicle, ..
+        } => [onboard, vehicle].into_iter().any(|m| {
+            matches!(**m, link::mav::MavMessage::HEARTBEAT(ref h)
+            if h.system_status == link::mav::MavState::MAV_STATE_CRITICAL)
+        }),
         _ => false,
     });
     assert!(!critical_heartbeat, "nor a critical state");
@@ -914,4 +918,138 @@ fn peer_moves_are_alerted_at_most_once_per_interval_per_link() {
         moves: 1,
     });
     assert_eq!(alerts(&out).len(), 1, "another link, another cause");
+}
+
+/// The PX4 modes (main, sub) and armed flags of the vehicle heartbeats in `out`; each one
+/// goes to every link but PX4's, where the onboard-controller heartbeat goes (to every
+/// link while PX4 is unheard).
+fn vehicle_modes(out: &[Output]) -> Vec<((u8, u8), bool)> {
+    out.iter()
+        .filter_map(|o| match o {
+            Output::Heartbeat {
+                px4_link,
+                onboard,
+                vehicle,
+            } => {
+                assert!(px4_link.is_none_or(|l| l == PX4_LINK), "{px4_link:?}");
+                let link::mav::MavMessage::HEARTBEAT(ref o) = **onboard else {
+                    panic!("{onboard:?}")
+                };
+                assert_eq!(o.mavtype, link::mav::MavType::MAV_TYPE_ONBOARD_CONTROLLER);
+                let link::mav::MavMessage::HEARTBEAT(ref v) = **vehicle else {
+                    panic!("{vehicle:?}")
+                };
+                assert_eq!(v.autopilot, link::mav::MavAutopilot::MAV_AUTOPILOT_PX4);
+                let mode = ((v.custom_mode >> 16) as u8, (v.custom_mode >> 24) as u8);
+                let armed = v
+                    .base_mode
+                    .contains(link::mav::MavModeFlag::MAV_MODE_FLAG_SAFETY_ARMED);
+                Some((mode, armed))
+            }
+            _ => None,
+        })
+        .collect()
+}
+
+const OFFBOARD: (u8, u8) = (link::PX4_MAIN_MODE_OFFBOARD, 0);
+const HOLD: (u8, u8) = (link::PX4_MAIN_MODE_AUTO, link::PX4_SUB_MODE_AUTO_LOITER);
+const LAND: (u8, u8) = (link::PX4_MAIN_MODE_AUTO, link::PX4_SUB_MODE_AUTO_LAND);
+const TAKEOFF: (u8, u8) = (link::PX4_MAIN_MODE_AUTO, link::PX4_SUB_MODE_AUTO_TAKEOFF);
+
+fn set_mode((main, sub): (u8, u8)) -> Command {
+    Command::SetMode { main, sub }
+}
+
+#[test]
+fn px4_modes_hold_offboard_and_land_as_a_ground_station_sends_them() {
+    let mut b = Bench::new();
+    let idle = vehicle_modes(&b.run(1100));
+    assert!(
+        !idle.is_empty() && idle.iter().all(|m| *m == (HOLD, false)),
+        "idle: HOLD"
+    );
+    let out = b.command(Command::SetOffboard);
+    assert_eq!(acks(&out), [(SET_MODE, CommandResult::TemporarilyRejected)]);
+    let out = b.command(set_mode(TAKEOFF));
+    assert_eq!(acks(&out), [(SET_MODE, CommandResult::Denied)], "arm first");
+    b.fly();
+    b.follow = true;
+    assert_eq!(vehicle_modes(&b.run(1000)), [(OFFBOARD, true)]);
+
+    // HOLD: the team holds where it is; references are ignored until OFFBOARD.
+    let out = b.command(set_mode(HOLD));
+    assert_eq!(acks(&out), [(SET_MODE, CommandResult::Accepted)]);
+    assert_eq!(
+        statuses(&out),
+        ["mode Hold: holding at (0.00, 0.00, 2.00) m"]
+    );
+    let away = |z| {
+        Input::Reference(Addressed {
+            from: gcs(),
+            target: Endpoint::new(1, 191),
+            body: ReferenceCmd {
+                position: Vector3::new(0.0, 0.0, z),
+                yaw: None,
+            },
+        })
+    };
+    b.input(away(3.0));
+    let out = b.run(1000);
+    assert_eq!(vehicle_modes(&out), [(HOLD, true)]);
+    assert!(
+        snapshots(&out)
+            .iter()
+            .all(|s| s.reference.is_some_and(|r| r.position.z == 2.0)),
+        "held at 2 m"
+    );
+    let out = b.command(Command::SetOffboard);
+    assert_eq!(acks(&out), [(SET_MODE, CommandResult::Accepted)]);
+    b.input(away(2.5));
+    let out = b.run(1000);
+    assert_eq!(vehicle_modes(&out), [(OFFBOARD, true)]);
+    assert!(
+        snapshots(&out)
+            .last()
+            .unwrap()
+            .reference
+            .unwrap()
+            .position
+            .z
+            == 2.5
+    );
+
+    // A mode the team controller does not fly.
+    let rtl = (link::PX4_MAIN_MODE_AUTO, link::PX4_SUB_MODE_AUTO_RTL);
+    let out = b.command(set_mode(rtl));
+    assert_eq!(acks(&out), [(SET_MODE, CommandResult::Unsupported)]);
+    assert!(statuses(&out)[0].starts_with("mode Return (4/5) refused"));
+
+    // LAND: the landing of NAV_LAND, shown as Land, then HOLD on the ground, disarmed.
+    let out = b.command(set_mode(LAND));
+    assert_eq!(acks(&out), [(SET_MODE, CommandResult::Accepted)]);
+    assert_eq!(vehicle_modes(&b.run(1000)), [(LAND, true)]);
+    let out = b.command(set_mode(HOLD));
+    assert_eq!(
+        acks(&out),
+        [(SET_MODE, CommandResult::TemporarilyRejected)],
+        "the landing goes on"
+    );
+    let out = b.run(8000);
+    assert!(!b.core.flying(), "landed");
+    assert_eq!(vehicle_modes(&out).last(), Some(&(HOLD, false)));
+}
+
+#[test]
+fn takeoff_by_mode_climbs_and_shows_takeoff() {
+    let mut b = Bench::new();
+    b.z = 0.0;
+    b.fly();
+    b.follow = true;
+    let out = b.command(set_mode(TAKEOFF));
+    assert_eq!(acks(&out), [(SET_MODE, CommandResult::Accepted)]);
+    assert_eq!(vehicle_modes(&b.run(1000)), [(TAKEOFF, true)]);
+    // The default 2 m at 0.4 m/s: 5 s, then Offboard at the height.
+    let out = b.run(6000);
+    assert_eq!(vehicle_modes(&out).last(), Some(&(OFFBOARD, true)));
+    assert!((b.z - 2.0).abs() < 1e-9, "{}", b.z);
 }

@@ -44,6 +44,12 @@ enum Command {
     Demo(cmd::demo::Args),
     /// Inject (or clear) a robot failure through the daemon: MAV_CMD_INJECT_FAILURE.
     Inject(cmd::inject::Args),
+    /// Land the team where it is (MAV_CMD_NAV_LAND to the daemon), then it disarms.
+    Land(cmd::flight::Args),
+    /// Take the armed team off the floor to --alt M (MAV_CMD_NAV_TAKEOFF to the daemon).
+    Takeoff(cmd::flight::TakeoffArgs),
+    /// Hold the team where it is (PX4's HOLD to the daemon); OFFBOARD flies references again.
+    Hold(cmd::flight::Args),
     /// Live view of the team from the daemon's ground-station link (a listener).
     ///
     /// Not an operator: its heartbeat is MAV_TYPE_GENERIC, not a ground station's, so it
@@ -67,6 +73,9 @@ fn main() -> ExitCode {
         Command::Fly(args) => cmd::fly::run(&args),
         Command::Demo(args) => cmd::demo::run(&args),
         Command::Inject(args) => cmd::inject::run(&args),
+        Command::Land(args) => cmd::flight::land(&args),
+        Command::Takeoff(args) => cmd::flight::takeoff(&args),
+        Command::Hold(args) => cmd::flight::hold(&args),
         Command::Status(args) => cmd::status::run(&args),
     };
     match result {

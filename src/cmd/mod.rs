@@ -3,6 +3,7 @@
 pub mod check;
 pub mod demo;
 pub mod design;
+pub mod flight;
 pub mod fly;
 pub mod inject;
 pub mod output;
@@ -12,4 +13,5 @@ pub mod sim;
 pub mod sitl;
 pub mod status;
 pub mod sweep;
+pub mod to_daemon;
 pub mod verify;

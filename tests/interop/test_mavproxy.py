@@ -15,8 +15,15 @@ daemon's heartbeat armed and ACTIVE (MAV_MODE_FLAG_SAFETY_ARMED while it flies).
 MAVProxy is stopped and pymavlink, on the shim's ground-station port, fails robot 7's motor
 at the shim (PX4's MAV_CMD_INJECT_FAILURE): the daemon, which still commands that robot,
 must report it from PX4's ESC telemetry (STATUSTEXT "robot 7: motor at 0 rpm while
-commanded ...", once, and `dead_motor_reports` in its flight report). A one-shot pymavlink
-ground station disarms, and the daemon exits cleanly on SIGTERM.
+commanded ...", once, and `dead_motor_reports` in its flight report). A plain DISARM in
+the air is refused. Then the flight modes as a PX4 user sets them: the daemon's heartbeat
+is a PX4 vehicle's, so pymavlink knows PX4's modes, and `set_mode("LOITER")` (PX4's HOLD)
+holds the team and `set_mode("LAND")` lands it, while a MAVProxy on the daemon's port
+shows "Mode LOITER", "Mode LAND", then (landed, disarmed) "Mode LOITER" again; the shim's
+summary has no crash. (MAVProxy 1.8.75's own `mode LAND` cannot be the sender: with
+pymavlink 2.4.50 it fails in the client for any PX4 vehicle, "ERROR in command ['LAND']:
+required argument is not a float", as its mode table's tuple goes out as param1.) The
+daemon exits cleanly on SIGTERM.
 Exit status 0 on success; an AssertionError (status 1) names what failed.
 """
 
@@ -64,14 +71,37 @@ def fail_at_the_shim(port, robot):
     raise AssertionError("no ACK for the shim's failure injection")
 
 
-FORCE_DISARM = 21196  # PX4's param2 magic for a disarm in the air
-
-
-def disarm(port, force=False):
-    """A one-shot pymavlink ground station: DISARM (forced with PX4's magic), its ACK."""
+def disarm(port):
+    """A one-shot pymavlink ground station: a plain DISARM, its ACK's result."""
     ack, _ = command_until_ack(port, mavutil.mavlink.MAV_CMD_COMPONENT_ARM_DISARM,
-                               [0, FORCE_DISARM if force else 0], deadline_s=10)
+                               [0, 0], deadline_s=10)
     return ack.result
+
+
+def set_mode(port, mode):
+    """A one-shot pymavlink ground station on the daemon's port: once the daemon's
+    heartbeat (a PX4 vehicle's) is in, `set_mode(mode)` by PX4's mode name, as MAVProxy's
+    `mode` means to send it (MAV_CMD_DO_SET_MODE, custom main and sub mode); the ACK's
+    result."""
+    gcs = mavutil.mavlink_connection(f"udpout:127.0.0.1:{port}", source_system=255,
+                                     source_component=190)
+    deadline = time.time() + 10
+    px4 = mavutil.mavlink.MAV_AUTOPILOT_PX4
+    while True:
+        assert time.time() < deadline, "no PX4 vehicle heartbeat from the daemon"
+        gcs.mav.heartbeat_send(mavutil.mavlink.MAV_TYPE_GCS,
+                               mavutil.mavlink.MAV_AUTOPILOT_INVALID, 0, 0, 0)
+        hb = gcs.recv_match(type="HEARTBEAT", blocking=True, timeout=0.5)
+        if hb is not None and hb.get_srcComponent() == 191 and hb.autopilot == px4:
+            break
+    gcs.target_system, gcs.target_component = 1, 191
+    assert gcs.field("HEARTBEAT", "autopilot") == px4  # pymavlink takes PX4's modes
+    gcs.set_mode(mode)
+    while time.time() < deadline:
+        ack = gcs.recv_match(type="COMMAND_ACK", blocking=True, timeout=0.5)
+        if ack is not None and ack.command == mavutil.mavlink.MAV_CMD_DO_SET_MODE:
+            return ack.result
+    raise AssertionError(f"no ACK for set_mode({mode})")
 
 
 def main():
@@ -84,7 +114,7 @@ def main():
             "--clock", "monotonic", "--summary", os.path.join(work, "daemon.json")])
         time.sleep(1.0)  # the daemon's start-up checks, then it binds its ports
         sitl = procs.start("sitl", sitl_args(exe, offboard) + [
-            "--gcs", f"udpout:127.0.0.1:{shim_gcs}"])
+            "--gcs", f"udpout:127.0.0.1:{shim_gcs}", "--out", os.path.join(work, "sitl")])
 
         recipe = ["mavproxy.py", f"--master=udpout:127.0.0.1:{daemon_gcs}", "--mav20",
                   "--source-system=255", "--target-system=1", "--target-component=191",
@@ -125,12 +155,31 @@ def main():
         print(f"daemon: noticed the shim's motor failure of robot {ROBOT} after "
               f"{time.time() - t_fail:.2f} s")
 
-        # In the air a plain DISARM is refused (it would drop the payload); PX4's force
-        # flag disarms.
+        # In the air a plain DISARM is refused (it would drop the payload).
         r = disarm(daemon_gcs)
         assert r == mavutil.mavlink.MAV_RESULT_DENIED, f"DISARM in the air: result {r}"
-        r = disarm(daemon_gcs, force=True)
-        assert r == mavutil.mavlink.MAV_RESULT_ACCEPTED, f"forced DISARM: result {r}"
+
+        # The flight modes, as on PX4: HOLD, then LAND, shown by MAVProxy.
+        recipe[-1] = "--cmd=status"
+        recipe[-2] = f"--state-basedir={os.path.join(work, 'modes')}"
+        os.makedirs(os.path.join(work, "modes"))
+        shown = procs.start("mavproxy_modes", recipe, stdin=subprocess.DEVNULL, cwd=work)
+        wait_for(procs.log("mavproxy_modes"), ["Mode OFFBOARD"], 30)
+        r = set_mode(daemon_gcs, "LOITER")
+        assert r == mavutil.mavlink.MAV_RESULT_ACCEPTED, f"mode HOLD: result {r}"
+        wait_for(procs.log("mavproxy_modes"), ["Mode LOITER"], 5)
+        t_land = time.time()
+        r = set_mode(daemon_gcs, "LAND")
+        assert r == mavutil.mavlink.MAV_RESULT_ACCEPTED, f"mode LAND: result {r}"
+        wait_for(procs.log("mavproxy_modes"), ["Mode LAND"], 5)
+        wait_for(procs.log("daemon"), ["landed at z", "PX4 acknowledged the disarm"], 20)
+        print(f"daemon: landed and disarmed {time.time() - t_land:.1f} s after mode LAND")
+        time.sleep(1.5)  # a heartbeat on the ground
+        shown.send_signal(signal.SIGTERM)
+        shown.wait(timeout=10)
+        modes = [ln.strip() for ln in open(procs.log("mavproxy_modes")) if "Mode " in ln]
+        print(f"mavproxy showed: {modes}")
+        assert modes[-1].endswith("Mode LOITER"), f"HOLD on the ground: {modes}"
         daemon.send_signal(signal.SIGTERM)
         assert daemon.wait(timeout=10) == 0, "daemon exit status"
         with open(os.path.join(work, "daemon.json")) as f:
@@ -138,6 +187,9 @@ def main():
         assert dead == {str(ROBOT): 1}, f"dead_motor_reports: {dead}"
         sitl.send_signal(signal.SIGTERM)
         sitl.wait(timeout=10)
+        with open(os.path.join(work, "sitl", "summary.json")) as f:
+            summary = json.load(f)
+        assert summary["survived"], f"the shim's summary: {summary}"
         print(f"mavproxy interop OK in {time.time() - t_start:.1f} s ({work})")
 
 

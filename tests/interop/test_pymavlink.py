@@ -7,7 +7,8 @@ Starts `scratchteam fly` (monotonic clock) and `scratchteam sitl --realtime` on 
 ports, then, with pymavlink only:
   * on the shim's ground-station port: HEARTBEAT of the PX4 face (autopilot PX4, 1/1) and
     the ATTITUDE_QUATERNION and LOCAL_POSITION_NED streams;
-  * on the daemon's ground-station port: its HEARTBEAT (ONBOARD_CONTROLLER, 1/191), ARM
+  * on the daemon's ground-station port: its HEARTBEAT (1/191: the team as one PX4
+    vehicle, autopilot PX4, DECAROTOR for the L-shape's ten robots, mode HOLD), ARM
     -> COMMAND_ACK ACCEPTED (offboard handshake with the shim), MAV_CMD_INJECT_FAILURE
     (motor, off, robot 7) -> COMMAND_ACK ACCEPTED;
   * after about 10 s the daemon is disarmed and stopped (SIGTERM) and its .tlog is read with
@@ -114,9 +115,11 @@ def main():
             if hb is not None and hb.get_srcComponent() != 191:
                 hb = None
         assert hb is not None, "no daemon HEARTBEAT"
-        assert hb.type == mavutil.mavlink.MAV_TYPE_ONBOARD_CONTROLLER, hb
+        assert hb.type == mavutil.mavlink.MAV_TYPE_DECAROTOR, hb
+        assert hb.autopilot == mavutil.mavlink.MAV_AUTOPILOT_PX4, hb
+        assert mavutil.mode_string_v10(hb) == "LOITER", hb  # PX4's HOLD, not flying
         assert hb.get_srcSystem() == 1 and hb.get_srcComponent() == 191, hb
-        print("daemon: HEARTBEAT ONBOARD_CONTROLLER 1/191")
+        print("daemon: HEARTBEAT 1/191, a PX4 DECAROTOR in HOLD")
 
         r = command(dgcs, mavutil.mavlink.MAV_CMD_COMPONENT_ARM_DISARM, p1=1, timeout=10)
         assert r == mavutil.mavlink.MAV_RESULT_ACCEPTED, f"ARM: result {r}"

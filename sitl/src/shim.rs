@@ -729,7 +729,7 @@ impl Shim<'_> {
     /// when it rests on the floor, a motor output unhealthy while a robot is failed, the
     /// rotor speeds of the thrusts the plant is given (0 for a failed motor).
     fn snapshot<'m>(&self, t_us: u64, m: &'m sim::Measurement) -> Snapshot<'m> {
-        let landed = if self.flight_start.is_none() || m.resting {
+        let landed = if self.landed(m) {
             link::autopilot::Landed::OnGround
         } else {
             link::autopilot::Landed::InAir
@@ -750,6 +750,12 @@ impl Shim<'_> {
             },
             esc_rpm,
         }
+    }
+
+    /// On the ground: before the plant runs (the frozen t = 0 state stands for the team
+    /// before take-off) or while it rests on the floor.
+    fn landed(&self, m: &sim::Measurement) -> bool {
+        self.flight_start.is_none() || m.resting
     }
 
     /// Publish a changed armed flag / mode now (and in the 1 Hz heartbeat from now on).
@@ -827,7 +833,7 @@ impl Shim<'_> {
                 }
                 let live = self.stream_live(now);
                 let (result, effect) = match c.body {
-                    link::Command::Other(_) => self.face_command(&r, live).await,
+                    link::Command::Other(_) => self.face_command(&r).await,
                     link::Command::SetMessageInterval {
                         message_id,
                         interval,
@@ -840,6 +846,7 @@ impl Shim<'_> {
                         let when = Conditions {
                             stream_live: live,
                             failure_injection: self.params.failure_injection_enabled(),
+                            landed: self.landed(&self.flight.measure()),
                             team: self.team,
                         };
                         self.vehicle.command(body, when)
@@ -876,9 +883,9 @@ impl Shim<'_> {
     }
 
     /// A COMMAND_LONG that `link` leaves to the autopilot: MAV_CMD_REQUEST_MESSAGE and
-    /// its kin (answered by [`Shim::answer_request`] after the ACK), DO_SET_MODE to a
-    /// mode other than OFFBOARD; anything else is unsupported.
-    async fn face_command(&mut self, r: &Received, live: bool) -> (CommandResult, Effect) {
+    /// its kin (answered by [`Shim::answer_request`] after the ACK); anything else is
+    /// unsupported.
+    async fn face_command(&mut self, r: &Received) -> (CommandResult, Effect) {
         let MavMessage::COMMAND_LONG(d) = &r.message else {
             return (CommandResult::Unsupported, Effect::None);
         };
@@ -892,7 +899,6 @@ impl Shim<'_> {
                     (CommandResult::Unsupported, Effect::None)
                 }
             }
-            Ok(Some(FaceCommand::SetMode { main, sub })) => self.vehicle.set_mode(main, sub, live),
             Ok(None) => (CommandResult::Unsupported, Effect::None),
             Err(why) => {
                 warn!(
@@ -955,7 +961,7 @@ impl Shim<'_> {
         c.received += 1;
         match result {
             CommandResult::Accepted => c.accepted += 1,
-            CommandResult::Denied => c.denied += 1,
+            CommandResult::Denied | CommandResult::TemporarilyRejected => c.denied += 1,
             _ => c.unsupported += 1,
         }
         if self
@@ -979,6 +985,10 @@ impl Shim<'_> {
                 info!(t, "offboard");
                 self.state_changed().await;
                 self.statustext(Severity::Info, "Offboard mode").await;
+            }
+            Effect::Refused(text) => {
+                warn!(t, "{text}");
+                self.statustext(Severity::Critical, text).await;
             }
             Effect::Hold => {
                 info!(t, "hold");

@@ -60,6 +60,8 @@ pub enum LogCause {
     Command(u16),
     /// SET_POSITION_TARGET_LOCAL_NED.
     Reference,
+    /// SET_POSITION_TARGET_LOCAL_NED ignored in HOLD.
+    HeldReference,
 }
 
 /// One [`RateLimited`] per [`LogCause`].
@@ -157,8 +159,15 @@ pub enum Output {
         link: usize,
         msg: Box<MavMessage>,
     },
-    /// This message on every link (the daemon's heartbeat).
-    SendAll(Box<MavMessage>),
+    /// The daemon's heartbeat: `onboard` (MAV_TYPE_ONBOARD_CONTROLLER) on PX4's link, or
+    /// on every link while PX4 is unheard, `vehicle` (the team as one PX4 vehicle, its
+    /// mode) on every other link: a ground station sees one vehicle, and PX4 does not
+    /// hear a second autopilot of its own system.
+    Heartbeat {
+        px4_link: Option<usize>,
+        onboard: Box<MavMessage>,
+        vehicle: Box<MavMessage>,
+    },
     /// COMMAND_LONG to PX4.
     Px4Command {
         link: usize,
@@ -250,7 +259,10 @@ pub struct Core {
     handshake: Option<Handshake>,
     disarm: Option<Disarm>,
     px4_armed_by_us: bool,
+    /// Since when PX4 gets the motor stream (its offboard signal); `None` while idle.
     stream_since: Option<Instant>,
+    /// The last snapshot was flying: the next one still goes to PX4 (its zeros).
+    zeros_owed: bool,
     last_tick: Option<Tick>,
     last_heartbeat: Option<Instant>,
     last_stats: Instant,
@@ -262,6 +274,11 @@ pub struct Core {
     command_logs: CauseLimits,
     /// A take-off in progress (MAV_CMD_NAV_TAKEOFF).
     climb: Option<profiles::Climb>,
+    /// HOLD (DO_SET_MODE AUTO/LOITER): the team holds where it was; references are
+    /// ignored until OFFBOARD, as PX4 ignores setpoints outside offboard.
+    hold: bool,
+    /// The last pose as a reference (position, yaw): where HOLD holds.
+    last_pose: Option<Reference>,
     /// Height of the last pose [m] (paper frame): airborne or on the floor.
     last_z: Option<f64>,
     /// PX4's "disarmed" as the core may believe it (burst-proof, any backend).
@@ -300,6 +317,7 @@ impl Core {
             disarm: None,
             px4_armed_by_us: false,
             stream_since: None,
+            zeros_owed: false,
             last_tick: None,
             last_heartbeat: None,
             last_stats: now,
@@ -307,6 +325,8 @@ impl Core {
             finished: false,
             command_logs: CauseLimits(BTreeMap::new()),
             climb: None,
+            hold: false,
+            last_pose: None,
             last_z: None,
             disarm_confirm: DisarmConfirm::default(),
             disarm_held_log: RateLimited::new(COMMAND_LOG_INTERVAL),
@@ -374,7 +394,7 @@ impl Core {
     pub fn finish(&mut self) -> Vec<Output> {
         if self.px4_armed_by_us {
             if let Some(p) = self.px4 {
-                self.send_to_px4(p, Command::Arm(false));
+                self.send_to_px4(p, Command::ForceDisarm);
             }
             self.px4_armed_by_us = false;
         }
@@ -429,6 +449,7 @@ impl Core {
 
     /// The last snapshot (motors 0, disarmed), the handshake (if any) failed.
     fn stop_for_shutdown(&mut self, now: Instant) {
+        let signal = self.offboard_signal();
         if let Some(hs) = self.handshake.take() {
             self.fail_handshake(hs, "the daemon is stopping");
         }
@@ -455,7 +476,7 @@ impl Core {
             error: None,
             reference: self.reference,
             failed: self.failed,
-            px4: self.px4.map(|p| (p.link, p.endpoint)),
+            px4: self.px4.filter(|_| signal).map(|p| (p.link, p.endpoint)),
             built: now,
             last: true,
         })));
@@ -577,6 +598,10 @@ impl Core {
                     }
                 };
                 self.last_z = Some(i.measurement.position.z);
+                self.last_pose = Some(Reference {
+                    position: i.measurement.position,
+                    yaw: i.yaw,
+                });
                 let operator = self.climb_reference(t.time_us, operator);
                 let verdict = if self.flying {
                     let pose = PoseObservation {
@@ -631,9 +656,13 @@ impl Core {
         self.report_failsafe();
         let flying = self.flying;
         self.stepped_since_arm |= flying;
-        let px4 = self.px4.map(|p| (p.link, p.endpoint));
+        let signal = self.offboard_signal();
+        self.zeros_owed = flying;
+        let px4 = self.px4.filter(|_| signal).map(|p| (p.link, p.endpoint));
         if px4.is_some() {
             self.stream_since.get_or_insert(now);
+        } else {
+            self.stream_since = None;
         }
         self.out.push(Output::Snapshot(Arc::new(Snapshot {
             tick: t,
@@ -650,6 +679,15 @@ impl Core {
         if flying {
             m.flying_ticks += 1;
         }
+    }
+
+    /// Whether this tick's motor stream goes to PX4. The stream is PX4's offboard signal
+    /// (PX4 refuses OFFBOARD, and arming in it, without one), so an idle daemon sends
+    /// none: only from an arm request on (the handshake's warm-up), while flying, for the
+    /// first snapshot after a flight (its zeros) and until PX4 has taken the disarm. Nobody
+    /// else can then put PX4 in offboard behind the daemon's back (docs/daemon.md).
+    fn offboard_signal(&self) -> bool {
+        self.handshake.is_some() || self.flying || self.zeros_owed || self.disarm.is_some()
     }
 
     // ---- PX4 ------------------------------------------------------------------------
@@ -796,8 +834,20 @@ impl Core {
                 (true, _) => link::mav::MavState::MAV_STATE_CRITICAL,
                 (false, _) => link::mav::MavState::MAV_STATE_STANDBY,
             };
-            let hb = encode::heartbeat_onboard_armed(state, self.flying);
-            self.out.push(Output::SendAll(Box::new(hb)));
+            let onboard = encode::heartbeat_onboard_armed(state, self.flying);
+            let (main, sub) = self.px4_mode();
+            let vehicle = encode::heartbeat_vehicle(
+                encode::VehicleType::Multirotor(self.c.team_ids.len()),
+                self.flying,
+                main,
+                sub,
+                state,
+            );
+            self.out.push(Output::Heartbeat {
+                px4_link: self.px4.map(|p| p.link),
+                onboard: Box::new(onboard),
+                vehicle: Box::new(vehicle),
+            });
         }
         if let Some(p) = &mut self.px4 {
             let timeout = Duration::from_secs_f64(self.c.failsafe.config().px4_timeout);

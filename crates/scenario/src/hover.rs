@@ -140,6 +140,160 @@ pub fn quadrant_headroom(
     Some(headroom)
 }
 
+/// The hover the decentralized controller itself can settle in. At rest (`xi = 0`, so
+/// `u_f = 0`, eq. (uf_dec)) robot j of quadrant i commands `u_j = u0_j + rho_j(phi_j)`
+/// (eq. (assc)); every robot of a quadrant integrates the same `eta_i` from the same start,
+/// so `phi_j = Psi_i` for all of them, and with `slope_j = (U_p,j - U_n,j) / phi_range`
+/// (`control::from_team::rho_slope`):
+///
+/// ```text
+/// u_j = clamp(u0_j + (U_p,j - U_n,j) Psi_i, U_n,j, U_p,j)      (Psi_i in units of phi_range)
+/// ```
+///
+/// One free number per quadrant, four balance equations (those of [`static_hover`]): the
+/// controller shares a quadrant's load along this line only, where the static hover may
+/// share it in any way. The u0 latch keeps `u_s` continuous (docs/control.md), so it does
+/// not move the line. `u0` are the initial u0s ([`Team::initial_u0s`], robots' order).
+/// Returns the equilibrium with the largest headroom, `None` when none exists (the four
+/// equations have no solution on the lines, e.g. a quadrant with every robot at a limit).
+/// The headroom is defined as in [`static_hover`]. A transient that saturates a robot
+/// shifts its phi against its partners' (anti-windup), so a flight can end elsewhere.
+pub fn controller_hover(
+    team: &Team,
+    mass: f64,
+    com: [f64; 2],
+    failed: Option<u32>,
+    u0: &[f64],
+) -> Option<StaticHover> {
+    let g = team.config.flight.g;
+    let target = nalgebra::Vector4::new(mass * g, 0.0, 0.0, 0.0);
+    let row = |r: &team::Robot| {
+        nalgebra::Vector4::new(
+            1.0,
+            r.position.y - com[1],
+            r.position.x - com[0],
+            r.direction * r.kind.c_q,
+        )
+    };
+    let working = |k: usize| Some(team.robots[k].id) != failed;
+    // per quadrant, the intervals of Psi_i between the robots' limit break points, each as
+    // (lo, hi); only those with at least one robot off its limits (else Psi_i is free)
+    let intervals: Vec<Vec<(f64, f64)>> = team
+        .quadrants
+        .iter()
+        .map(|q| {
+            let mut breaks: Vec<f64> = q
+                .robots
+                .iter()
+                .filter(|&&k| working(k))
+                .flat_map(|&k| {
+                    let r = &team.robots[k];
+                    let s = r.kind.max_thrust - r.kind.min_thrust;
+                    [
+                        (r.kind.min_thrust - u0[k]) / s,
+                        (r.kind.max_thrust - u0[k]) / s,
+                    ]
+                })
+                .collect();
+            breaks.sort_by(f64::total_cmp);
+            let edges: Vec<f64> = std::iter::once(f64::NEG_INFINITY)
+                .chain(breaks)
+                .chain(std::iter::once(f64::INFINITY))
+                .collect();
+            edges
+                .windows(2)
+                .map(|w| (w[0], w[1]))
+                .filter(|&(lo, hi)| {
+                    hi > lo
+                        && q.robots.iter().filter(|&&k| working(k)).any(|&k| {
+                            let r = &team.robots[k];
+                            let s = r.kind.max_thrust - r.kind.min_thrust;
+                            (r.kind.min_thrust - u0[k]) / s < hi
+                                && (r.kind.max_thrust - u0[k]) / s > lo
+                        })
+                })
+                .collect()
+        })
+        .collect();
+    let thrusts = |psi: &[f64; 4]| -> Vec<f64> {
+        team.robots
+            .iter()
+            .enumerate()
+            .map(|(k, r)| {
+                if working(k) {
+                    let s = r.kind.max_thrust - r.kind.min_thrust;
+                    (u0[k] + s * psi[r.quadrant]).clamp(r.kind.min_thrust, r.kind.max_thrust)
+                } else {
+                    0.0
+                }
+            })
+            .collect()
+    };
+    let mut best: Option<StaticHover> = None;
+    let mut pick = [0usize; 4];
+    loop {
+        if intervals.iter().all(|v| !v.is_empty()) {
+            let chosen: [(f64, f64); 4] = std::array::from_fn(|i| intervals[i][pick[i]]);
+            // inside the chosen intervals each robot is either on its line or at a limit
+            let mut jac = nalgebra::Matrix4::zeros();
+            let mut rest = nalgebra::Vector4::zeros();
+            for (k, r) in team.robots.iter().enumerate().filter(|&(k, _)| working(k)) {
+                let (lo, hi) = chosen[r.quadrant];
+                let s = r.kind.max_thrust - r.kind.min_thrust;
+                let (t_min, t_max) = (
+                    (r.kind.min_thrust - u0[k]) / s,
+                    (r.kind.max_thrust - u0[k]) / s,
+                );
+                let a = row(r);
+                if t_max <= lo {
+                    rest += a * r.kind.max_thrust;
+                } else if t_min >= hi {
+                    rest += a * r.kind.min_thrust;
+                } else {
+                    rest += a * u0[k];
+                    let mut col = jac.column_mut(r.quadrant);
+                    col += a * s;
+                }
+            }
+            if let Some(psi) = jac.lu().solve(&(target - rest)) {
+                let tol = 1e-9;
+                let inside = (0..4).all(|i| {
+                    let (lo, hi) = chosen[i];
+                    psi[i] >= lo - tol && psi[i] <= hi + tol
+                });
+                if inside {
+                    let psi = [psi[0], psi[1], psi[2], psi[3]];
+                    let thrust = thrusts(&psi);
+                    let headroom = team
+                        .robots
+                        .iter()
+                        .zip(&thrust)
+                        .enumerate()
+                        .filter(|&(k, _)| working(k))
+                        .map(|(_, (r, u))| 1.0 - u / r.kind.max_thrust)
+                        .fold(f64::INFINITY, f64::min);
+                    if best.as_ref().is_none_or(|b| headroom > b.headroom) {
+                        best = Some(StaticHover { headroom, thrust });
+                    }
+                }
+            }
+        }
+        // next combination of intervals
+        let mut i = 0;
+        loop {
+            if i == 4 {
+                return best;
+            }
+            pick[i] += 1;
+            if pick[i] < intervals[i].len() {
+                break;
+            }
+            pick[i] = 0;
+            i += 1;
+        }
+    }
+}
+
 /// A design polytope vertex (`team::model::vertices`) that some of its robot-level
 /// realizations cannot hover.
 #[derive(Debug, Clone, PartialEq)]
@@ -334,6 +488,57 @@ mod tests {
                 assert!(h.is_none_or(|h| h < 0.0), "{} {ids:?}", v.label);
             }
         }
+    }
+
+    /// The controller's hover balances like any hover and lies on the rho lines: inside a
+    /// quadrant every robot off its limits has moved the same fraction of its range from
+    /// its u0.
+    #[test]
+    fn the_controllers_hover_lies_on_its_sharing_lines() {
+        for name in ["rectangle", "l_shape"] {
+            let t = team(name);
+            let u0 = t.initial_u0s();
+            for (mass, com, failed) in [
+                (2.0, [0.0, 0.0], None),
+                (3.75, [0.05, 0.1], Some(6)),
+                (5.5, [-0.05, -0.1], Some(2)),
+            ] {
+                let h = controller_hover(&t, mass, com, failed, &u0).unwrap();
+                check(&t, mass, com, failed, &h);
+                for q in &t.quadrants {
+                    let psi: Vec<f64> = (q.robots.iter())
+                        .filter(|&&k| Some(t.robots[k].id) != failed)
+                        .map(|&k| (k, &t.robots[k]))
+                        .filter(|&(k, r)| {
+                            h.thrust[k] > r.kind.min_thrust && h.thrust[k] < r.kind.max_thrust
+                        })
+                        .map(|(k, r)| {
+                            (h.thrust[k] - u0[k]) / (r.kind.max_thrust - r.kind.min_thrust)
+                        })
+                        .collect();
+                    assert!(
+                        psi.iter().all(|p| (p - psi[0]).abs() < 1e-9),
+                        "{name} {mass} {com:?} {failed:?}: {psi:?}"
+                    );
+                }
+                let any = static_hover(&t, mass, com, failed).unwrap();
+                assert!(h.headroom <= any.headroom + 1e-9);
+            }
+        }
+    }
+
+    /// The rectangle at 3.75 kg, COM at the centre, robot 1 (B) failed: robot by robot a hover
+    /// exists (headroom 0.148: the inner robots 5 and 7 carry their side, 6 and 8 idle), but
+    /// not on the controller's lines, where both robots of a quadrant rise together.
+    #[test]
+    fn a_hover_that_needs_unequal_sharing_is_not_the_controllers() {
+        let t = team("rectangle");
+        let any = static_hover(&t, 3.75, [0.0, 0.0], Some(1)).unwrap();
+        assert!((any.headroom - 0.148).abs() < 1e-3, "{}", any.headroom);
+        assert_eq!(
+            controller_hover(&t, 3.75, [0.0, 0.0], Some(1), &t.initial_u0s()),
+            None
+        );
     }
 
     #[test]

@@ -71,6 +71,9 @@ pub struct CaseResult {
     pub hover_headroom: Option<f64>,
     /// The same on the design model's quadrants ([`crate::hover::quadrant_headroom`]).
     pub quadrant_headroom: Option<f64>,
+    /// The same for the hover the decentralized controller can settle in, each quadrant
+    /// sharing its load along its robots' rho lines ([`crate::hover::controller_hover`]).
+    pub controller_headroom: Option<f64>,
 }
 
 impl CaseResult {
@@ -83,6 +86,11 @@ impl CaseResult {
     /// The design model's quadrants can hover the case within their capacities.
     pub fn quadrant_feasible(&self) -> bool {
         self.quadrant_headroom.is_some_and(|s| s >= 0.0)
+    }
+
+    /// The controller's own sharing inside the quadrants can hover the case.
+    pub fn controller_feasible(&self) -> bool {
+        self.controller_headroom.is_some_and(|s| s >= 0.0)
     }
 }
 
@@ -217,10 +225,18 @@ pub fn run_case(
         hover_headroom: crate::hover::static_hover(team, case.mass, case.com, case.robot)
             .map(|h| h.headroom),
         quadrant_headroom: crate::hover::quadrant_headroom(team, case.mass, case.com, case.robot),
+        controller_headroom: crate::hover::controller_hover(
+            team,
+            case.mass,
+            case.com,
+            case.robot,
+            &team.initial_u0s(),
+        )
+        .map(|h| h.headroom),
     })
 }
 
-const HEADER: &str = "index,controller,mass,com_x,com_y,robot,failure_time,survived,crash_time,worst_error,final_error,hover_headroom,quadrant_headroom";
+const HEADER: &str = "index,controller,mass,com_x,com_y,robot,failure_time,survived,crash_time,worst_error,final_error,hover_headroom,quadrant_headroom,controller_headroom";
 
 fn optional(v: Option<f64>) -> String {
     v.map(|v| format!("{v:.6}")).unwrap_or_default()
@@ -233,7 +249,7 @@ pub fn write_csv(mut w: impl Write, results: &[CaseResult]) -> std::io::Result<(
         let c = &r.case;
         writeln!(
             w,
-            "{},{},{},{},{},{},{},{},{},{:.6},{:.6},{},{}",
+            "{},{},{},{},{},{},{},{},{},{:.6},{:.6},{},{},{}",
             c.index,
             c.controller.name(),
             c.mass,
@@ -249,6 +265,7 @@ pub fn write_csv(mut w: impl Write, results: &[CaseResult]) -> std::io::Result<(
             r.final_error_m,
             optional(r.hover_headroom),
             optional(r.quadrant_headroom),
+            optional(r.controller_headroom),
         )?;
     }
     Ok(())
@@ -281,8 +298,8 @@ pub fn read_csv(path: &Path) -> Result<Vec<CaseResult>, SweepCsvError> {
             continue;
         }
         let f: Vec<&str> = line.split(',').collect();
-        if f.len() != 13 {
-            return Err(err(k + 1, format!("{} fields, expected 13", f.len())));
+        if f.len() != 14 {
+            return Err(err(k + 1, format!("{} fields, expected 14", f.len())));
         }
         let num = |i: usize, name: &str| -> Result<f64, SweepCsvError> {
             f[i].parse()
@@ -320,6 +337,11 @@ pub fn read_csv(path: &Path) -> Result<Vec<CaseResult>, SweepCsvError> {
                 None
             } else {
                 Some(num(12, "quadrant_headroom")?)
+            },
+            controller_headroom: if f[13].is_empty() {
+                None
+            } else {
+                Some(num(13, "controller_headroom")?)
             },
         });
     }
@@ -398,6 +420,16 @@ pub fn table(results: &[CaseResult]) -> String {
             all.len(),
             100.0 * quadrant_ok as f64 / quadrant.len().max(1) as f64
         );
+        let sharing: Vec<&&CaseResult> = all.iter().filter(|r| r.controller_feasible()).collect();
+        let sharing_ok = sharing.iter().filter(|r| r.survived).count();
+        let _ = writeln!(
+            s,
+            "Where VG-ASSC's own sharing inside the quadrants can hover ({} of {} flights): \
+             {sharing_ok} survived ({:.1} %).",
+            sharing.len(),
+            all.len(),
+            100.0 * sharing_ok as f64 / sharing.len().max(1) as f64
+        );
         let failed: Vec<String> = all
             .iter()
             .filter(|r| !r.survived)
@@ -411,6 +443,10 @@ pub fn table(results: &[CaseResult]) -> String {
                     format!("{hover}, not on the quadrants")
                 } else {
                     hover
+                };
+                let hover = match r.controller_headroom {
+                    Some(h) => format!("{hover}; VG-ASSC's sharing {h:.3}"),
+                    None => format!("{hover}; no hover on VG-ASSC's sharing"),
                 };
                 format!(
                     "m = {:.2} kg, COM ({:+.2}, {:+.2}), {} -> crash at {:.1} s ({hover})",

@@ -78,6 +78,10 @@ fn results_round_trip_through_csv_and_a_flight_is_real() {
     assert!((back[0].hover_headroom.unwrap() - headroom).abs() < 1e-6);
     assert!(result.quadrant_feasible(), "{result:?}");
     assert!((back[0].quadrant_headroom.unwrap() - result.quadrant_headroom.unwrap()).abs() < 1e-6);
+    assert!(result.controller_feasible(), "{result:?}");
+    assert!(
+        (back[0].controller_headroom.unwrap() - result.controller_headroom.unwrap()).abs() < 1e-6
+    );
     std::fs::write(&file, "index,controller\n1,x\n").unwrap();
     let err = sweep::read_csv(&file).unwrap_err().to_string();
     assert!(
@@ -107,6 +111,7 @@ fn the_table_separates_the_cases_no_controller_can_hover() {
             final_error_m: 0.01,
             hover_headroom,
             quadrant_headroom: Some(quadrant),
+            controller_headroom: hover_headroom.map(|h| h - 0.1),
         };
     let table = sweep::table(&[
         result(0, true, Some(0.2), 0.1),
@@ -124,15 +129,66 @@ fn the_table_separates_the_cases_no_controller_can_hover() {
         "{table}"
     );
     assert!(
-        table.contains("crash at 23.5 s (static hover headroom 0.050, not on the quadrants)"),
+        table.contains(
+            "crash at 23.5 s (static hover headroom 0.050, not on the quadrants; VG-ASSC's sharing -0.050)"
+        ),
         "{table}"
     );
     assert!(
-        table.contains("(no static hover: 40 % over a thrust limit)"),
+        table.contains("can hover (1 of 4 flights): 1 survived (100.0 %)"),
         "{table}"
     );
     assert!(
-        table.contains("-> crash at 23.5 s (no static hover)"),
+        table.contains("(no static hover: 40 % over a thrust limit; VG-ASSC's sharing -0.500)"),
         "{table}"
     );
+    assert!(
+        table.contains("-> crash at 23.5 s (no static hover; no hover on VG-ASSC's sharing)"),
+        "{table}"
+    );
+}
+
+/// The controller's own sharing decides the rectangle's feasible cases: at 3.75 kg with the
+/// COM at the centre a static hover exists with robot 1 or robot 2 failed, but only with
+/// robot 2 failed is there one on VG-ASSC's sharing lines. That flight survives; with robot
+/// 1 failed its partner (robot 2, 7 N) is at its maximum within 0.1 s and the team tips over.
+#[test]
+fn the_controllers_sharing_decides_which_feasible_case_survives() {
+    let path = PathBuf::from(concat!(
+        env!("CARGO_MANIFEST_DIR"),
+        "/../../config/rectangle.toml"
+    ));
+    let team = Team::load(&path).unwrap().team;
+    let g = GainFile::load(path.with_extension("gains.toml")).unwrap();
+    let gains = TeamGains {
+        f: g.f,
+        g: g.g,
+        phi_range: g.scale.phi_range,
+    };
+    let spec = SweepSpec {
+        masses: 1,
+        failure_times: vec![22.0],
+        controllers: vec![ControllerKind::Vgassc],
+        ..SweepSpec::default()
+    };
+    let fly = |robot: u32| {
+        let case = sweep::cases(&team, &spec)
+            .into_iter()
+            .find(|c| c.robot == Some(robot) && c.com == [0.0, 0.0])
+            .unwrap();
+        assert_eq!(case.mass, 3.75);
+        sweep::run_case(&path, &team, &gains, &spec, &case).unwrap()
+    };
+    let kept = fly(2);
+    let lost = fly(1);
+    assert!(
+        kept.hover_feasible() && lost.hover_feasible(),
+        "{kept:?} {lost:?}"
+    );
+    assert!(kept.controller_feasible(), "{kept:?}");
+    assert_eq!(lost.controller_headroom, None, "{lost:?}");
+    assert!(kept.survived, "{kept:?}");
+    assert!(!lost.survived, "{lost:?}");
+    let crash = lost.crash_time_s.unwrap() - 22.0;
+    assert!((1.0..1.5).contains(&crash), "{crash}");
 }

@@ -278,6 +278,12 @@ pub enum U0Split {
     /// quadrant thrusts with zero net torque at the nominal COM ([1^T/m; B_Phi] U = [g, 0, 0, 0]),
     /// split equally inside each quadrant. For layouts whose equal split is not balanced.
     HoverTrim,
+    /// Not the paper's rule: the weight split in proportion to each robot's thrust range,
+    /// `u0_j = U_n,j + lambda (U_p,j - U_n,j)`, so every robot starts at the same fraction
+    /// lambda of its range. With rho's slope proportional to the range as well
+    /// (docs/control.md) the robots of a quadrant stay at one common fraction at rest, and
+    /// the quadrant reaches its limits as a whole.
+    Capacity,
 }
 
 impl Default for FlightConfig {

@@ -159,14 +159,31 @@ impl Team {
         self.u0_design_mass() * self.config.flight.g / self.robots.len() as f64
     }
 
+    /// The u0 design mass's weight split in proportion to the robots' thrust ranges
+    /// (`flight.u0_split = "capacity"`): `u0_j = U_n,j + lambda (U_p,j - U_n,j)` with one
+    /// lambda for the team.
+    fn capacity_u0s(&self) -> Vec<f64> {
+        let weight = self.u0_design_mass() * self.config.flight.g;
+        let floor: f64 = self.robots.iter().map(|r| r.kind.min_thrust).sum();
+        let range: f64 = (self.robots.iter())
+            .map(|r| r.kind.max_thrust - r.kind.min_thrust)
+            .sum();
+        let lambda = (weight - floor) / range;
+        (self.robots.iter())
+            .map(|r| r.kind.min_thrust + lambda * (r.kind.max_thrust - r.kind.min_thrust))
+            .collect()
+    }
+
     /// Initial u0 of every robot (in `robots` order) under `flight.u0_split`: the equal split
-    /// of [`Team::initial_u0`], or the design model's hover trim
+    /// of [`Team::initial_u0`], the split in proportion to the thrust ranges, or the design
+    /// model's hover trim
     /// ([`model::hover_shares`] at the u0 design mass and the nominal COM, each quadrant's
     /// share split equally over its robots). A singular model falls back to the equal split.
     pub fn initial_u0s(&self) -> Vec<f64> {
         let equal = self.initial_u0();
         let trim = match self.config.flight.u0_split {
             U0Split::Equal => None,
+            U0Split::Capacity => return self.capacity_u0s(),
             U0Split::HoverTrim => {
                 let com = Vector2::new(self.config.payload.com[0], self.config.payload.com[1]);
                 model::hover_shares(self, self.u0_design_mass(), com)

@@ -175,3 +175,25 @@ fn hover_trim_u0s_balance_the_design_model_and_the_equal_split_does_not() {
     let roll_torque = (m * quadrant_sums(&equal, &team))[1] * team.config.payload.inertia[0];
     assert!((roll_torque + 6.08).abs() < 0.05, "{roll_torque} N m");
 }
+
+/// `flight.u0_split = "capacity"`: the u0 design mass's weight, every robot at the same
+/// fraction of its thrust range (the rectangle's 7, 12 and 15 N robots at 2.61, 4.48 and
+/// 5.60 N for 3.5 kg).
+#[test]
+fn capacity_u0s_put_every_robot_at_one_fraction_of_its_range() {
+    let path = concat!(env!("CARGO_MANIFEST_DIR"), "/../../config/rectangle.toml");
+    let mut team = Team::load(path).unwrap().team;
+    team.config.flight.u0_split = team::U0Split::Capacity;
+    let u0 = team.initial_u0s();
+    let weight = team.u0_design_mass() * team.config.flight.g;
+    assert!((u0.iter().sum::<f64>() - weight).abs() < 1e-9);
+    let fraction = |k: usize| {
+        let t = &team.robots[k].kind;
+        (u0[k] - t.min_thrust) / (t.max_thrust - t.min_thrust)
+    };
+    let lambda = weight / (2.0 * 7.0 + 4.0 * 12.0 + 2.0 * 15.0);
+    for k in 0..team.robots.len() {
+        assert!((fraction(k) - lambda).abs() < 1e-12, "robot {k}");
+    }
+    assert!((u0[1] - 2.61).abs() < 0.005, "{u0:?}");
+}

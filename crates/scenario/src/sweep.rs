@@ -72,7 +72,9 @@ pub struct CaseResult {
     /// The same on the design model's quadrants ([`crate::hover::quadrant_headroom`]).
     pub quadrant_headroom: Option<f64>,
     /// The same for the hover the decentralized controller can settle in, each quadrant
-    /// sharing its load along its robots' rho lines ([`crate::hover::controller_hover`]).
+    /// sharing its load along its robots' rho lines ([`crate::hover::controller_hover`]),
+    /// the smaller of the two states the flight must hold: after the mass/COM step with
+    /// every robot working, and after the failure. `None` when either has no such hover.
     pub controller_headroom: Option<f64>,
 }
 
@@ -225,15 +227,21 @@ pub fn run_case(
         hover_headroom: crate::hover::static_hover(team, case.mass, case.com, case.robot)
             .map(|h| h.headroom),
         quadrant_headroom: crate::hover::quadrant_headroom(team, case.mass, case.com, case.robot),
-        controller_headroom: crate::hover::controller_hover(
-            team,
-            case.mass,
-            case.com,
-            case.robot,
-            &team.initial_u0s(),
-        )
-        .map(|h| h.headroom),
+        controller_headroom: controller_headroom(team, case),
     })
+}
+
+/// [`CaseResult::controller_headroom`].
+fn controller_headroom(team: &Team, case: &Case) -> Option<f64> {
+    let u0 = team.initial_u0s();
+    let hold = |failed: Option<u32>| {
+        crate::hover::controller_hover(team, case.mass, case.com, failed, &u0).map(|h| h.headroom)
+    };
+    let intact = hold(None)?;
+    match case.robot {
+        None => Some(intact),
+        Some(_) => hold(case.robot).map(|h| h.min(intact)),
+    }
 }
 
 const HEADER: &str = "index,controller,mass,com_x,com_y,robot,failure_time,survived,crash_time,worst_error,final_error,hover_headroom,quadrant_headroom,controller_headroom";
@@ -424,7 +432,8 @@ pub fn table(results: &[CaseResult]) -> String {
         let sharing_ok = sharing.iter().filter(|r| r.survived).count();
         let _ = writeln!(
             s,
-            "Where VG-ASSC's own sharing inside the quadrants can hover ({} of {} flights): \
+            "Where VG-ASSC's own sharing inside the quadrants can hover, after the step and after \
+             the failure ({} of {} flights): \
              {sharing_ok} survived ({:.1} %).",
             sharing.len(),
             all.len(),

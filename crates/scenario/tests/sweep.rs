@@ -135,7 +135,7 @@ fn the_table_separates_the_cases_no_controller_can_hover() {
         "{table}"
     );
     assert!(
-        table.contains("can hover (1 of 4 flights): 1 survived (100.0 %)"),
+        table.contains("after the failure (1 of 4 flights): 1 survived (100.0 %)"),
         "{table}"
     );
     assert!(

@@ -186,6 +186,9 @@ pub async fn fly(
     result
 }
 
+/// PX4's heartbeat period (1 Hz) and a margin: by then every daemon has heard PX4.
+const PX4_HEARTBEAT_WAIT: Duration = Duration::from_millis(1_100);
+
 /// How often the ground station reports the flight time on stderr.
 const PROGRESS_EVERY: Duration = Duration::from_secs(5);
 
@@ -201,8 +204,14 @@ async fn script(
         component: link::MAV_COMP_ID_ONBOARD_COMPUTER,
     };
     // Arm every daemon: each runs the offboard handshake with the PX4 face of the shim,
-    // which it can only do once it has heard PX4's (1 Hz) heartbeat: retry for a while.
+    // which it can only do once it has heard PX4's (1 Hz) heartbeat. Wait one heartbeat
+    // period first, so that every daemon has heard PX4 before any arms: a daemon that
+    // refuses the first ARM ("no PX4 heartbeat") while another accepts it starts its
+    // warm-up a round later, and in lockstep PX4, armed by the first handshake, flies
+    // the late daemon's robots on its warm-up stream (a two-daemon rectangle tipped over
+    // 0.47 s into the flight that way).
     wait_until(sim, 0.0).await?;
+    tokio::time::sleep(PX4_HEARTBEAT_WAIT).await;
     arm_all(daemons, target).await?;
     for k in 0..daemons.len() {
         log.actions

@@ -55,7 +55,10 @@ pub const MOCAP_COMPONENT: u8 = 197;
 /// default of the COM_OF_LOSS_T parameter ([`params`]).
 pub const STREAM_TIMEOUT: Duration = Duration::from_millis(500);
 /// Lockstep: the frozen t = 0 state is republished this often before the team is armed.
-pub const FROZEN_REPUBLISH: Duration = Duration::from_millis(20);
+/// A daemon's handshake advances on the ticks this makes, so it bounds how far apart the
+/// handshakes of a team's daemons end (in lockstep the plant flies a later daemon's robots
+/// on its warm-up zeros for that long: at 20 ms a two-daemon rectangle tipped over).
+pub const FROZEN_REPUBLISH: Duration = Duration::from_millis(5);
 
 /// How the plant's clock relates to the wall clock.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]

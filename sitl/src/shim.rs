@@ -383,7 +383,7 @@ impl Shim<'_> {
         // Each republication is followed by a full period of message handling, even when
         // arming comes in meanwhile: step 0 (t = 0 again) then goes out no sooner than a
         // regular republication would, so a daemon that rate-limits its answers to
-        // repeated stamps (the daemon answers them at most every 15 ms) answers it too.
+        // repeated stamps (the daemon answers them at most every 4 ms) answers it too.
         while !self.vehicle.flying() {
             self.publish().await;
             next += republish;

@@ -104,8 +104,9 @@ impl Shared {
     }
 }
 
-/// Repeated IMU stamps (the frozen pre-arm state) make at most one tick per this interval.
-pub(crate) const REPEAT_TICK_INTERVAL: Duration = Duration::from_millis(15);
+/// Repeated IMU stamps (the frozen pre-arm state) make at most one tick per this interval:
+/// below the shim's 5 ms republication (`sitl::FROZEN_REPUBLISH`), so that every one ticks.
+pub(crate) const REPEAT_TICK_INTERVAL: Duration = Duration::from_millis(4);
 
 /// Per-task state of [`Rx::run`] that [`Rx::route`] updates.
 struct Lanes {

@@ -19,7 +19,9 @@ commanded ...", once, and `dead_motor_reports` in its flight report). A plain DI
 the air is refused. Then the flight modes as a PX4 user sets them: the daemon's heartbeat
 is a PX4 vehicle's, so pymavlink knows PX4's modes, and `set_mode("LOITER")` (PX4's HOLD)
 holds the team and `set_mode("LAND")` lands it, while a MAVProxy on the daemon's port
-shows "Mode LOITER", "Mode LAND", then (landed, disarmed) "Mode LOITER" again; the shim's
+shows "Mode LOITER", "Mode LAND", then (landed, disarmed) "Mode LOITER" again. The
+pymavlink station heartbeats throughout and so is the operator, the one the daemon ACKs;
+MAVProxy, started after it, is a listener that gets the daemon's heartbeats. The shim's
 summary has no crash. (MAVProxy 1.8.75's own `mode LAND` cannot be the sender: with
 pymavlink 2.4.50 it fails in the client for any PX4 vehicle, "ERROR in command ['LAND']:
 required argument is not a float", as its mode table's tuple goes out as param1.) The
@@ -78,30 +80,54 @@ def disarm(port):
     return ack.result
 
 
-def set_mode(port, mode):
-    """A one-shot pymavlink ground station on the daemon's port: once the daemon's
-    heartbeat (a PX4 vehicle's) is in, `set_mode(mode)` by PX4's mode name, as MAVProxy's
-    `mode` means to send it (MAV_CMD_DO_SET_MODE, custom main and sub mode); the ACK's
-    result."""
-    gcs = mavutil.mavlink_connection(f"udpout:127.0.0.1:{port}", source_system=255,
-                                     source_component=190)
-    deadline = time.time() + 10
-    px4 = mavutil.mavlink.MAV_AUTOPILOT_PX4
-    while True:
-        assert time.time() < deadline, "no PX4 vehicle heartbeat from the daemon"
-        gcs.mav.heartbeat_send(mavutil.mavlink.MAV_TYPE_GCS,
-                               mavutil.mavlink.MAV_AUTOPILOT_INVALID, 0, 0, 0)
-        hb = gcs.recv_match(type="HEARTBEAT", blocking=True, timeout=0.5)
-        if hb is not None and hb.get_srcComponent() == 191 and hb.autopilot == px4:
-            break
-    gcs.target_system, gcs.target_component = 1, 191
-    assert gcs.field("HEARTBEAT", "autopilot") == px4  # pymavlink takes PX4's modes
-    gcs.set_mode(mode)
-    while time.time() < deadline:
-        ack = gcs.recv_match(type="COMMAND_ACK", blocking=True, timeout=0.5)
-        if ack is not None and ack.command == mavutil.mavlink.MAV_CMD_DO_SET_MODE:
-            return ack.result
-    raise AssertionError(f"no ACK for set_mode({mode})")
+class Operator:
+    """A pymavlink ground station on the daemon's port that stays the operator: it sends
+    a GCS heartbeat every 0.5 s from a thread of its own, so it keeps the link's reply
+    peer (where the daemon's ACKs go; a station heard within 2 s keeps it) while another
+    ground station, here a MAVProxy showing the modes, only listens (docs/security.md,
+    "Where a link sends: the peer rule")."""
+
+    def __init__(self, port):
+        import threading
+        self.gcs = mavutil.mavlink_connection(f"udpout:127.0.0.1:{port}", source_system=255,
+                                              source_component=190)
+        self.stop = threading.Event()
+        self.beat = threading.Thread(target=self._beat, daemon=True)
+        self.beat.start()
+
+    def _beat(self):
+        while not self.stop.is_set():
+            self.gcs.mav.heartbeat_send(mavutil.mavlink.MAV_TYPE_GCS,
+                                        mavutil.mavlink.MAV_AUTOPILOT_INVALID, 0, 0, 0)
+            self.stop.wait(0.5)
+
+    def wait_for_vehicle(self, timeout=10):
+        """Until the daemon's heartbeat, a PX4 vehicle's, is in."""
+        deadline = time.time() + timeout
+        px4 = mavutil.mavlink.MAV_AUTOPILOT_PX4
+        while True:
+            assert time.time() < deadline, "no PX4 vehicle heartbeat from the daemon"
+            hb = self.gcs.recv_match(type="HEARTBEAT", blocking=True, timeout=0.5)
+            if hb is not None and hb.get_srcComponent() == 191 and hb.autopilot == px4:
+                break
+        self.gcs.target_system, self.gcs.target_component = 1, 191
+        assert self.gcs.field("HEARTBEAT", "autopilot") == px4  # pymavlink takes PX4's modes
+
+    def set_mode(self, mode, timeout=10):
+        """`set_mode(mode)` by PX4's mode name, as MAVProxy's `mode` means to send it
+        (MAV_CMD_DO_SET_MODE, custom main and sub mode); the ACK's result."""
+        self.gcs.set_mode(mode)
+        deadline = time.time() + timeout
+        while time.time() < deadline:
+            ack = self.gcs.recv_match(type="COMMAND_ACK", blocking=True, timeout=0.5)
+            if ack is not None and ack.command == mavutil.mavlink.MAV_CMD_DO_SET_MODE:
+                return ack.result
+        raise AssertionError(f"no ACK for set_mode({mode})")
+
+    def close(self):
+        self.stop.set()
+        self.beat.join()
+        self.gcs.close()
 
 
 def main():
@@ -159,22 +185,28 @@ def main():
         r = disarm(daemon_gcs)
         assert r == mavutil.mavlink.MAV_RESULT_DENIED, f"DISARM in the air: result {r}"
 
-        # The flight modes, as on PX4: HOLD, then LAND, shown by MAVProxy.
+        # The flight modes, as on PX4: HOLD, then LAND, shown by MAVProxy. The operator
+        # takes the reply peer once the one-shot DISARM station has been silent for the
+        # 2 s hold; MAVProxy then starts as a listener.
+        operator = Operator(daemon_gcs)
+        operator.wait_for_vehicle()
+        time.sleep(2.5)
         recipe[-1] = "--cmd=status"
         recipe[-2] = f"--state-basedir={os.path.join(work, 'modes')}"
         os.makedirs(os.path.join(work, "modes"))
         shown = procs.start("mavproxy_modes", recipe, stdin=subprocess.DEVNULL, cwd=work)
         wait_for(procs.log("mavproxy_modes"), ["Mode OFFBOARD"], 30)
-        r = set_mode(daemon_gcs, "LOITER")
+        r = operator.set_mode("LOITER")
         assert r == mavutil.mavlink.MAV_RESULT_ACCEPTED, f"mode HOLD: result {r}"
         wait_for(procs.log("mavproxy_modes"), ["Mode LOITER"], 5)
         t_land = time.time()
-        r = set_mode(daemon_gcs, "LAND")
+        r = operator.set_mode("LAND")
         assert r == mavutil.mavlink.MAV_RESULT_ACCEPTED, f"mode LAND: result {r}"
         wait_for(procs.log("mavproxy_modes"), ["Mode LAND"], 5)
         wait_for(procs.log("daemon"), ["landed at z", "PX4 acknowledged the disarm"], 20)
         print(f"daemon: landed and disarmed {time.time() - t_land:.1f} s after mode LAND")
         time.sleep(1.5)  # a heartbeat on the ground
+        operator.close()
         shown.send_signal(signal.SIGTERM)
         shown.wait(timeout=10)
         modes = [ln.strip() for ln in open(procs.log("mavproxy_modes")) if "Mode " in ln]

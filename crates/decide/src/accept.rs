@@ -201,16 +201,7 @@ impl Rule {
         if let Some(why) = self.bind(link, header, msg, signature, mocap, received) {
             return Some(why);
         }
-        let gated = match msg {
-            MavMessage::COMMAND_LONG(d) => self.me.is_target(d.target_system, d.target_component),
-            MavMessage::SET_POSITION_TARGET_LOCAL_NED(d) => {
-                self.me.is_target(d.target_system, d.target_component)
-            }
-            // A spoofed ground-station heartbeat would hide a link loss (docs/safety.md).
-            MavMessage::HEARTBEAT(d) => d.mavtype == MavType::MAV_TYPE_GCS,
-            _ => false,
-        };
-        if !gated {
+        if !self.is_ground_station_message(msg) {
             return None;
         }
         if !self.allowed_systems.contains(&header.system_id) {
@@ -269,36 +260,38 @@ impl Rule {
         if !self.allowed_systems.contains(&header.system_id) || link == PX4_LINK {
             return None;
         }
-        let operator = match msg {
-            MavMessage::COMMAND_LONG(_) | MavMessage::SET_POSITION_TARGET_LOCAL_NED(_) => true,
-            MavMessage::HEARTBEAT(d) => d.mavtype == MavType::MAV_TYPE_GCS,
-            _ => false,
-        };
-        Some(if operator {
+        Some(if self.is_ground_station_message(msg) {
             PeerVerdict::Move
         } else {
             PeerVerdict::Listener
         })
     }
 
+    /// What only a ground station sends the daemon: a command or a reference addressed
+    /// to us, or a ground-station heartbeat (a spoofed one would hide a link loss,
+    /// docs/safety.md). These need an allowed system and, with a key, its signature.
+    fn is_ground_station_message(&self, msg: &MavMessage) -> bool {
+        match msg {
+            MavMessage::COMMAND_LONG(d) => self.me.is_target(d.target_system, d.target_component),
+            MavMessage::SET_POSITION_TARGET_LOCAL_NED(d) => {
+                self.me.is_target(d.target_system, d.target_component)
+            }
+            MavMessage::HEARTBEAT(d) => d.mavtype == MavType::MAV_TYPE_GCS,
+            _ => false,
+        }
+    }
+
     /// Whether the daemon uses this message from this sender at all (anything else is
-    /// ignored undecoded): PX4's messages (its ACKs among them), the mocap bridge's poses,
-    /// commands and references addressed to us and ground-station heartbeats (both past
-    /// [`Rule::refuse`]).
+    /// ignored undecoded): PX4's messages (its ACKs among them: the core waits for no one
+    /// else's, and anyone else's would reach it unsigned with a key), the mocap bridge's
+    /// poses, and what a ground station sends (past [`Rule::refuse`]).
     fn uses(&self, header: &MavHeader, msg: &MavMessage) -> bool {
         match msg {
             _ if inbound::is_px4(header, self.me) => true,
             MavMessage::ODOMETRY(_) | MavMessage::ATT_POS_MOCAP(_) => {
                 header.system_id == self.mocap_system
             }
-            MavMessage::COMMAND_LONG(d) => self.me.is_target(d.target_system, d.target_component),
-            MavMessage::SET_POSITION_TARGET_LOCAL_NED(d) => {
-                self.me.is_target(d.target_system, d.target_component)
-            }
-            MavMessage::HEARTBEAT(d) => d.mavtype == MavType::MAV_TYPE_GCS,
-            // ACKs only from PX4 (above): the core waits for no one else's, and anyone
-            // else's would reach it unsigned with a key.
-            _ => false,
+            _ => self.is_ground_station_message(msg),
         }
     }
 
